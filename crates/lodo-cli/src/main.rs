@@ -1,0 +1,38 @@
+//! `lodo`: LiDAR odometry after LodoNet (Zheng et al.), from the command line.
+//!
+//! Each subcommand lives in its own module under `cmd/` and is a thin layer over the library crates: argument
+//! parsing, progress bars, summaries, and turning typed library errors into messages (anyhow lives here only).
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod cmd;
+
+/// LiDAR odometry after LodoNet: range images, SIFT keypoint matching, PointNet regression.
+#[derive(Parser)]
+#[command(name = "lodo", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Check a KITTI-layout dataset folder and summarise its sequences.
+    Dataset(cmd::dataset::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Dataset(args) => cmd::dataset::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("lodo: error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,107 @@
+//! `cargo xtask`: lodo's task runner.
+//!
+//! It installs what the workspace needs (`setup`), prints the environment a plain `cargo` user needs (`env`), runs
+//! the checks CI runs (`test`) and drives the pipeline (`demo`, `reproduce`, `preprocess`, `train`, `eval`).
+//!
+//! Architecture invariant: xtask links neither OpenCV nor libtorch and depends on no crate of the workspace. It must
+//! build and run on a machine where neither is installed yet, because installing them is its first job. Heavy work
+//! is done by shelling out to `cargo` and to the `lodo` binary with the right environment.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Result, bail};
+
+mod pipeline;
+mod setup;
+
+const USAGE: &str = "\
+usage: cargo xtask <command> [args]
+
+commands:
+  setup                 install what lodo needs (Debian packages, libtorch in a per-machine cache); idempotent
+  env                   print the shell exports a plain cargo user needs: eval \"$(cargo xtask env)\"
+  test                  setup, then cargo fmt --check, cargo clippy -D warnings, cargo test --workspace
+  demo [--quick]        the main job: simulate, preprocess, train, odometry, eval, report (see README)
+  reproduce --kitti DIR the paper's protocol on real KITTI data
+  preprocess|train|eval|odometry|simulate|inspect ARGS
+                        build lodo (release) and run `lodo <command> ARGS` with the right environment
+  bench [ARGS]          setup, then cargo bench --workspace ARGS
+";
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("xtask: error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: &[String]) -> Result<()> {
+    let Some((command, rest)) = args.split_first() else {
+        eprint!("{USAGE}");
+        bail!("no command given");
+    };
+    match command.as_str() {
+        "setup" => setup::setup().map(|_| ()),
+        "env" => {
+            let env = setup::setup_quiet()?;
+            print!("{}", env.shell_exports());
+            Ok(())
+        }
+        "test" => test(rest),
+        "bench" => {
+            let env = setup::setup()?;
+            let mut cmd = env.cargo();
+            cmd.args(["bench", "--workspace"]).args(rest);
+            setup::run_checked(&mut cmd)
+        }
+        "demo" => pipeline::demo(rest),
+        "reproduce" => pipeline::reproduce(rest),
+        "preprocess" | "train" | "eval" | "odometry" | "simulate" | "inspect" => {
+            let env = setup::setup()?;
+            let lodo = pipeline::build_lodo(&env)?;
+            let mut cmd = env.command(&lodo);
+            cmd.arg(command).args(rest);
+            setup::run_checked(&mut cmd)
+        }
+        "help" | "--help" | "-h" => {
+            print!("{USAGE}");
+            Ok(())
+        }
+        other => {
+            eprint!("{USAGE}");
+            bail!("unknown command `{other}`")
+        }
+    }
+}
+
+/// The README's test command: exactly what CI runs.
+fn test(rest: &[String]) -> Result<()> {
+    if let Some(extra) = rest.first() {
+        bail!("`cargo xtask test` takes no arguments (got `{extra}`); run `cargo test` yourself after `eval \"$(cargo xtask env)\"` for a subset");
+    }
+    let env = setup::setup()?;
+    let steps: [&[&str]; 3] = [
+        &["fmt", "--all", "--check"],
+        &["clippy", "--workspace", "--all-targets", "--", "-D", "warnings"],
+        &["test", "--workspace"],
+    ];
+    for step in steps {
+        eprintln!("xtask: cargo {}", step.join(" "));
+        let mut cmd = env.cargo();
+        cmd.args(step);
+        setup::run_checked(&mut cmd)?;
+    }
+    eprintln!("xtask: all checks passed");
+    Ok(())
+}
+
+/// The workspace root (xtask's parent folder).
+pub(crate) fn workspace_root() -> PathBuf {
+    let manifest = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    manifest.parent().map(PathBuf::from).unwrap_or(manifest)
+}

@@ -1,0 +1,266 @@
+//! `cargo xtask setup`: install what is missing, quickly and idempotently.
+//!
+//! * Debian packages `libopencv-dev clang libclang-dev` (for the `opencv` crate), with `apt-get` when running as
+//!   root; otherwise the exact command to run is printed and setup fails.
+//! * libtorch 2.15.0 (for the `tch` crate) from PyPI's `torch==2.15.0` wheel, installed with `pip --target` into a
+//!   per-machine cache folder (`$LODO_CACHE_DIR`, else `$XDG_CACHE_HOME/lodo`, else `~/.cache/lodo`), never into the
+//!   clone. Only the CPU libraries and the two small CUDA runtime libraries `libtorch_cpu` links against are
+//!   installed (1.3 GB instead of 5 GB). A user who already has a libtorch points `LIBTORCH` at it and nothing is
+//!   downloaded.
+
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use anyhow::{Context, Result, bail};
+
+const DEBIAN_PACKAGES: [&str; 3] = ["libopencv-dev", "clang", "libclang-dev"];
+const TORCH_VERSION: &str = "2.15.0";
+/// What pip installs: the torch wheel without its dependency set, plus the two CUDA libraries that
+/// `libtorch_cpu.so` needs at load time even on a CPU-only machine.
+const PIP_PACKAGES: [&str; 3] = ["torch==2.15.0", "nvidia-cuda-runtime==13.2.86", "nvidia-cuda-cupti==13.2.86"];
+const COMPLETE_MARKER: &str = ".lodo-complete";
+
+/// The environment every cargo and lodo command needs once setup has run.
+pub struct Env {
+    /// The libtorch folder (`include/`, `lib/`), handed to `torch-sys` as `LIBTORCH`.
+    pub libtorch: PathBuf,
+    /// Folders with shared libraries needed at run time (libtorch's `lib/`, the CUDA runtime stubs).
+    pub library_path: Vec<PathBuf>,
+}
+
+impl Env {
+    fn ld_library_path(&self) -> OsString {
+        let mut parts: Vec<PathBuf> = self.library_path.clone();
+        if let Some(existing) = std::env::var_os("LD_LIBRARY_PATH") {
+            for p in std::env::split_paths(&existing) {
+                if !parts.contains(&p) {
+                    parts.push(p);
+                }
+            }
+        }
+        std::env::join_paths(parts).unwrap_or_default()
+    }
+
+    /// `export` lines for `eval "$(cargo xtask env)"`.
+    pub fn shell_exports(&self) -> String {
+        format!(
+            "export LIBTORCH='{}'\nexport LIBTORCH_BYPASS_VERSION_CHECK=1\nexport LD_LIBRARY_PATH='{}'\n",
+            self.libtorch.display(),
+            self.ld_library_path().to_string_lossy()
+        )
+    }
+
+    /// A command with this environment applied.
+    pub fn command(&self, program: impl AsRef<std::ffi::OsStr>) -> Command {
+        let mut cmd = Command::new(program);
+        cmd.env("LIBTORCH", &self.libtorch)
+            .env("LIBTORCH_BYPASS_VERSION_CHECK", "1")
+            .env_remove("LIBTORCH_USE_PYTORCH")
+            .env("LD_LIBRARY_PATH", self.ld_library_path())
+            .current_dir(crate::workspace_root());
+        cmd
+    }
+
+    /// `cargo` with this environment applied.
+    pub fn cargo(&self) -> Command {
+        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+        self.command(cargo)
+    }
+}
+
+/// Run a command, inheriting stdio; fail with the command line if it fails.
+pub fn run_checked(cmd: &mut Command) -> Result<()> {
+    let status = cmd.status().with_context(|| format!("could not start {cmd:?}"))?;
+    if !status.success() {
+        bail!("{} failed ({status})", describe(cmd));
+    }
+    Ok(())
+}
+
+fn describe(cmd: &Command) -> String {
+    let mut s = cmd.get_program().to_string_lossy().into_owned();
+    for a in cmd.get_args() {
+        s.push(' ');
+        s.push_str(&a.to_string_lossy());
+    }
+    s
+}
+
+/// Install what is missing and report what is there.
+pub fn setup() -> Result<Env> {
+    setup_with(true)
+}
+
+/// Like [`setup`], but prints nothing on success (for `cargo xtask env`, whose stdout is eval'd).
+pub fn setup_quiet() -> Result<Env> {
+    setup_with(false)
+}
+
+fn setup_with(verbose: bool) -> Result<Env> {
+    ensure_debian_packages(verbose)?;
+    let env = ensure_libtorch(verbose)?;
+    if verbose {
+        eprintln!("xtask: setup complete (libtorch at {})", env.libtorch.display());
+    }
+    Ok(env)
+}
+
+fn is_root() -> bool {
+    Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
+        .unwrap_or(false)
+}
+
+fn missing_debian_packages() -> Result<Vec<&'static str>> {
+    let mut missing = Vec::new();
+    for pkg in DEBIAN_PACKAGES {
+        let out = Command::new("dpkg-query")
+            .args(["-W", "-f=${db:Status-Abbrev}", pkg])
+            .stderr(Stdio::null())
+            .output();
+        let installed = match out {
+            Ok(o) => o.status.success() && String::from_utf8_lossy(&o.stdout).starts_with("ii"),
+            Err(err) => bail!("cannot run dpkg-query to check for {pkg} ({err}); lodo's setup supports Debian/Ubuntu: install {} yourself", DEBIAN_PACKAGES.join(" ")),
+        };
+        if !installed {
+            missing.push(pkg);
+        }
+    }
+    Ok(missing)
+}
+
+fn ensure_debian_packages(verbose: bool) -> Result<()> {
+    let missing = missing_debian_packages()?;
+    if missing.is_empty() {
+        if verbose {
+            eprintln!("xtask: Debian packages present: {}", DEBIAN_PACKAGES.join(" "));
+        }
+        return Ok(());
+    }
+    let list = missing.join(" ");
+    if !is_root() {
+        bail!(
+            "missing Debian packages: {list}\n  run:  sudo apt-get update && sudo apt-get install -y {list}\n  then run `cargo xtask setup` again"
+        );
+    }
+    eprintln!("xtask: installing Debian packages: {list}");
+    run_checked(Command::new("apt-get").args(["update", "-qq"]))?;
+    run_checked(
+        Command::new("apt-get")
+            .env("DEBIAN_FRONTEND", "noninteractive")
+            .args(["install", "-y", "-qq", "--no-install-recommends"])
+            .args(&missing),
+    )?;
+    let still = missing_debian_packages()?;
+    if !still.is_empty() {
+        bail!("apt-get finished but {} is still not installed", still.join(" "));
+    }
+    Ok(())
+}
+
+/// The per-machine cache folder.
+pub fn cache_dir() -> Result<PathBuf> {
+    if let Some(dir) = std::env::var_os("LODO_CACHE_DIR") {
+        return Ok(PathBuf::from(dir));
+    }
+    if let Some(dir) = std::env::var_os("XDG_CACHE_HOME") {
+        return Ok(PathBuf::from(dir).join("lodo"));
+    }
+    match std::env::var_os("HOME") {
+        Some(home) => Ok(PathBuf::from(home).join(".cache").join("lodo")),
+        None => bail!("neither LODO_CACHE_DIR, XDG_CACHE_HOME nor HOME is set: cannot choose a cache folder"),
+    }
+}
+
+fn is_libtorch(dir: &Path) -> bool {
+    dir.join("lib").join("libtorch_cpu.so").is_file() && dir.join("include").is_dir()
+}
+
+fn ensure_libtorch(verbose: bool) -> Result<Env> {
+    if let Some(user) = std::env::var_os("LIBTORCH") {
+        let user = PathBuf::from(user);
+        if !is_libtorch(&user) {
+            bail!(
+                "LIBTORCH is set to {} but that folder has no lib/libtorch_cpu.so and include/; unset LIBTORCH to let setup install libtorch {TORCH_VERSION}",
+                user.display()
+            );
+        }
+        if verbose {
+            eprintln!("xtask: using LIBTORCH={}", user.display());
+        }
+        return Ok(Env { library_path: vec![user.join("lib")], libtorch: user });
+    }
+    let cache = cache_dir()?;
+    let install = cache.join(format!("torch-{TORCH_VERSION}"));
+    let env = env_for_install(&install);
+    if install.join(COMPLETE_MARKER).is_file() && is_libtorch(&env.libtorch) {
+        if verbose {
+            eprintln!("xtask: libtorch {TORCH_VERSION} present in {}", install.display());
+        }
+        return Ok(env);
+    }
+    // Install into a temporary folder and rename, so an interrupted download never looks complete.
+    let partial = cache.join(format!("torch-{TORCH_VERSION}.partial"));
+    if partial.exists() {
+        std::fs::remove_dir_all(&partial).with_context(|| format!("removing {}", partial.display()))?;
+    }
+    std::fs::create_dir_all(&cache).with_context(|| format!("creating cache folder {}", cache.display()))?;
+    eprintln!(
+        "xtask: installing libtorch {TORCH_VERSION} (pip: {}) into {} — about 1.3 GB, once per machine",
+        PIP_PACKAGES.join(" "),
+        install.display()
+    );
+    let python = find_python()?;
+    run_checked(
+        Command::new(&python)
+            .args(["-m", "pip", "install", "--no-deps", "--disable-pip-version-check", "--target"])
+            .arg(&partial)
+            .args(PIP_PACKAGES),
+    )
+    .context("installing libtorch with pip")?;
+    std::fs::write(partial.join(COMPLETE_MARKER), PIP_PACKAGES.join("\n") + "\n")?;
+    if install.exists() {
+        std::fs::remove_dir_all(&install).with_context(|| format!("removing stale {}", install.display()))?;
+    }
+    std::fs::rename(&partial, &install)
+        .with_context(|| format!("renaming {} to {}", partial.display(), install.display()))?;
+    let env = env_for_install(&install);
+    if !is_libtorch(&env.libtorch) {
+        bail!("pip installed torch into {} but {} has no libtorch_cpu.so", install.display(), env.libtorch.display());
+    }
+    Ok(env)
+}
+
+fn env_for_install(install: &Path) -> Env {
+    let libtorch = install.join("torch");
+    let mut library_path = vec![libtorch.join("lib")];
+    // The CUDA runtime libraries libtorch_cpu.so is linked against (nvidia/cu13/lib for CUDA 13 wheels).
+    if let Ok(entries) = std::fs::read_dir(install.join("nvidia")) {
+        let mut dirs: Vec<PathBuf> =
+            entries.filter_map(|e| e.ok()).map(|e| e.path().join("lib")).filter(|p| p.is_dir()).collect();
+        dirs.sort();
+        library_path.extend(dirs);
+    }
+    Env { libtorch, library_path }
+}
+
+fn find_python() -> Result<PathBuf> {
+    for candidate in ["python3", "python"] {
+        let ok = Command::new(candidate)
+            .args(["-m", "pip", "--version"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .map(|s| s.success())
+            .unwrap_or(false);
+        if ok {
+            return Ok(PathBuf::from(candidate));
+        }
+    }
+    bail!(
+        "no python3 with pip found: install it (Debian: apt-get install -y python3-pip) or point LIBTORCH at a libtorch {TORCH_VERSION}"
+    )
+}

@@ -13,7 +13,9 @@ use std::process::ExitCode;
 use anyhow::{Result, bail};
 
 mod pipeline;
+mod report;
 mod setup;
+mod stages;
 
 const USAGE: &str = "\
 usage: cargo xtask <command> [args]
@@ -22,7 +24,8 @@ commands:
   setup                 install what lodo needs (Debian packages, libtorch in a per-machine cache); idempotent
   env                   print the shell exports a plain cargo user needs: eval \"$(cargo xtask env)\"
   test                  setup, then cargo fmt --check, cargo clippy -D warnings, cargo test --workspace
-  demo [--quick]        the main job: simulate, preprocess, train, odometry, eval, report (see README)
+  demo [--quick] [--out DIR]
+                        the main job: simulate, preprocess, train, odometry, eval, report (see README)
   reproduce --kitti DIR the paper's protocol on real KITTI data
   preprocess|train|eval|odometry|simulate|inspect ARGS
                         build lodo (release) and run `lodo <command> ARGS` with the right environment
@@ -82,7 +85,9 @@ fn run(args: &[String]) -> Result<()> {
 /// The README's test command: exactly what CI runs.
 fn test(rest: &[String]) -> Result<()> {
     if let Some(extra) = rest.first() {
-        bail!("`cargo xtask test` takes no arguments (got `{extra}`); run `cargo test` yourself after `eval \"$(cargo xtask env)\"` for a subset");
+        bail!(
+            "`cargo xtask test` takes no arguments (got `{extra}`); run `cargo test` yourself after `eval \"$(cargo xtask env)\"` for a subset"
+        );
     }
     let env = setup::setup()?;
     let steps: [&[&str]; 3] = [

@@ -1,16 +1,18 @@
-//! The pipeline commands: build `lodo` in release mode and drive its subcommands.
+//! The pipeline commands: build `lodo` in release mode and drive its subcommands as recorded stages.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 
+use crate::report;
 use crate::setup::{self, Env};
+use crate::stages::StageRunner;
 
 /// Build the `lodo` binary (release) and return its path.
 pub fn build_lodo(env: &Env) -> Result<PathBuf> {
     eprintln!("xtask: cargo build --release -p lodo-cli");
     let mut cmd = env.cargo();
-    cmd.args(["build", "--release", "--quiet", "-p", "lodo-cli"]);
+    cmd.args(["build", "--release", "-p", "lodo-cli"]);
     setup::run_checked(&mut cmd)?;
     let target = std::env::var_os("CARGO_TARGET_DIR")
         .map(PathBuf::from)
@@ -18,21 +20,149 @@ pub fn build_lodo(env: &Env) -> Result<PathBuf> {
     Ok(target.join("release").join("lodo"))
 }
 
-/// `cargo xtask demo`: the main job on built-in data.
-pub fn demo(args: &[String]) -> Result<()> {
-    if let Some(extra) = args.iter().find(|a| a.as_str() != "--quick") {
-        bail!("unknown demo argument `{extra}` (takes: --quick)");
+/// A simulated sequence of the demo.
+struct SimSequence {
+    id: &'static str,
+    style: &'static str,
+    frames: usize,
+    seed: u64,
+}
+
+/// What the demo runs; `--quick` shrinks it.
+struct DemoPlan {
+    out: PathBuf,
+    train: Vec<SimSequence>,
+    val: SimSequence,
+    test: SimSequence,
+    train_minutes: f64,
+}
+
+impl DemoPlan {
+    fn new(quick: bool, out: PathBuf) -> Self {
+        // Training and validation worlds are urban and suburban; the test world is the open-road style, which no
+        // training sequence uses, so the figures measure transfer to an unseen kind of scene.
+        let (train_frames, val_frames, test_frames, minutes) =
+            if quick { (250, 120, 1100, 3.0) } else { (700, 250, 1600, 15.0) };
+        let train = vec![
+            SimSequence { id: "00", style: "urban", frames: train_frames, seed: 1 },
+            SimSequence { id: "01", style: "suburban", frames: train_frames, seed: 2 },
+            SimSequence { id: "02", style: "urban", frames: train_frames, seed: 3 },
+        ];
+        let val = SimSequence { id: "03", style: "suburban", frames: val_frames, seed: 4 };
+        let test = SimSequence { id: "10", style: "highway", frames: test_frames, seed: 10 };
+        Self { out, train, val, test, train_minutes: minutes }
     }
+
+    fn all(&self) -> impl Iterator<Item = &SimSequence> {
+        self.train.iter().chain(std::iter::once(&self.val)).chain(std::iter::once(&self.test))
+    }
+}
+
+/// The methods the demo compares on the test sequence.
+pub const DEMO_METHODS: [&str; 4] = ["lodonet", "mkp-ransac", "icp-po2pl", "hybrid"];
+
+/// `cargo xtask demo [--quick] [--out DIR]`: the main job on built-in simulated data.
+pub fn demo(args: &[String]) -> Result<()> {
+    let mut quick = false;
+    let mut out = crate::workspace_root().join("out").join("demo");
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--quick" => quick = true,
+            "--out" => out = PathBuf::from(it.next().context("--out needs a folder")?),
+            other => bail!("unknown demo argument `{other}` (takes: --quick, --out DIR)"),
+        }
+    }
+    if quick {
+        out = out.with_file_name(format!(
+            "{}-quick",
+            out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "demo".into())
+        ));
+    }
+    let plan = DemoPlan::new(quick, out);
     let env = setup::setup()?;
     let lodo = build_lodo(&env)?;
+    let data = plan.out.join("data");
+    let cache = plan.out.join("cache");
+    let run_dir = plan.out.join("model");
+    let results = plan.out.join("results");
+    let report_dir = plan.out.join("report");
+    let mut stages = StageRunner::new(&plan.out.join("stages"))?;
+
+    for s in plan.all() {
+        let mut cmd = env.command(&lodo);
+        cmd.arg("simulate").arg("--out").arg(&data);
+        cmd.args(["--sequences", "1", "--first-sequence-id"])
+            .arg(s.id.trim_start_matches('0').parse::<u32>().unwrap_or(0).to_string());
+        cmd.args([
+            "--frames",
+            &s.frames.to_string(),
+            "--seed",
+            &s.seed.to_string(),
+            "--style",
+            s.style,
+            "--force",
+        ]);
+        stages.run(&format!("simulate-{}", s.id), cmd)?;
+    }
+
+    let train_ids: Vec<&str> = plan.train.iter().map(|s| s.id).collect();
     let mut cmd = env.command(&lodo);
-    cmd.args(["--help"]);
-    setup::run_checked(&mut cmd)?;
-    eprintln!("xtask: demo: only the KITTI reader exists so far; the simulated pipeline arrives with the next stages");
+    cmd.arg("preprocess").arg("--kitti").arg(&data).arg("--sequences");
+    cmd.arg([train_ids.clone(), vec![plan.val.id]].concat().join(",")).arg("--out").arg(&cache);
+    stages.run("preprocess", cmd)?;
+
+    let mut cmd = env.command(&lodo);
+    cmd.arg("train")
+        .arg("--data")
+        .arg(&cache)
+        .arg("--train")
+        .arg(train_ids.join(","))
+        .arg("--val")
+        .arg(plan.val.id);
+    cmd.arg("--out").arg(&run_dir).arg("--minutes").arg(plan.train_minutes.to_string());
+    stages.run("train", cmd)?;
+
+    for method in DEMO_METHODS {
+        let method_dir = results.join(method);
+        std::fs::create_dir_all(&method_dir)?;
+        let mut cmd = env.command(&lodo);
+        cmd.arg("odometry").arg("--kitti").arg(&data).arg("--sequence").arg(plan.test.id);
+        cmd.arg("--method").arg(method).arg("--out").arg(method_dir.join(format!("{}.txt", plan.test.id)));
+        if method == "lodonet" || method == "hybrid" {
+            cmd.arg("--model").arg(&run_dir);
+        }
+        stages.run(&format!("odometry-{method}"), cmd)?;
+    }
+
+    let mut cmd = env.command(&lodo);
+    cmd.arg("eval").arg("--kitti").arg(&data).arg("--sequences").arg(plan.test.id);
+    for method in DEMO_METHODS {
+        cmd.arg("--results").arg(results.join(method)).arg("--label").arg(method);
+    }
+    cmd.arg("--out").arg(&report_dir);
+    // Evaluation is cheap and its inputs may have changed: always rerun it.
+    let _ = std::fs::remove_file(plan.out.join("stages").join("eval.done.json"));
+    stages.run("eval", cmd)?;
+
+    let seeds: Vec<String> = plan
+        .all()
+        .map(|s| format!("sequence {} ({}, {} frames): seed {}", s.id, s.style, s.frames, s.seed))
+        .collect();
+    let page = report::write_demo_report(&report_dir, &stages.records, &seeds, quick)?;
+    eprintln!("xtask: demo finished; report: {}", page.display());
+    println!("{}", page.display());
     Ok(())
 }
 
 /// `cargo xtask reproduce --kitti DIR`: the paper's protocol on real KITTI.
-pub fn reproduce(_args: &[String]) -> Result<()> {
+pub fn reproduce(args: &[String]) -> Result<()> {
+    let _ = args;
     bail!("`cargo xtask reproduce` is not built yet (issue 8); nothing was run")
+}
+
+/// True when `dir` looks like a KITTI odometry dataset root.
+#[allow(dead_code)]
+pub fn looks_like_kitti(dir: &Path) -> bool {
+    dir.join("sequences").is_dir()
 }

@@ -18,7 +18,8 @@ const DEBIAN_PACKAGES: [&str; 3] = ["libopencv-dev", "clang", "libclang-dev"];
 const TORCH_VERSION: &str = "2.15.0";
 /// What pip installs: the torch wheel without its dependency set, plus the two CUDA libraries that
 /// `libtorch_cpu.so` needs at load time even on a CPU-only machine.
-const PIP_PACKAGES: [&str; 3] = ["torch==2.15.0", "nvidia-cuda-runtime==13.2.86", "nvidia-cuda-cupti==13.2.86"];
+const PIP_PACKAGES: [&str; 3] =
+    ["torch==2.15.0", "nvidia-cuda-runtime==13.2.86", "nvidia-cuda-cupti==13.2.86"];
 const COMPLETE_MARKER: &str = ".lodo-complete";
 
 /// The environment every cargo and lodo command needs once setup has run.
@@ -73,18 +74,9 @@ impl Env {
 pub fn run_checked(cmd: &mut Command) -> Result<()> {
     let status = cmd.status().with_context(|| format!("could not start {cmd:?}"))?;
     if !status.success() {
-        bail!("{} failed ({status})", describe(cmd));
+        bail!("{} failed ({status})", crate::stages::describe(cmd));
     }
     Ok(())
-}
-
-fn describe(cmd: &Command) -> String {
-    let mut s = cmd.get_program().to_string_lossy().into_owned();
-    for a in cmd.get_args() {
-        s.push(' ');
-        s.push_str(&a.to_string_lossy());
-    }
-    s
 }
 
 /// Install what is missing and report what is there.
@@ -123,7 +115,10 @@ fn missing_debian_packages() -> Result<Vec<&'static str>> {
             .output();
         let installed = match out {
             Ok(o) => o.status.success() && String::from_utf8_lossy(&o.stdout).starts_with("ii"),
-            Err(err) => bail!("cannot run dpkg-query to check for {pkg} ({err}); lodo's setup supports Debian/Ubuntu: install {} yourself", DEBIAN_PACKAGES.join(" ")),
+            Err(err) => bail!(
+                "cannot run dpkg-query to check for {pkg} ({err}); lodo's setup supports Debian/Ubuntu: install {} yourself",
+                DEBIAN_PACKAGES.join(" ")
+            ),
         };
         if !installed {
             missing.push(pkg);
@@ -229,7 +224,11 @@ fn ensure_libtorch(verbose: bool) -> Result<Env> {
         .with_context(|| format!("renaming {} to {}", partial.display(), install.display()))?;
     let env = env_for_install(&install);
     if !is_libtorch(&env.libtorch) {
-        bail!("pip installed torch into {} but {} has no libtorch_cpu.so", install.display(), env.libtorch.display());
+        bail!(
+            "pip installed torch into {} but {} has no libtorch_cpu.so",
+            install.display(),
+            env.libtorch.display()
+        );
     }
     Ok(env)
 }

@@ -1,0 +1,378 @@
+//! Depth completion and contrast for range images (the paper's Algorithm 1 and its histogram equalization).
+//!
+//! [`DepthCompleter::complete`] gives every void pixel of a [`lodo_range::RangeImage`] the range of its nearest valid
+//! pixel, *exactly* (Euclidean distance in pixel units, optionally anisotropic), in O(H·W): a two-pass
+//! Felzenszwalb–Huttenlocher distance transform that carries the index of the nearest valid pixel. The first pass runs
+//! down each column (rows do not wrap), the second along each row over the lower envelope of parabolas; with
+//! [`DepthConfig::wrap_azimuth`] (default) the row pass sees the row three times side by side, so a pixel in column 0
+//! can take its value from column 1023 — the two are neighbours on the sensor — and the result is exactly the
+//! nearest pixel under the circular column distance.
+//!
+//! [`equalize_8bit`] maps the completed ranges to an 8-bit image by histogram equalization (the same mapping as
+//! OpenCV's `equalizeHist`, computed on a fine range histogram instead of on already-quantised 8-bit values).
+//!
+//! Architecture invariant: depends only on `lodo-range`; no OpenCV, no libtorch.
+
+use lodo_range::{RangeImage, VOID};
+
+/// Errors of this crate.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum DepthError {
+    /// No pixel holds a point: there is nothing to fill from.
+    #[error(
+        "range image has no valid pixel: nothing to complete from (empty scan or every point out of range)"
+    )]
+    NoValidPixel,
+    /// Buffers of different sizes.
+    #[error("size mismatch: {what} has {got} values, expected {expected}")]
+    SizeMismatch {
+        /// Which buffer.
+        what: &'static str,
+        /// Its length.
+        got: usize,
+        /// The image size.
+        expected: usize,
+    },
+    /// A configuration value out of its domain.
+    #[error("invalid depth config: {0}")]
+    InvalidConfig(String),
+}
+
+/// Parameters of the completion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthConfig {
+    /// Treat column 0 and column W−1 as neighbours (the azimuth wraps around). Default true.
+    pub wrap_azimuth: bool,
+    /// Weight of one row step relative to one column step in the distance (`d² = (row_scale·Δrow)² + Δcol²`).
+    /// Default 1.0: plain pixel distance, as in the paper's Algorithm 1. (The HDL-64E's rows are 0.44° apart and its
+    /// columns 0.35°; 1.24 would make the distance angular.)
+    pub row_scale: f64,
+}
+
+impl Default for DepthConfig {
+    fn default() -> Self {
+        Self { wrap_azimuth: true, row_scale: 1.0 }
+    }
+}
+
+/// The completed image: ranges everywhere, which pixels were filled, and where each value came from.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Completed {
+    /// Rows.
+    pub height: usize,
+    /// Columns.
+    pub width: usize,
+    /// Range per pixel, metres, row-major: the measured range on valid pixels, the nearest valid pixel's elsewhere.
+    pub range_m: Vec<f32>,
+    /// 1 where the pixel was void and filled ("fake"), 0 where it holds a measured point.
+    pub filled: Vec<u8>,
+    /// Row-major pixel number of the valid pixel each value came from (itself on valid pixels).
+    pub source_pixel: Vec<u32>,
+}
+
+impl Completed {
+    /// Pixels that were filled.
+    pub fn n_filled(&self) -> usize {
+        self.filled.iter().filter(|&&f| f != 0).count()
+    }
+
+    /// Filled pixels / all pixels.
+    pub fn fill_ratio(&self) -> f64 {
+        if self.filled.is_empty() { 0.0 } else { self.n_filled() as f64 / self.filled.len() as f64 }
+    }
+
+    /// Whether `(row, col)` was filled (true outside the image, which holds no measurement either).
+    pub fn is_filled(&self, row: usize, col: usize) -> bool {
+        if row >= self.height || col >= self.width {
+            return true;
+        }
+        self.filled[row * self.width + col] != 0
+    }
+}
+
+/// Nearest-valid-pixel depth completion with reusable scratch buffers.
+#[derive(Debug, Clone, Default)]
+pub struct DepthCompleter {
+    config: DepthConfig,
+    col_d2: Vec<f64>,
+    col_row: Vec<u32>,
+    env_site: Vec<i64>,
+    env_z: Vec<f64>,
+    row_f: Vec<f64>,
+}
+
+impl DepthCompleter {
+    /// A completer with `config`.
+    pub fn new(config: DepthConfig) -> Result<Self, DepthError> {
+        if !(config.row_scale.is_finite() && config.row_scale > 0.0) {
+            return Err(DepthError::InvalidConfig(format!("row_scale {}", config.row_scale)));
+        }
+        Ok(Self { config, ..Default::default() })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &DepthConfig {
+        &self.config
+    }
+
+    /// Fill `image` into `out` (buffers reused). Errors only when the image has no valid pixel.
+    pub fn complete(&mut self, image: &RangeImage, out: &mut Completed) -> Result<(), DepthError> {
+        let (h, w) = (image.height(), image.width());
+        self.nearest(h, w, |k| image.index[k] != VOID, out)?;
+        out.range_m.clear();
+        out.range_m.extend(out.source_pixel.iter().map(|&s| image.range_m[s as usize]));
+        Ok(())
+    }
+
+    /// The exact nearest valid pixel of every pixel of an `h × w` grid whose validity is `is_valid(pixel)`.
+    /// Fills `out.source_pixel` and `out.filled` (and sizes `out`); leaves `out.range_m` to the caller.
+    pub fn nearest(
+        &mut self,
+        h: usize,
+        w: usize,
+        is_valid: impl Fn(usize) -> bool,
+        out: &mut Completed,
+    ) -> Result<(), DepthError> {
+        let n = h * w;
+        out.height = h;
+        out.width = w;
+        out.filled.clear();
+        out.filled.extend((0..n).map(|k| u8::from(!is_valid(k))));
+        if out.filled.iter().all(|&f| f != 0) {
+            return Err(DepthError::NoValidPixel);
+        }
+        // Pass 1: down each column, the nearest valid row (1D, exact by two sweeps).
+        self.col_d2.clear();
+        self.col_d2.resize(n, f64::INFINITY);
+        self.col_row.clear();
+        self.col_row.resize(n, u32::MAX);
+        let sy = self.config.row_scale;
+        for c in 0..w {
+            let mut last: Option<usize> = None;
+            for r in 0..h {
+                if out.filled[r * w + c] == 0 {
+                    last = Some(r);
+                }
+                if let Some(lr) = last {
+                    let d = sy * (r - lr) as f64;
+                    self.col_d2[r * w + c] = d * d;
+                    self.col_row[r * w + c] = lr as u32;
+                }
+            }
+            let mut last: Option<usize> = None;
+            for r in (0..h).rev() {
+                if out.filled[r * w + c] == 0 {
+                    last = Some(r);
+                }
+                if let Some(lr) = last {
+                    let d = sy * (lr - r) as f64;
+                    if d * d < self.col_d2[r * w + c] {
+                        self.col_d2[r * w + c] = d * d;
+                        self.col_row[r * w + c] = lr as u32;
+                    }
+                }
+            }
+        }
+        // Pass 2: along each row, lower envelope of parabolas (Felzenszwalb & Huttenlocher 2012).
+        out.source_pixel.clear();
+        out.source_pixel.resize(n, 0);
+        let wrap = self.config.wrap_azimuth;
+        let (lo, hi) = if wrap { (-(w as i64), 2 * w as i64) } else { (0, w as i64) };
+        for r in 0..h {
+            self.row_f.clear();
+            self.row_f.extend_from_slice(&self.col_d2[r * w..(r + 1) * w]);
+            let f = &self.row_f;
+            let site_f = |q: i64| f[q.rem_euclid(w as i64) as usize];
+            self.env_site.clear();
+            self.env_z.clear();
+            for q in lo..hi {
+                let fq = site_f(q);
+                if !fq.is_finite() {
+                    continue;
+                }
+                loop {
+                    let Some(&p) = self.env_site.last() else {
+                        self.env_site.push(q);
+                        self.env_z.push(f64::NEG_INFINITY);
+                        break;
+                    };
+                    let fp = site_f(p);
+                    let s = ((fq + (q * q) as f64) - (fp + (p * p) as f64)) / (2.0 * (q - p) as f64);
+                    if s <= *self.env_z.last().unwrap_or(&f64::NEG_INFINITY) && self.env_site.len() > 1 {
+                        self.env_site.pop();
+                        self.env_z.pop();
+                        continue;
+                    }
+                    self.env_site.push(q);
+                    self.env_z.push(s);
+                    break;
+                }
+            }
+            // Every column has some finite site (the image has a valid pixel, and pass 1 spreads it down its column).
+            let mut k = 0usize;
+            for x in 0..w {
+                let xf = x as f64;
+                while k + 1 < self.env_site.len() && self.env_z[k + 1] < xf {
+                    k += 1;
+                }
+                let q = self.env_site[k].rem_euclid(w as i64) as usize;
+                let src_row = self.col_row[r * w + q] as usize;
+                out.source_pixel[r * w + x] = (src_row * w + q) as u32;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Histogram equalization of ranges to 8 bits.
+///
+/// `range_m` (e.g. [`Completed::range_m`]) is quantised into `bins` equal bins between its minimum and maximum,
+/// and each value is mapped to `round(255 · (cdf(bin) − cdf_min) / (n − cdf_min))` — OpenCV's `equalizeHist`
+/// formula on a finer histogram. Near is dark, far is bright. A constant image maps to all zeros.
+pub fn equalize_8bit(range_m: &[f32], bins: usize, out: &mut Vec<u8>) -> Result<(), DepthError> {
+    if bins < 2 {
+        return Err(DepthError::InvalidConfig(format!("histogram bins {bins} (need >= 2)")));
+    }
+    out.clear();
+    if range_m.is_empty() {
+        return Ok(());
+    }
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for &x in range_m {
+        if x.is_finite() {
+            lo = lo.min(x);
+            hi = hi.max(x);
+        }
+    }
+    if !(hi > lo) {
+        out.resize(range_m.len(), 0);
+        return Ok(());
+    }
+    let scale = (bins as f32 - 1.0) / (hi - lo);
+    let bin_of = |x: f32| if x.is_finite() { (((x - lo) * scale) as usize).min(bins - 1) } else { bins - 1 };
+    let mut hist = vec![0u32; bins];
+    for &x in range_m {
+        hist[bin_of(x)] += 1;
+    }
+    let mut lut = vec![0u8; bins];
+    let n = range_m.len() as f64;
+    let cdf_min = f64::from(*hist.iter().find(|&&c| c > 0).unwrap_or(&0));
+    let mut cdf = 0u64;
+    for (b, &c) in hist.iter().enumerate() {
+        cdf += u64::from(c);
+        let v = if n > cdf_min { ((cdf as f64 - cdf_min) / (n - cdf_min) * 255.0).round() } else { 0.0 };
+        lut[b] = v.clamp(0.0, 255.0) as u8;
+    }
+    out.extend(range_m.iter().map(|&x| lut[bin_of(x)]));
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lodo_range::RangeConfig;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn brute_force_d2(h: usize, w: usize, valid: &[bool], wrap: bool, sy: f64, pix: usize) -> f64 {
+        let (r, c) = ((pix / w) as f64, (pix % w) as i64);
+        let mut best = f64::INFINITY;
+        for (k, &v) in valid.iter().enumerate() {
+            if !v {
+                continue;
+            }
+            let (rr, cc) = ((k / w) as f64, (k % w) as i64);
+            let mut dc = (c - cc).abs();
+            if wrap {
+                dc = dc.min(w as i64 - dc);
+            }
+            let d2 = (sy * (r - rr)).powi(2) + (dc * dc) as f64;
+            best = best.min(d2);
+        }
+        let _ = h;
+        best
+    }
+
+    fn check_random(h: usize, w: usize, density: f64, wrap: bool, sy: f64, seed: u64) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let valid: Vec<bool> = (0..h * w).map(|_| rng.random_bool(density)).collect();
+        if !valid.iter().any(|&v| v) {
+            return;
+        }
+        let mut dc = DepthCompleter::new(DepthConfig { wrap_azimuth: wrap, row_scale: sy }).expect("config");
+        let mut out = Completed::default();
+        dc.nearest(h, w, |k| valid[k], &mut out).expect("fill");
+        for pix in 0..h * w {
+            let src = out.source_pixel[pix] as usize;
+            assert!(valid[src], "source of {pix} is not valid");
+            let (r, c, rs, cs) = ((pix / w) as f64, (pix % w) as i64, (src / w) as f64, (src % w) as i64);
+            let mut dcol = (c - cs).abs();
+            if wrap {
+                dcol = dcol.min(w as i64 - dcol);
+            }
+            let d2 = (sy * (r - rs)).powi(2) + (dcol * dcol) as f64;
+            let best = brute_force_d2(h, w, &valid, wrap, sy, pix);
+            assert!((d2 - best).abs() < 1e-9, "pixel {pix}: got d2 {d2}, brute force {best} (wrap {wrap})");
+            assert_eq!(out.filled[pix] == 0, valid[pix]);
+            if valid[pix] {
+                assert_eq!(src, pix);
+            }
+        }
+    }
+
+    #[test]
+    fn exact_against_brute_force() {
+        for (seed, &(h, w, dens)) in
+            [(8, 40, 0.05), (16, 64, 0.01), (5, 7, 0.2), (12, 30, 0.003), (3, 50, 0.5)].iter().enumerate()
+        {
+            for wrap in [true, false] {
+                for sy in [1.0, 1.24] {
+                    check_random(h, w, dens, wrap, sy, seed as u64 * 31 + 7);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn wrap_takes_value_across_the_seam() {
+        let mut dc = DepthCompleter::new(DepthConfig::default()).expect("config");
+        let mut out = Completed::default();
+        // one valid pixel in the last column; column 0 must take it at distance 1, not 1023.
+        let (h, w) = (4, 1024);
+        dc.nearest(h, w, |k| k == 2 * w + (w - 1), &mut out).expect("fill");
+        assert_eq!(out.source_pixel[2 * w], (2 * w + w - 1) as u32);
+        let mut nowrap =
+            DepthCompleter::new(DepthConfig { wrap_azimuth: false, ..Default::default() }).expect("c");
+        nowrap.nearest(h, w, |k| k == 2 * w + (w - 1) || k == 2 * w + 500, &mut out).expect("fill");
+        assert_eq!(out.source_pixel[2 * w], (2 * w + 500) as u32);
+    }
+
+    #[test]
+    fn complete_range_image_and_errors_on_empty() {
+        let cfg = RangeConfig::default();
+        let mut img = RangeImage::new(cfg).expect("config");
+        let mut dc = DepthCompleter::new(DepthConfig::default()).expect("config");
+        let mut out = Completed::default();
+        img.project(&[]).expect("project");
+        assert_eq!(dc.complete(&img, &mut out), Err(DepthError::NoValidPixel));
+        img.project(&[[10.0, 0.0, 0.0, 0.0], [0.0, -20.0, -3.0, 0.0]]).expect("project");
+        dc.complete(&img, &mut out).expect("fill");
+        assert_eq!(out.n_filled(), cfg.len() - 2);
+        assert!(out.range_m.iter().all(|&r| r == 10.0 || (r - (400.0f32 + 9.0).sqrt()).abs() < 1e-4));
+    }
+
+    #[test]
+    fn equalization_spreads_and_keeps_order() {
+        let xs: Vec<f32> = (0..1000).map(|i| 1.0 + (i as f32 / 1000.0).powi(4) * 80.0).collect();
+        let mut out = Vec::new();
+        equalize_8bit(&xs, 4096, &mut out).expect("eq");
+        assert_eq!(out[0], 0);
+        assert_eq!(out[999], 255);
+        assert!(out.windows(2).all(|p| p[0] <= p[1]));
+        // roughly uniform: the median sample maps near the middle grey.
+        assert!((i32::from(out[500]) - 128).abs() < 20, "{}", out[500]);
+        equalize_8bit(&[5.0; 10], 256, &mut out).expect("eq");
+        assert!(out.iter().all(|&v| v == 0));
+        assert!(equalize_8bit(&xs, 1, &mut out).is_err());
+    }
+}

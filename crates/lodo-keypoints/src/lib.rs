@@ -1,0 +1,507 @@
+//! SIFT keypoints on 8-bit range images and descriptor matching between consecutive frames.
+//!
+//! - [`detect`] runs OpenCV's SIFT ([`SiftConfig`]) on an equalized `H × W` image. The image is padded circularly
+//!   by [`SiftConfig::wrap_pad_cols`] columns on both sides before detection (the azimuth wraps: column 0 and column
+//!   W−1 are neighbours on the sensor) and keypoints found in the padding are dropped, so the seam behind the car
+//!   is treated like any other column. An optional mask restricts detection to pixels with a real measurement.
+//!   Descriptors are kept as `u8` (OpenCV's SIFT descriptors are integers 0–255 stored as `f32`; the conversion is
+//!   lossless) — compute them once per frame and reuse them for both pairs a frame belongs to.
+//! - [`match_features`] matches two frames: for each keypoint only candidates inside an image window
+//!   ([`MatchConfig::window_cols`] × [`MatchConfig::window_rows`], columns measured circularly) are considered,
+//!   Lowe's ratio test is applied among them, and a match is kept only if it is mutual (each is the other's best
+//!   candidate). Consecutive scans at 10 Hz move little in image space, so the window both removes most wrong
+//!   candidates and turns a 7000 × 7000 brute-force search (seconds) into milliseconds.
+//!
+//! OpenCV must run single-threaded inside rayon workers: call [`opencv_single_threaded`] once per process (done by
+//! [`detect`] itself on first use).
+//!
+//! Architecture invariant: this is the only lodo crate that links OpenCV; it depends on no other lodo crate.
+
+use std::sync::Once;
+
+use opencv::core::{Mat, Vector};
+use opencv::prelude::*;
+
+/// Length of a SIFT descriptor.
+pub const DESCRIPTOR_LEN: usize = 128;
+
+/// Errors of this crate.
+#[derive(Debug, thiserror::Error)]
+pub enum KeypointError {
+    /// OpenCV reported an error.
+    #[error("OpenCV {what}: {source}")]
+    OpenCv {
+        /// The call that failed.
+        what: &'static str,
+        /// OpenCV's error.
+        source: opencv::Error,
+    },
+    /// Image or mask buffers that do not match the stated size.
+    #[error("image buffer has {got} bytes, expected {height}x{width} = {}", height * width)]
+    ImageSize {
+        /// Buffer length.
+        got: usize,
+        /// Rows.
+        height: usize,
+        /// Columns.
+        width: usize,
+    },
+    /// A configuration value out of its domain.
+    #[error("invalid keypoint config: {0}")]
+    InvalidConfig(String),
+    /// Descriptors that are not 128-dimensional.
+    #[error("OpenCV returned descriptors of shape {rows}x{cols} for {n_keypoints} keypoints")]
+    DescriptorShape {
+        /// Rows of the descriptor matrix.
+        rows: i32,
+        /// Columns.
+        cols: i32,
+        /// Keypoints.
+        n_keypoints: usize,
+    },
+}
+
+fn cv(what: &'static str) -> impl FnOnce(opencv::Error) -> KeypointError {
+    move |source| KeypointError::OpenCv { what, source }
+}
+
+/// OpenCV SIFT parameters (names as in `cv::SIFT::create`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SiftConfig {
+    /// Keep at most this many keypoints, strongest first (0 = all).
+    pub n_features: i32,
+    /// Scale levels per octave.
+    pub n_octave_layers: i32,
+    /// Contrast threshold (OpenCV divides it by `n_octave_layers`). OpenCV's default 0.04 finds only ~50 keypoints
+    /// on an equalized 64 × 1024 range image.
+    pub contrast_threshold: f64,
+    /// Edge-response threshold (larger keeps more edge-like keypoints).
+    pub edge_threshold: f64,
+    /// Gaussian sigma of the base image.
+    pub sigma: f64,
+    /// Columns copied from the other side of the image on each side before detection (azimuth wrap-around).
+    pub wrap_pad_cols: usize,
+}
+
+impl Default for SiftConfig {
+    fn default() -> Self {
+        Self {
+            n_features: 0,
+            n_octave_layers: 3,
+            contrast_threshold: 0.01,
+            edge_threshold: 10.0,
+            sigma: 1.0,
+            wrap_pad_cols: 16,
+        }
+    }
+}
+
+/// One keypoint: OpenCV image coordinates (pixel centres at integers; `x` is the column, `y` the row).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Keypoint {
+    /// Column coordinate, in `[-0.5, W − 0.5)`.
+    pub x: f32,
+    /// Row coordinate.
+    pub y: f32,
+    /// Diameter of the keypoint neighbourhood, pixels.
+    pub size: f32,
+    /// Orientation, degrees.
+    pub angle: f32,
+    /// Detector response.
+    pub response: f32,
+}
+
+impl Keypoint {
+    /// The pixel `(row, col)` the keypoint lies in (rounded; `col` wrapped into `[0, W)`), `None` if the row falls
+    /// outside the image.
+    pub fn pixel(&self, height: usize, width: usize) -> Option<(usize, usize)> {
+        let row = self.y.round();
+        if !(row >= 0.0 && row < height as f32) {
+            return None;
+        }
+        let col = (self.x.round() as i64).rem_euclid(width as i64) as usize;
+        Some((row as usize, col))
+    }
+}
+
+/// Keypoints and their descriptors of one frame.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Features {
+    /// Image rows.
+    pub height: usize,
+    /// Image columns.
+    pub width: usize,
+    /// Keypoints.
+    pub keypoints: Vec<Keypoint>,
+    /// Descriptors, [`DESCRIPTOR_LEN`] bytes per keypoint, in keypoint order.
+    pub descriptors: Vec<u8>,
+}
+
+impl Features {
+    /// Number of keypoints.
+    pub fn len(&self) -> usize {
+        self.keypoints.len()
+    }
+
+    /// True without keypoints.
+    pub fn is_empty(&self) -> bool {
+        self.keypoints.is_empty()
+    }
+
+    /// Descriptor of keypoint `i`.
+    pub fn descriptor(&self, i: usize) -> &[u8] {
+        &self.descriptors[i * DESCRIPTOR_LEN..(i + 1) * DESCRIPTOR_LEN]
+    }
+}
+
+static SINGLE_THREAD: Once = Once::new();
+
+/// Make OpenCV run single-threaded (`cv::setNumThreads(1)`): parallelism comes from rayon across frames, and
+/// OpenCV's own thread pool inside rayon workers would oversubscribe the cores. Idempotent.
+pub fn opencv_single_threaded() {
+    SINGLE_THREAD.call_once(|| {
+        // An error here only means OpenCV keeps its default threading; detection still works.
+        let _ = opencv::core::set_num_threads(1);
+    });
+}
+
+/// Detect SIFT keypoints and compute descriptors on an 8-bit `height × width` image (row-major). `mask`, when
+/// given, has the same size and non-zero where keypoints may be detected.
+pub fn detect(
+    image: &[u8],
+    height: usize,
+    width: usize,
+    mask: Option<&[u8]>,
+    config: &SiftConfig,
+) -> Result<Features, KeypointError> {
+    opencv_single_threaded();
+    if image.len() != height * width || height == 0 || width == 0 {
+        return Err(KeypointError::ImageSize { got: image.len(), height, width });
+    }
+    if let Some(m) = mask
+        && m.len() != image.len()
+    {
+        return Err(KeypointError::ImageSize { got: m.len(), height, width });
+    }
+    let pad = config.wrap_pad_cols.min(width);
+    if config.contrast_threshold < 0.0 || config.n_octave_layers < 1 || config.sigma <= 0.0 {
+        return Err(KeypointError::InvalidConfig(format!("{config:?}")));
+    }
+    let pw = width + 2 * pad;
+    let padded = |src: &[u8]| -> Vec<u8> {
+        let mut out = Vec::with_capacity(height * pw);
+        for r in 0..height {
+            let row = &src[r * width..(r + 1) * width];
+            out.extend_from_slice(&row[width - pad..]);
+            out.extend_from_slice(row);
+            out.extend_from_slice(&row[..pad]);
+        }
+        out
+    };
+    let img_data = padded(image);
+    let mask_data = mask.map(padded);
+    let (h_i32, pw_i32) = (height as i32, pw as i32);
+    let img = Mat::new_rows_cols_with_data(h_i32, pw_i32, &img_data).map_err(cv("Mat from image"))?;
+    let mut sift = opencv::features2d::SIFT::create(
+        config.n_features,
+        config.n_octave_layers,
+        config.contrast_threshold,
+        config.edge_threshold,
+        config.sigma,
+    )
+    .map_err(cv("SIFT::create"))?;
+    let mut kps: Vector<opencv::core::KeyPoint> = Vector::new();
+    let mut desc = Mat::default();
+    match &mask_data {
+        Some(m) => {
+            let mask_mat = Mat::new_rows_cols_with_data(h_i32, pw_i32, m).map_err(cv("Mat from mask"))?;
+            sift.detect_and_compute(&img, &mask_mat, &mut kps, &mut desc, false)
+        }
+        None => sift.detect_and_compute(&img, &Mat::default(), &mut kps, &mut desc, false),
+    }
+    .map_err(cv("SIFT::detect_and_compute"))?;
+    let n = kps.len();
+    if n == 0 {
+        return Ok(Features { height, width, ..Default::default() });
+    }
+    if desc.rows() as usize != n || desc.cols() as usize != DESCRIPTOR_LEN {
+        return Err(KeypointError::DescriptorShape { rows: desc.rows(), cols: desc.cols(), n_keypoints: n });
+    }
+    let desc_f32: &[f32] = desc.data_typed::<f32>().map_err(cv("descriptor data"))?;
+    let mut out = Features {
+        height,
+        width,
+        keypoints: Vec::with_capacity(n),
+        descriptors: Vec::with_capacity(n * 128),
+    };
+    for (i, kp) in kps.iter().enumerate() {
+        let pt = kp.pt();
+        let x = pt.x - pad as f32;
+        // Keep keypoints whose centre rounds into the original columns; the padding only gives them context.
+        if x.round() < 0.0 || x.round() >= width as f32 {
+            continue;
+        }
+        out.keypoints.push(Keypoint {
+            x,
+            y: pt.y,
+            size: kp.size(),
+            angle: kp.angle(),
+            response: kp.response(),
+        });
+        out.descriptors.extend(
+            desc_f32[i * DESCRIPTOR_LEN..(i + 1) * DESCRIPTOR_LEN].iter().map(|&v| v.clamp(0.0, 255.0) as u8),
+        );
+    }
+    Ok(out)
+}
+
+/// Parameters of [`match_features`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MatchConfig {
+    /// Lowe's ratio: keep a match when best distance < `ratio` · second-best distance (among window candidates).
+    pub ratio: f32,
+    /// Require each keypoint to be the other's best candidate.
+    pub mutual: bool,
+    /// Half-width of the search window in columns (circular).
+    pub window_cols: usize,
+    /// Half-height of the search window in rows.
+    pub window_rows: usize,
+}
+
+impl Default for MatchConfig {
+    fn default() -> Self {
+        Self { ratio: 0.8, mutual: true, window_cols: 32, window_rows: 4 }
+    }
+}
+
+/// One match between keypoint `a` of the first frame and keypoint `b` of the second.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Match {
+    /// Keypoint index in the first frame.
+    pub a: u32,
+    /// Keypoint index in the second frame.
+    pub b: u32,
+    /// Euclidean descriptor distance.
+    pub distance: f32,
+    /// Best / second-best distance for `a` (1.0 when `a` had a single candidate... never below 0).
+    pub ratio: f32,
+}
+
+#[inline]
+fn dist2(a: &[u8], b: &[u8]) -> u32 {
+    let mut s = 0u32;
+    for k in 0..DESCRIPTOR_LEN {
+        let d = i32::from(a[k]) - i32::from(b[k]);
+        s += (d * d) as u32;
+    }
+    s
+}
+
+#[derive(Clone, Copy)]
+struct Best {
+    d1: u32,
+    d2: u32,
+    idx: u32,
+}
+
+impl Best {
+    const NONE: Best = Best { d1: u32::MAX, d2: u32::MAX, idx: u32::MAX };
+    #[inline]
+    fn offer(&mut self, d: u32, idx: u32) {
+        if d < self.d1 {
+            self.d2 = self.d1;
+            self.d1 = d;
+            self.idx = idx;
+        } else if d < self.d2 {
+            self.d2 = d;
+        }
+    }
+}
+
+/// Match `a` to `b` (same image size) within the image window, with the ratio test and the mutual check. Matches
+/// come out sorted by ratio, most distinctive first. A keypoint with a single candidate in its window passes the
+/// ratio test only if `ratio` ≥ 1 (no second candidate to compare against means no evidence of distinctiveness).
+pub fn match_features(a: &Features, b: &Features, config: &MatchConfig) -> Result<Vec<Match>, KeypointError> {
+    if a.width != b.width || a.height != b.height {
+        return Err(KeypointError::InvalidConfig(format!(
+            "frames of different size: {}x{} vs {}x{}",
+            a.height, a.width, b.height, b.width
+        )));
+    }
+    if a.is_empty() || b.is_empty() {
+        return Ok(Vec::new());
+    }
+    let (h, w) = (a.height.max(1), a.width.max(1));
+    // Bucket b's keypoints by pixel (row-major cells of one pixel: exact windows without sorting).
+    let mut cell_start = vec![0u32; h * w + 1];
+    let pix = |k: &Keypoint| k.pixel(h, w).map(|(r, c)| r * w + c);
+    for k in &b.keypoints {
+        if let Some(p) = pix(k) {
+            cell_start[p + 1] += 1;
+        }
+    }
+    for i in 0..h * w {
+        cell_start[i + 1] += cell_start[i];
+    }
+    let mut fill = cell_start.clone();
+    let mut cells = vec![0u32; cell_start[h * w] as usize];
+    for (j, k) in b.keypoints.iter().enumerate() {
+        if let Some(p) = pix(k) {
+            cells[fill[p] as usize] = j as u32;
+            fill[p] += 1;
+        }
+    }
+    let mut best_a = vec![Best::NONE; a.len()];
+    let mut best_b = vec![Best::NONE; b.len()];
+    let wc = config.window_cols.min(w / 2) as i64;
+    let wr = config.window_rows as i64;
+    for (i, ka) in a.keypoints.iter().enumerate() {
+        let Some((ra, ca)) = ka.pixel(h, w) else { continue };
+        let da = a.descriptor(i);
+        let r0 = (ra as i64 - wr).max(0) as usize;
+        let r1 = (ra as i64 + wr).min(h as i64 - 1) as usize;
+        for r in r0..=r1 {
+            for dc in -wc..=wc {
+                let c = (ca as i64 + dc).rem_euclid(w as i64) as usize;
+                let p = r * w + c;
+                for &j in &cells[cell_start[p] as usize..cell_start[p + 1] as usize] {
+                    let d = dist2(da, b.descriptor(j as usize));
+                    best_a[i].offer(d, j);
+                    best_b[j as usize].offer(d, i as u32);
+                }
+            }
+            if 2 * wc + 1 > w as i64 {
+                // window covers the whole row: columns were visited once each already (wc ≤ w/2 guarantees it)
+            }
+        }
+    }
+    let ratio2 = f64::from(config.ratio) * f64::from(config.ratio);
+    let mut out = Vec::new();
+    for (i, ba) in best_a.iter().enumerate() {
+        if ba.idx == u32::MAX {
+            continue;
+        }
+        let passes =
+            if ba.d2 == u32::MAX { config.ratio >= 1.0 } else { (ba.d1 as f64) < ratio2 * ba.d2 as f64 };
+        if !passes {
+            continue;
+        }
+        if config.mutual && best_b[ba.idx as usize].idx != i as u32 {
+            continue;
+        }
+        let distance = (ba.d1 as f32).sqrt();
+        let ratio = if ba.d2 == u32::MAX || ba.d2 == 0 { 1.0 } else { distance / (ba.d2 as f32).sqrt() };
+        out.push(Match { a: i as u32, b: ba.idx, distance, ratio });
+    }
+    out.sort_by(|x, y| x.ratio.total_cmp(&y.ratio).then(x.a.cmp(&y.a)));
+    Ok(out)
+}
+
+/// Brute-force matching (every pair of descriptors) with the same ratio and mutual rules: the reference for tests
+/// and benchmarks. O(|a|·|b|).
+pub fn match_brute_force(a: &Features, b: &Features, config: &MatchConfig) -> Vec<Match> {
+    let mut best_a = vec![Best::NONE; a.len()];
+    let mut best_b = vec![Best::NONE; b.len()];
+    for i in 0..a.len() {
+        for j in 0..b.len() {
+            let d = dist2(a.descriptor(i), b.descriptor(j));
+            best_a[i].offer(d, j as u32);
+            best_b[j].offer(d, i as u32);
+        }
+    }
+    let ratio2 = f64::from(config.ratio) * f64::from(config.ratio);
+    let mut out = Vec::new();
+    for (i, ba) in best_a.iter().enumerate() {
+        if ba.idx == u32::MAX {
+            continue;
+        }
+        let passes =
+            if ba.d2 == u32::MAX { config.ratio >= 1.0 } else { (ba.d1 as f64) < ratio2 * ba.d2 as f64 };
+        if passes && (!config.mutual || best_b[ba.idx as usize].idx == i as u32) {
+            let distance = (ba.d1 as f32).sqrt();
+            let ratio = if ba.d2 == u32::MAX || ba.d2 == 0 { 1.0 } else { distance / (ba.d2 as f32).sqrt() };
+            out.push(Match { a: i as u32, b: ba.idx, distance, ratio });
+        }
+    }
+    out.sort_by(|x, y| x.ratio.total_cmp(&y.ratio).then(x.a.cmp(&y.a)));
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A textured synthetic image: smooth blobs, so SIFT finds structure.
+    fn blobs(h: usize, w: usize, shift_cols: f32) -> Vec<u8> {
+        let mut img = vec![0u8; h * w];
+        for r in 0..h {
+            for c in 0..w {
+                let x = c as f32 - shift_cols;
+                let v = 128.0
+                    + 60.0 * (x * 0.11).sin() * (r as f32 * 0.37).cos()
+                    + 40.0 * (x * 0.043 + r as f32 * 0.21).sin()
+                    + 25.0 * (x * 0.27).cos() * (r as f32 * 0.9).sin();
+                img[r * w + c] = v.clamp(0.0, 255.0) as u8;
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn detects_and_matches_a_shifted_image() {
+        let (h, w) = (64, 256);
+        let cfg = SiftConfig::default();
+        let a = detect(&blobs(h, w, 0.0), h, w, None, &cfg).expect("detect a");
+        let b = detect(&blobs(h, w, 3.0), h, w, None, &cfg).expect("detect b");
+        assert!(a.len() > 50, "only {} keypoints", a.len());
+        assert_eq!(a.descriptors.len(), a.len() * DESCRIPTOR_LEN);
+        let m = match_features(&a, &b, &MatchConfig::default()).expect("match");
+        assert!(m.len() > 20, "only {} matches", m.len());
+        // Most matches move by the shift (3 columns, circularly), not elsewhere.
+        let good = m
+            .iter()
+            .filter(|mm| {
+                let (ka, kb) = (a.keypoints[mm.a as usize], b.keypoints[mm.b as usize]);
+                let mut dx = (kb.x - ka.x - 3.0).rem_euclid(w as f32);
+                if dx > w as f32 / 2.0 {
+                    dx -= w as f32;
+                }
+                dx.abs() < 1.5 && (kb.y - ka.y).abs() < 1.5
+            })
+            .count();
+        assert!(good * 10 >= m.len() * 8, "{good} of {} matches consistent", m.len());
+    }
+
+    #[test]
+    fn window_matching_agrees_with_brute_force_when_window_is_everything() {
+        let (h, w) = (32, 128);
+        let cfg = SiftConfig::default();
+        let a = detect(&blobs(h, w, 0.0), h, w, None, &cfg).expect("detect a");
+        let b = detect(&blobs(h, w, 2.0), h, w, None, &cfg).expect("detect b");
+        let mc = MatchConfig { window_cols: w, window_rows: h, ..Default::default() };
+        let win = match_features(&a, &b, &mc).expect("match");
+        let bf = match_brute_force(&a, &b, &mc);
+        assert_eq!(win, bf);
+        assert!(!win.is_empty());
+    }
+
+    #[test]
+    fn wrap_padding_finds_keypoints_across_the_seam() {
+        let (h, w) = (64, 256);
+        let img = blobs(h, w, 0.0);
+        // rotate the image by half its width: features that straddled the seam are now in the middle.
+        let f = detect(&img, h, w, None, &SiftConfig::default()).expect("detect");
+        assert!(f.keypoints.iter().all(|k| k.x.round() >= 0.0 && k.x.round() < w as f32));
+        assert!(f.keypoints.iter().any(|k| k.x < 4.0 || k.x > w as f32 - 5.0), "no keypoint near the seam");
+    }
+
+    #[test]
+    fn bad_sizes_are_errors_and_empty_matches_are_empty() {
+        assert!(detect(&[0u8; 10], 4, 4, None, &SiftConfig::default()).is_err());
+        assert!(detect(&[0u8; 16], 4, 4, Some(&[1u8; 3]), &SiftConfig::default()).is_err());
+        let flat = detect(&[7u8; 64 * 64], 64, 64, None, &SiftConfig::default()).expect("flat");
+        assert!(flat.is_empty());
+        let m = match_features(&flat, &flat, &MatchConfig::default()).expect("match");
+        assert!(m.is_empty());
+    }
+}

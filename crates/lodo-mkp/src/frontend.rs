@@ -1,0 +1,457 @@
+//! The streaming front end: scan → range image → completion → equalization → SIFT; pairs → matches → MKPs.
+
+use std::collections::HashSet;
+use std::str::FromStr;
+use std::time::Instant;
+
+use lodo_depth::{Completed, DepthCompleter, DepthConfig, equalize_8bit};
+use lodo_keypoints::{Features, MatchConfig, SiftConfig, detect, match_features};
+use lodo_range::{ProjectStats, RangeConfig, RangeImage, VOID};
+
+use crate::mkps::{MkpInfo, Mkps, ROWS_PER_PAIR};
+use crate::{MkpError, Result};
+
+/// Named parameter sets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Preset {
+    /// Quality first (≥ 20 frames/s on 2 cores).
+    #[default]
+    Default,
+    /// Speed first (≥ 40 frames/s on 2 cores), fewer keypoints.
+    Light,
+}
+
+impl FromStr for Preset {
+    type Err = MkpError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "default" => Ok(Self::Default),
+            "light" => Ok(Self::Light),
+            other => Err(MkpError::InvalidConfig(format!("unknown preset {other:?} (default|light)"))),
+        }
+    }
+}
+
+impl std::fmt::Display for Preset {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Default => "default",
+            Self::Light => "light",
+        })
+    }
+}
+
+/// Every parameter of the front end. See `docs/frontend.md` for how the defaults were chosen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrontEndConfig {
+    /// Spherical projection.
+    pub range: RangeConfig,
+    /// Depth completion.
+    pub depth: DepthConfig,
+    /// Bins of the range histogram behind the 8-bit equalization.
+    pub hist_bins: usize,
+    /// SIFT parameters.
+    pub sift: SiftConfig,
+    /// Detect keypoints only on pixels with a real measurement (keypoints on filled pixels could never become MKPs).
+    pub sift_on_real_pixels_only: bool,
+    /// Matching parameters.
+    pub matching: MatchConfig,
+    /// Fewer MKPs than this in a pair → [`NoEstimate::TooFewMkps`]. Default 3 (a rigid motion needs 3 points).
+    pub min_mkps: usize,
+    /// Rows of the fixed-size tensor ([`ROWS_PER_PAIR`]).
+    pub rows_per_pair: usize,
+}
+
+impl Default for FrontEndConfig {
+    fn default() -> Self {
+        Self::preset(Preset::Default)
+    }
+}
+
+impl FrontEndConfig {
+    /// The parameters of a preset.
+    pub fn preset(preset: Preset) -> Self {
+        let base = Self {
+            range: RangeConfig::default(),
+            depth: DepthConfig::default(),
+            hist_bins: 4096,
+            sift: SiftConfig::default(),
+            sift_on_real_pixels_only: true,
+            matching: MatchConfig::default(),
+            min_mkps: 3,
+            rows_per_pair: ROWS_PER_PAIR,
+        };
+        match preset {
+            Preset::Default => base,
+            Preset::Light => Self {
+                sift: SiftConfig { contrast_threshold: 0.02, n_features: 0, ..SiftConfig::default() },
+                ..base
+            },
+        }
+    }
+}
+
+/// Which frame of a pair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PairFrame {
+    /// Frame i.
+    Prev,
+    /// Frame i+1.
+    Next,
+}
+
+/// Whether a frame produced a usable range image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameStatus {
+    /// Keypoints were computed.
+    Ok,
+    /// The scan had no points.
+    EmptyScan,
+    /// Every point was out of range or outside the vertical field of view.
+    AllOutOfRange,
+}
+
+/// Why a pair has no MKPs (and so no motion estimate).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoEstimate {
+    /// One of the scans had no points.
+    EmptyScan {
+        /// Which one.
+        frame: PairFrame,
+    },
+    /// One of the scans had points, none of them within range / field of view.
+    AllOutOfRange {
+        /// Which one.
+        frame: PairFrame,
+        /// Points it had.
+        n_points: usize,
+    },
+    /// Fewer MKPs on real pixels than [`FrontEndConfig::min_mkps`].
+    TooFewMkps {
+        /// MKPs found.
+        found: usize,
+        /// The minimum.
+        min: usize,
+    },
+}
+
+impl NoEstimate {
+    /// A short machine-readable tag (`empty_scan`, `all_out_of_range`, `too_few_mkps`).
+    pub fn tag(&self) -> &'static str {
+        match self {
+            Self::EmptyScan { .. } => "empty_scan",
+            Self::AllOutOfRange { .. } => "all_out_of_range",
+            Self::TooFewMkps { .. } => "too_few_mkps",
+        }
+    }
+}
+
+impl std::fmt::Display for NoEstimate {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::EmptyScan { frame } => write!(f, "{frame:?} scan is empty"),
+            Self::AllOutOfRange { frame, n_points } => {
+                write!(f, "all {n_points} points of the {frame:?} scan are out of range / field of view")
+            }
+            Self::TooFewMkps { found, min } => write!(f, "{found} MKPs on real pixels, fewer than {min}"),
+        }
+    }
+}
+
+/// Wall-clock seconds spent per stage on one frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FrameTiming {
+    /// Spherical projection.
+    pub project_s: f64,
+    /// Depth completion.
+    pub complete_s: f64,
+    /// Histogram equalization (and mask).
+    pub equalize_s: f64,
+    /// SIFT detection + descriptors.
+    pub sift_s: f64,
+}
+
+/// Everything kept of one frame: its keypoints, descriptors, and the exact 3D point behind each keypoint pixel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameFeatures {
+    /// Usable or why not.
+    pub status: FrameStatus,
+    /// Projection counters.
+    pub project: ProjectStats,
+    /// Share of pixels filled by depth completion.
+    pub fill_ratio: f64,
+    /// SIFT keypoints and descriptors.
+    pub features: Features,
+    /// Per keypoint, the source point index of its pixel ([`VOID`] where the pixel was filled).
+    pub keypoint_point: Vec<u32>,
+    /// Per keypoint, the xyz of that source point (zeros where filled).
+    pub keypoint_xyz: Vec<[f32; 3]>,
+    /// Stage timings.
+    pub timing: FrameTiming,
+}
+
+impl FrameFeatures {
+    /// Keypoints whose pixel holds a real measurement.
+    pub fn n_real_keypoints(&self) -> usize {
+        self.keypoint_point.iter().filter(|&&p| p != VOID).count()
+    }
+}
+
+/// Per-frame stages with reusable buffers (one per thread).
+#[derive(Debug, Clone)]
+pub struct FrameProcessor {
+    config: FrontEndConfig,
+    image: RangeImage,
+    completer: DepthCompleter,
+    completed: Completed,
+    equalized: Vec<u8>,
+    mask: Vec<u8>,
+}
+
+impl FrameProcessor {
+    /// Check `config` and allocate the buffers.
+    pub fn new(config: FrontEndConfig) -> Result<Self> {
+        if config.rows_per_pair == 0 {
+            return Err(MkpError::InvalidConfig("rows_per_pair = 0".into()));
+        }
+        Ok(Self {
+            config,
+            image: RangeImage::new(config.range)?,
+            completer: DepthCompleter::new(config.depth)?,
+            completed: Completed::default(),
+            equalized: Vec::new(),
+            mask: Vec::new(),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &FrontEndConfig {
+        &self.config
+    }
+
+    /// The raw range image of the last processed frame.
+    pub fn range_image(&self) -> &RangeImage {
+        &self.image
+    }
+
+    /// The completed image of the last processed frame (stale if that frame was empty).
+    pub fn completed(&self) -> &Completed {
+        &self.completed
+    }
+
+    /// The equalized 8-bit image of the last processed frame (empty if that frame was empty).
+    pub fn equalized(&self) -> &[u8] {
+        &self.equalized
+    }
+
+    /// Run projection, completion, equalization and SIFT on one scan (x, y, z, reflectance per point).
+    pub fn process(&mut self, points: &[[f32; 4]]) -> Result<FrameFeatures> {
+        let mut timing = FrameTiming::default();
+        let t = Instant::now();
+        let project = self.image.project(points)?;
+        timing.project_s = t.elapsed().as_secs_f64();
+        let (h, w) = (self.image.height(), self.image.width());
+        let empty = |status| FrameFeatures {
+            status,
+            project,
+            fill_ratio: 1.0,
+            features: Features { height: h, width: w, ..Default::default() },
+            keypoint_point: Vec::new(),
+            keypoint_xyz: Vec::new(),
+            timing,
+        };
+        self.equalized.clear();
+        if points.is_empty() {
+            return Ok(empty(FrameStatus::EmptyScan));
+        }
+        if project.is_empty() {
+            return Ok(empty(FrameStatus::AllOutOfRange));
+        }
+        let t = Instant::now();
+        self.completer.complete(&self.image, &mut self.completed)?;
+        timing.complete_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        equalize_8bit(&self.completed.range_m, self.config.hist_bins, &mut self.equalized)?;
+        self.mask.clear();
+        self.mask.extend(self.completed.filled.iter().map(|&f| if f == 0 { 255 } else { 0 }));
+        timing.equalize_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let mask = self.config.sift_on_real_pixels_only.then_some(self.mask.as_slice());
+        let features = detect(&self.equalized, h, w, mask, &self.config.sift)?;
+        timing.sift_s = t.elapsed().as_secs_f64();
+        let mut keypoint_point = Vec::with_capacity(features.len());
+        let mut keypoint_xyz = Vec::with_capacity(features.len());
+        for kp in &features.keypoints {
+            let idx = kp.pixel(h, w).and_then(|(r, c)| self.image.index_at(r, c));
+            match idx {
+                Some(i) => {
+                    let p = points[i as usize];
+                    keypoint_point.push(i);
+                    keypoint_xyz.push([p[0], p[1], p[2]]);
+                }
+                None => {
+                    keypoint_point.push(VOID);
+                    keypoint_xyz.push([0.0; 3]);
+                }
+            }
+        }
+        Ok(FrameFeatures {
+            status: FrameStatus::Ok,
+            project,
+            fill_ratio: self.completed.fill_ratio(),
+            features,
+            keypoint_point,
+            keypoint_xyz,
+            timing,
+        })
+    }
+}
+
+/// Counters of one pair.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PairStats {
+    /// Keypoints in frame i.
+    pub keypoints_prev: usize,
+    /// Keypoints in frame i+1.
+    pub keypoints_next: usize,
+    /// Matches after window, ratio and mutual checks.
+    pub matches: usize,
+    /// Matches whose both pixels hold real points (duplicates of the same point pair removed): the MKPs.
+    pub real_mkps: usize,
+    /// Seconds spent matching.
+    pub match_s: f64,
+}
+
+/// A pair's MKPs, or why there are none.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PairOutcome {
+    /// At least [`FrontEndConfig::min_mkps`] MKPs.
+    Mkps(Mkps),
+    /// No estimate is possible for this pair.
+    NoEstimate(NoEstimate),
+}
+
+/// The result of matching one frame pair.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairResult {
+    /// MKPs or the reason there are none.
+    pub outcome: PairOutcome,
+    /// Counters.
+    pub stats: PairStats,
+}
+
+impl PairResult {
+    /// The MKPs, `None` when there is no estimate.
+    pub fn mkps(&self) -> Option<&Mkps> {
+        match &self.outcome {
+            PairOutcome::Mkps(m) => Some(m),
+            PairOutcome::NoEstimate(_) => None,
+        }
+    }
+
+    /// The reason for no estimate, `None` when there are MKPs.
+    pub fn no_estimate(&self) -> Option<NoEstimate> {
+        match &self.outcome {
+            PairOutcome::Mkps(_) => None,
+            PairOutcome::NoEstimate(r) => Some(*r),
+        }
+    }
+}
+
+fn frame_problem(f: &FrameFeatures, which: PairFrame) -> Option<NoEstimate> {
+    match f.status {
+        FrameStatus::Ok => None,
+        FrameStatus::EmptyScan => Some(NoEstimate::EmptyScan { frame: which }),
+        FrameStatus::AllOutOfRange => {
+            Some(NoEstimate::AllOutOfRange { frame: which, n_points: f.project.n_points })
+        }
+    }
+}
+
+/// Match two processed frames and turn the matches into MKPs.
+pub fn match_frames(
+    prev: &FrameFeatures,
+    next: &FrameFeatures,
+    config: &FrontEndConfig,
+) -> Result<PairResult> {
+    let mut stats = PairStats {
+        keypoints_prev: prev.features.len(),
+        keypoints_next: next.features.len(),
+        ..Default::default()
+    };
+    if let Some(r) = frame_problem(prev, PairFrame::Prev).or_else(|| frame_problem(next, PairFrame::Next)) {
+        return Ok(PairResult { outcome: PairOutcome::NoEstimate(r), stats });
+    }
+    let t = Instant::now();
+    let matches = match_features(&prev.features, &next.features, &config.matching)?;
+    stats.match_s = t.elapsed().as_secs_f64();
+    stats.matches = matches.len();
+    let mut mkps = Mkps::default();
+    let mut seen = HashSet::with_capacity(matches.len());
+    for m in &matches {
+        let (a, b) = (m.a as usize, m.b as usize);
+        let (pa, pb) = (prev.keypoint_point[a], next.keypoint_point[b]);
+        if pa == VOID || pb == VOID || !seen.insert((pa, pb)) {
+            continue;
+        }
+        let (xa, xb) = (prev.keypoint_xyz[a], next.keypoint_xyz[b]);
+        let (ka, kb) = (prev.features.keypoints[a], next.features.keypoints[b]);
+        mkps.rows.push([xa[0], xa[1], xa[2], xb[0], xb[1], xb[2]]);
+        mkps.info.push(MkpInfo {
+            pixel_prev: [ka.x, ka.y],
+            pixel_next: [kb.x, kb.y],
+            point_prev: pa,
+            point_next: pb,
+            descriptor_distance: m.distance,
+            ratio: m.ratio,
+        });
+    }
+    stats.real_mkps = mkps.len();
+    let outcome = if mkps.len() < config.min_mkps {
+        PairOutcome::NoEstimate(NoEstimate::TooFewMkps { found: mkps.len(), min: config.min_mkps })
+    } else {
+        PairOutcome::Mkps(mkps)
+    };
+    Ok(PairResult { outcome, stats })
+}
+
+/// The streaming front end: push scans in order, get the MKPs of each consecutive pair.
+#[derive(Debug, Clone)]
+pub struct FrontEnd {
+    processor: FrameProcessor,
+    prev: Option<FrameFeatures>,
+}
+
+impl FrontEnd {
+    /// A front end with `config` (e.g. [`FrontEndConfig::default`] or [`FrontEndConfig::preset`]).
+    pub fn new(config: FrontEndConfig) -> Result<Self> {
+        Ok(Self { processor: FrameProcessor::new(config)?, prev: None })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &FrontEndConfig {
+        self.processor.config()
+    }
+
+    /// Process the next scan. `Ok(None)` for the first frame; afterwards the result of the pair (previous, this).
+    /// Each frame's features are computed once and kept for the next pair.
+    pub fn push(&mut self, points: &[[f32; 4]]) -> Result<Option<PairResult>> {
+        let next = self.processor.process(points)?;
+        let result = match &self.prev {
+            Some(prev) => Some(match_frames(prev, &next, self.processor.config())?),
+            None => None,
+        };
+        self.prev = Some(next);
+        Ok(result)
+    }
+
+    /// The features of the last pushed frame.
+    pub fn last_frame(&self) -> Option<&FrameFeatures> {
+        self.prev.as_ref()
+    }
+
+    /// Forget the previous frame (the next push starts a new sequence).
+    pub fn reset(&mut self) {
+        self.prev = None;
+    }
+}

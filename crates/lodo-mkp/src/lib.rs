@@ -1,0 +1,34 @@
+//! Matched keypoint pairs (MKPs) and the streaming LodoNet front end.
+//!
+//! - [`FrontEnd`]: push scans one by one; each frame is projected ([`lodo_range`]), completed and equalized
+//!   ([`lodo_depth`]), and gets SIFT keypoints + descriptors ([`lodo_keypoints`]) **once**; the previous frame's
+//!   features are kept and matched against the new frame's, so each frame's descriptors serve both pairs it belongs
+//!   to. [`FrontEnd::push`] returns `None` for the first frame and a [`PairResult`] afterwards: either the pair's
+//!   [`Mkps`] or an explicit [`NoEstimate`] reason (empty scan, every point out of range, fewer than
+//!   [`FrontEndConfig::min_mkps`] MKPs) — never a panic and never a silently zero-filled tensor.
+//! - [`FrameProcessor`] + [`match_frames`]: the same two stages separately, for parallel batch processing (rayon
+//!   across frames in `lodo preprocess`).
+//! - [`Mkps`]: rows `[x, y, z in LiDAR frame i, x, y, z in LiDAR frame i+1]`, the exact source points of the two
+//!   keypoint pixels (matches on filled, "fake", pixels are dropped), sorted most distinctive first (Lowe ratio),
+//!   with per-row [`MkpInfo`]; [`Mkps::to_tensor`] gives the fixed-size tensor + mask; [`Mkps::residuals_m`] the
+//!   ground-truth residuals `‖next_from_prev · p_i − p_{i+1}‖` behind the selection labels ([`Mkps::labels`]).
+//! - [`SequenceDataset`]: one safetensors file per sequence (`mkps`, `mask`, `residual_m`, `next_from_prev`), see
+//!   [`dataset`].
+//!
+//! Architecture invariant: no OpenCV here (it stays behind `lodo-keypoints`), no libtorch, no `lodo-kitti`.
+
+pub mod dataset;
+mod error;
+mod frontend;
+mod mkps;
+
+pub use dataset::{PairStatus, SequenceDataset};
+pub use error::MkpError;
+pub use frontend::{
+    FrameFeatures, FrameProcessor, FrameStatus, FrameTiming, FrontEnd, FrontEndConfig, NoEstimate, PairFrame,
+    PairOutcome, PairResult, PairStats, Preset, match_frames,
+};
+pub use mkps::{DEFAULT_RESIDUAL_THRESHOLD_M, MkpInfo, Mkps, ROWS_PER_PAIR};
+
+/// Result alias for this crate.
+pub type Result<T, E = MkpError> = std::result::Result<T, E>;

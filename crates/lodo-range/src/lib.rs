@@ -1,0 +1,422 @@
+//! Spherical projection of a LiDAR scan into a range image, and back-projection of pixels to 3D.
+//!
+//! A scan (`&[[f32; 4]]`: x, y, z in the LiDAR frame, reflectance — the layout of `lodo_kitti::Scan::points`) becomes
+//! an `H × W` image (default 64 × 1024, the KITTI HDL-64E) whose pixel holds the range of the *nearest* point that
+//! falls into it and the index of that point in the scan, so every valid pixel maps back to a real 3D point exactly.
+//!
+//! Geometry (the convention of RangeNet++, with the paper's half-circle `arcsin` replaced by `atan2`):
+//! - azimuth `yaw = atan2(y, x)` ∈ (−π, π]; column `u = floor(0.5 · (1 − yaw/π) · W)` (mod W), so column 0 looks
+//!   backwards (yaw ≈ +π), column W/2 looks forward along +x, and yaw decreases (turns right) as u grows;
+//! - elevation `pitch = asin(z / r)`; row `v = floor((fov_up − pitch) / (fov_up − fov_down) · H)`, row 0 at the top.
+//!   The vertical field of view is a sensor parameter ([`RangeConfig`]), never the scan's own extremes; points outside
+//!   it are dropped and counted, not clamped onto the border rows.
+//! - [`RangeConfig::pixel_ray`] / [`RangeConfig::back_project`] invert this at the pixel centre.
+//!
+//! Architecture invariant: no OpenCV, no libtorch, no other lodo crate (not even `lodo-kitti`): downstream crates
+//! reuse the projection alone.
+
+use std::f32::consts::PI;
+
+/// Index value of a void pixel in [`RangeImage::index`].
+pub const VOID: u32 = u32::MAX;
+
+/// Errors of this crate.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum RangeError {
+    /// A configuration that cannot describe a sensor.
+    #[error("invalid range-image config: {0}")]
+    InvalidConfig(String),
+    /// A scan with more points than a `u32` index can name.
+    #[error("scan has {0} points; at most u32::MAX - 1 can be indexed")]
+    TooManyPoints(usize),
+}
+
+/// Sensor and image parameters of the spherical projection. Defaults: KITTI's Velodyne HDL-64E.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RangeConfig {
+    /// Image rows (laser rings). Default 64.
+    pub height: usize,
+    /// Image columns (azimuth bins over 360°). Default 1024.
+    pub width: usize,
+    /// Upper edge of the vertical field of view, degrees. Default +3.0 (HDL-64E spec +2.0°, plus margin, as in
+    /// RangeNet++).
+    pub fov_up_deg: f32,
+    /// Lower edge of the vertical field of view, degrees. Default −25.0 (HDL-64E spec −24.9°).
+    pub fov_down_deg: f32,
+    /// Points nearer than this are dropped (returns off the ego vehicle / sensor housing). Default 1.0 m.
+    pub min_range_m: f32,
+    /// Points farther than this are dropped. Default 120 m (HDL-64E spec).
+    pub max_range_m: f32,
+}
+
+impl Default for RangeConfig {
+    fn default() -> Self {
+        Self {
+            height: 64,
+            width: 1024,
+            fov_up_deg: 3.0,
+            fov_down_deg: -25.0,
+            min_range_m: 1.0,
+            max_range_m: 120.0,
+        }
+    }
+}
+
+impl RangeConfig {
+    /// Check that the config describes a sensor (non-zero size, fov_up > fov_down, 0 ≤ min < max range).
+    pub fn validate(&self) -> Result<(), RangeError> {
+        if self.height == 0 || self.width == 0 {
+            return Err(RangeError::InvalidConfig(format!("image size {}x{}", self.height, self.width)));
+        }
+        if !(self.fov_up_deg > self.fov_down_deg) || self.fov_up_deg > 90.0 || self.fov_down_deg < -90.0 {
+            return Err(RangeError::InvalidConfig(format!(
+                "vertical fov [{}, {}] deg",
+                self.fov_down_deg, self.fov_up_deg
+            )));
+        }
+        if !(self.min_range_m >= 0.0 && self.max_range_m > self.min_range_m) {
+            return Err(RangeError::InvalidConfig(format!(
+                "range limits [{}, {}] m",
+                self.min_range_m, self.max_range_m
+            )));
+        }
+        Ok(())
+    }
+
+    /// Number of pixels, `height · width`.
+    pub fn len(&self) -> usize {
+        self.height * self.width
+    }
+
+    /// True when the image has no pixels (never for a validated config).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    fn fov_rad(&self) -> (f32, f32) {
+        (self.fov_up_deg.to_radians(), self.fov_down_deg.to_radians())
+    }
+
+    /// Continuous image coordinates `(u, v)` (column, row; pixel `(c, r)` covers `[c, c+1) × [r, r+1)`) of a
+    /// direction, and its range. `u` is in `[0, W)`; `v` may fall outside `[0, H)` for points outside the vertical
+    /// field of view. `None` for the origin.
+    pub fn image_coords(&self, x: f32, y: f32, z: f32) -> Option<(f32, f32, f32)> {
+        let range = (x * x + y * y + z * z).sqrt();
+        if !(range > 0.0) {
+            return None;
+        }
+        let (up, down) = self.fov_rad();
+        let yaw = y.atan2(x);
+        let pitch = (z / range).clamp(-1.0, 1.0).asin();
+        let mut u = 0.5 * (1.0 - yaw / PI) * self.width as f32;
+        if u >= self.width as f32 {
+            u -= self.width as f32;
+        }
+        if u < 0.0 {
+            u += self.width as f32;
+        }
+        let v = (up - pitch) / (up - down) * self.height as f32;
+        Some((u, v, range))
+    }
+
+    /// Azimuth (yaw, rad) and elevation (pitch, rad) of the ray through continuous image coordinates `(u, v)`.
+    /// Pixel `(col, row)` has its centre at `(col + 0.5, row + 0.5)`.
+    pub fn ray_angles(&self, u: f32, v: f32) -> (f32, f32) {
+        let (up, down) = self.fov_rad();
+        let yaw = PI * (1.0 - 2.0 * u / self.width as f32);
+        let pitch = up - v / self.height as f32 * (up - down);
+        (yaw, pitch)
+    }
+
+    /// Unit direction of the ray through the centre of pixel `(row, col)`.
+    pub fn pixel_ray(&self, row: usize, col: usize) -> [f32; 3] {
+        let (yaw, pitch) = self.ray_angles(col as f32 + 0.5, row as f32 + 0.5);
+        [pitch.cos() * yaw.cos(), pitch.cos() * yaw.sin(), pitch.sin()]
+    }
+
+    /// The 3D point (LiDAR frame) at `range_m` along the ray through the centre of pixel `(row, col)`.
+    /// For a valid pixel, prefer the exact source point ([`RangeImage::index`]); this is for filled pixels and
+    /// synthetic rays. Its angular error is at most half a pixel.
+    pub fn back_project(&self, row: usize, col: usize, range_m: f32) -> [f32; 3] {
+        let d = self.pixel_ray(row, col);
+        [d[0] * range_m, d[1] * range_m, d[2] * range_m]
+    }
+}
+
+/// What happened to the points of one scan during [`RangeImage::project`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ProjectStats {
+    /// Points in the scan.
+    pub n_points: usize,
+    /// Points dropped for a range outside `[min_range_m, max_range_m]` (or non-finite coordinates).
+    pub n_out_of_range: usize,
+    /// Points dropped for an elevation outside the vertical field of view.
+    pub n_out_of_fov: usize,
+    /// Points that fell into a pixel already holding a nearer point.
+    pub n_occluded: usize,
+    /// Pixels that hold a point after projection.
+    pub n_valid_pixels: usize,
+}
+
+impl ProjectStats {
+    /// True when no pixel received a point (empty scan, or everything out of range / field of view).
+    pub fn is_empty(&self) -> bool {
+        self.n_valid_pixels == 0
+    }
+}
+
+/// A range image: per pixel, the range of the nearest point (metres; `0.0` where void) and the index of that point
+/// in the scan ([`VOID`] where void). Row-major, `height × width`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RangeImage {
+    config: RangeConfig,
+    /// Range per pixel, metres; `0.0` on void pixels. Row-major.
+    pub range_m: Vec<f32>,
+    /// Source point index per pixel; [`VOID`] on void pixels. Row-major.
+    pub index: Vec<u32>,
+}
+
+impl RangeImage {
+    /// An all-void image for `config`.
+    pub fn new(config: RangeConfig) -> Result<Self, RangeError> {
+        config.validate()?;
+        let n = config.len();
+        Ok(Self { config, range_m: vec![0.0; n], index: vec![VOID; n] })
+    }
+
+    /// The projection parameters.
+    pub fn config(&self) -> &RangeConfig {
+        &self.config
+    }
+
+    /// Rows.
+    pub fn height(&self) -> usize {
+        self.config.height
+    }
+
+    /// Columns.
+    pub fn width(&self) -> usize {
+        self.config.width
+    }
+
+    /// Make every pixel void again (keeps the allocations).
+    pub fn clear(&mut self) {
+        self.range_m.fill(0.0);
+        self.index.fill(VOID);
+    }
+
+    /// Project `points` (x, y, z, reflectance) into this image, replacing its content and reusing its buffers.
+    /// Each pixel keeps its nearest point. Ties keep the lower index, so the result does not depend on point order
+    /// beyond that.
+    pub fn project(&mut self, points: &[[f32; 4]]) -> Result<ProjectStats, RangeError> {
+        if points.len() >= VOID as usize {
+            return Err(RangeError::TooManyPoints(points.len()));
+        }
+        self.clear();
+        let cfg = self.config;
+        let (w, h) = (cfg.width, cfg.height);
+        let mut stats = ProjectStats { n_points: points.len(), ..Default::default() };
+        for (i, p) in points.iter().enumerate() {
+            let Some((u, v, range)) = cfg.image_coords(p[0], p[1], p[2]) else {
+                stats.n_out_of_range += 1;
+                continue;
+            };
+            if !(range >= cfg.min_range_m && range <= cfg.max_range_m) {
+                stats.n_out_of_range += 1;
+                continue;
+            }
+            if !(v >= 0.0 && v < h as f32) {
+                stats.n_out_of_fov += 1;
+                continue;
+            }
+            let col = (u as usize).min(w - 1);
+            let row = (v as usize).min(h - 1);
+            let k = row * w + col;
+            if self.index[k] == VOID {
+                self.range_m[k] = range;
+                self.index[k] = i as u32;
+            } else {
+                stats.n_occluded += 1;
+                if range < self.range_m[k] {
+                    self.range_m[k] = range;
+                    self.index[k] = i as u32;
+                }
+            }
+        }
+        stats.n_valid_pixels = self.index.iter().filter(|&&i| i != VOID).count();
+        Ok(stats)
+    }
+
+    /// Range at `(row, col)`, `None` where void or outside the image.
+    pub fn range_at(&self, row: usize, col: usize) -> Option<f32> {
+        let k = self.pixel(row, col)?;
+        (self.index[k] != VOID).then_some(self.range_m[k])
+    }
+
+    /// Source point index at `(row, col)`, `None` where void or outside the image.
+    pub fn index_at(&self, row: usize, col: usize) -> Option<u32> {
+        let k = self.pixel(row, col)?;
+        (self.index[k] != VOID).then_some(self.index[k])
+    }
+
+    /// Whether `(row, col)` holds a real point.
+    pub fn is_valid(&self, row: usize, col: usize) -> bool {
+        self.index_at(row, col).is_some()
+    }
+
+    /// Row-major pixel number of `(row, col)`, `None` outside the image.
+    pub fn pixel(&self, row: usize, col: usize) -> Option<usize> {
+        (row < self.config.height && col < self.config.width).then_some(row * self.config.width + col)
+    }
+
+    /// Number of valid pixels.
+    pub fn n_valid(&self) -> usize {
+        self.index.iter().filter(|&&i| i != VOID).count()
+    }
+
+    /// Summary statistics of the valid pixels (for tests and reports).
+    pub fn stats(&self) -> RangeImageStats {
+        let mut n = 0usize;
+        let (mut sum, mut min, mut max) = (0.0f64, f32::INFINITY, 0.0f32);
+        let mut rows_with_points = 0usize;
+        for r in 0..self.config.height {
+            let mut any = false;
+            for c in 0..self.config.width {
+                let k = r * self.config.width + c;
+                if self.index[k] != VOID {
+                    any = true;
+                    n += 1;
+                    let x = self.range_m[k];
+                    sum += f64::from(x);
+                    min = min.min(x);
+                    max = max.max(x);
+                }
+            }
+            rows_with_points += usize::from(any);
+        }
+        RangeImageStats {
+            n_valid: n,
+            valid_ratio: n as f64 / self.config.len() as f64,
+            mean_range_m: if n > 0 { sum / n as f64 } else { 0.0 },
+            min_range_m: if n > 0 { min } else { 0.0 },
+            max_range_m: max,
+            rows_with_points,
+        }
+    }
+}
+
+/// Summary of a range image's valid pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RangeImageStats {
+    /// Valid pixels.
+    pub n_valid: usize,
+    /// Valid pixels / all pixels.
+    pub valid_ratio: f64,
+    /// Mean range of valid pixels, metres (0 when none).
+    pub mean_range_m: f64,
+    /// Smallest range, metres (0 when none).
+    pub min_range_m: f32,
+    /// Largest range, metres (0 when none).
+    pub max_range_m: f32,
+    /// Rows holding at least one point.
+    pub rows_with_points: usize,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_abs_diff_eq;
+
+    #[test]
+    fn forward_point_lands_mid_image_and_round_trips() {
+        let cfg = RangeConfig::default();
+        let mut img = RangeImage::new(cfg).expect("config");
+        // Straight ahead, on the horizon: column W/2, row at pitch 0.
+        let pts = [[10.0, 0.0, 0.0, 0.5]];
+        let s = img.project(&pts).expect("project");
+        assert_eq!(s.n_valid_pixels, 1);
+        let row = ((3.0f32) / 28.0 * 64.0) as usize;
+        assert_eq!(img.index_at(row, 512), Some(0));
+        assert_abs_diff_eq!(img.range_at(row, 512).expect("valid"), 10.0);
+    }
+
+    #[test]
+    fn full_circle_azimuth_and_wrap() {
+        let cfg = RangeConfig::default();
+        let mut img = RangeImage::new(cfg).expect("config");
+        // behind (yaw ≈ ±π) goes to column 0 or W-1; left (+y, yaw=+π/2) to W/4; right to 3W/4.
+        let pts = [
+            [0.0, 10.0, 0.0, 0.0],
+            [0.0, -10.0, 0.0, 0.0],
+            [-10.0, 1e-4, 0.0, 0.0],
+            [-10.0, -1e-4, 0.0, 0.0],
+        ];
+        img.project(&pts).expect("project");
+        let row = (3.0f32 / 28.0 * 64.0) as usize;
+        assert_eq!(img.index_at(row, 256), Some(0));
+        assert_eq!(img.index_at(row, 768), Some(1));
+        assert_eq!(img.index_at(row, 0), Some(2));
+        assert_eq!(img.index_at(row, 1023), Some(3));
+    }
+
+    #[test]
+    fn nearest_point_wins_and_counts() {
+        let mut img = RangeImage::new(RangeConfig::default()).expect("config");
+        let pts = [[20.0, 0.0, 0.0, 0.0], [10.0, 0.0, 0.0, 0.0], [30.0, 0.0, 0.0, 0.0], [0.5, 0.0, 0.0, 0.0]];
+        let s = img.project(&pts).expect("project");
+        assert_eq!((s.n_valid_pixels, s.n_occluded, s.n_out_of_range), (1, 2, 1));
+        assert_eq!(img.index.iter().find(|&&i| i != VOID), Some(&1));
+    }
+
+    #[test]
+    fn out_of_fov_is_dropped_not_clamped() {
+        let mut img = RangeImage::new(RangeConfig::default()).expect("config");
+        let pts = [[10.0, 0.0, 5.0, 0.0], [10.0, 0.0, -10.0, 0.0]];
+        let s = img.project(&pts).expect("project");
+        assert_eq!((s.n_out_of_fov, s.n_valid_pixels), (2, 0));
+        assert!(s.is_empty());
+    }
+
+    #[test]
+    fn back_projection_inverts_projection_within_half_a_pixel() {
+        let cfg = RangeConfig::default();
+        let mut img = RangeImage::new(cfg).expect("config");
+        let mut pts = Vec::new();
+        for k in 0..500 {
+            let yaw = k as f32 * 0.0127 - 3.1;
+            let pitch = (k % 50) as f32 * -0.009 + 0.03;
+            let r = 5.0 + (k % 7) as f32;
+            pts.push([r * pitch.cos() * yaw.cos(), r * pitch.cos() * yaw.sin(), r * pitch.sin(), 0.0]);
+        }
+        img.project(&pts).expect("project");
+        let half_pixel_rad = (28.0f32 / 64.0).max(360.0 / 1024.0).to_radians() * 0.75;
+        for row in 0..cfg.height {
+            for col in 0..cfg.width {
+                if let Some(i) = img.index_at(row, col) {
+                    let p = pts[i as usize];
+                    let r = img.range_at(row, col).expect("valid");
+                    let q = cfg.back_project(row, col, r);
+                    let err = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+                    assert!(err <= r * half_pixel_rad, "pixel ({row},{col}): {err} m");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn reprojecting_reuses_and_clears() {
+        let mut img = RangeImage::new(RangeConfig::default()).expect("config");
+        img.project(&[[10.0, 0.0, 0.0, 0.0]]).expect("project");
+        let s = img.project(&[]).expect("project");
+        assert!(s.is_empty());
+        assert_eq!(img.n_valid(), 0);
+    }
+
+    #[test]
+    fn bad_config_is_an_error() {
+        let cfg = RangeConfig { fov_up_deg: -30.0, ..Default::default() };
+        assert!(RangeImage::new(cfg).is_err());
+        let cfg = RangeConfig { width: 0, ..Default::default() };
+        assert!(RangeImage::new(cfg).is_err());
+    }
+}

@@ -14,6 +14,7 @@ use anyhow::{Result, bail};
 
 mod pipeline;
 mod report;
+mod reproduce;
 mod setup;
 mod stages;
 

@@ -1,6 +1,6 @@
 //! The pipeline commands: build `lodo` in release mode and drive its subcommands as recorded stages.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 
@@ -155,14 +155,7 @@ pub fn demo(args: &[String]) -> Result<()> {
     Ok(())
 }
 
-/// `cargo xtask reproduce --kitti DIR`: the paper's protocol on real KITTI.
+/// `cargo xtask reproduce --kitti DIR`: the paper's protocol on real KITTI (see [`crate::reproduce`]).
 pub fn reproduce(args: &[String]) -> Result<()> {
-    let _ = args;
-    bail!("`cargo xtask reproduce` is not built yet (issue 8); nothing was run")
-}
-
-/// True when `dir` looks like a KITTI odometry dataset root.
-#[allow(dead_code)]
-pub fn looks_like_kitti(dir: &Path) -> bool {
-    dir.join("sequences").is_dir()
+    crate::reproduce::run(args)
 }

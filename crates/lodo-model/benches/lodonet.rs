@@ -1,0 +1,52 @@
+//! Inference latency of the three networks per scan pair (one core) and training throughput (pairs/s).
+//!
+//! `cargo bench -p lodo-model` (with `eval "$(cargo xtask env)"`).
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use lodo_model::LodoConfig;
+use lodo_model::data::{SyntheticSpec, synthetic_sequence};
+use lodo_model::model::Networks;
+use lodo_model::train::{Silent, TrainData, train};
+use tch::Tensor;
+
+fn inference(c: &mut Criterion) {
+    tch::set_num_threads(1);
+    for preset in ["fast", "paper"] {
+        let config = LodoConfig::preset(preset).expect("preset");
+        tch::manual_seed(1);
+        let nets = Networks::new(&config.model);
+        let seq = synthetic_sequence(&SyntheticSpec { pairs: 1, rows: 1000, ..Default::default() });
+        let rows = Tensor::from_slice(&seq.mkps).view([1, 1000, 6]);
+        let mask = Tensor::from_slice(&seq.mask).view([1, 1000]).to_kind(tch::Kind::Float);
+        c.bench_function(&format!("infer_pair_1000_mkps_{preset}_1thread"), |b| {
+            b.iter(|| nets.predict_batch(&rows, &mask))
+        });
+    }
+}
+
+fn training(c: &mut Criterion) {
+    let mut group = c.benchmark_group("train_epoch");
+    group.sample_size(10);
+    let config = {
+        let mut c = LodoConfig::fast();
+        c.train.epochs = 1;
+        c.train.max_minutes = None;
+        c
+    };
+    let pairs = 64;
+    let train_seq = synthetic_sequence(&SyntheticSpec { pairs, rows: 1000, seed: 1, ..Default::default() });
+    let val_seq = synthetic_sequence(&SyntheticSpec { pairs: 8, rows: 1000, seed: 2, ..Default::default() });
+    group.throughput(criterion::Throughput::Elements(pairs as u64));
+    group.bench_function("fast_preset_64_pairs_of_1000_mkps_2threads", |b| {
+        b.iter(|| {
+            let dir = tempfile::tempdir().expect("tempdir");
+            let data =
+                TrainData { train: std::slice::from_ref(&train_seq), val: std::slice::from_ref(&val_seq) };
+            train(dir.path(), &data, &config, &mut Silent).expect("train")
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, inference, training);
+criterion_main!(benches);

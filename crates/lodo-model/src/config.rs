@@ -1,0 +1,341 @@
+//! Every hyper-parameter of a LodoNet run, serialisable to the `config.json` saved beside the weights.
+//!
+//! Two presets: [`LodoConfig::fast`] (the default of `lodo train`: small widths, a subsampled selection input, a
+//! wall-clock budget, so a useful model trains in minutes on 2 CPU cores) and [`LodoConfig::paper`] (the paper's
+//! PointNet widths, 1000 selection inputs, batch 128). Any field can be changed with [`LodoConfig::set`]
+//! (`--set rotation.aug_ratio=0.04` on the command line).
+
+use serde::{Deserialize, Serialize};
+
+use crate::{ModelError, Result};
+
+/// Widths of a PointNet without T-Net: shared per-MKP MLPs (`encoder`), a max-pooled global feature, then a head.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PointNetWidths {
+    /// Output widths of the shared per-MKP layers (1×1 convolutions = linear layers on the last axis); the last
+    /// one is max-pooled into the global feature. Paper (PointNet): 64, 64, 64, 128, 1024.
+    pub encoder: Vec<i64>,
+    /// Output widths of the head's hidden layers. Paper: segmentation 512, 256, 128; classification 512, 256.
+    pub head: Vec<i64>,
+    /// Dropout before the head's last layer (PointNet classification: 0.3). Only active while training.
+    pub dropout: f64,
+}
+
+/// The MKP selection module (PointNet segmentation without T-Net).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SelectionConfig {
+    /// Layer widths. `encoder[local_layer]` is the per-MKP feature concatenated with the global feature.
+    pub widths: PointNetWidths,
+    /// Which encoder layer's output is the per-MKP ("local") feature (PointNet segmentation: the 2nd, index 1).
+    pub local_layer: usize,
+    /// MKPs passed on to the rotation and translation modules: the top k by score (paper: 100).
+    pub top_k: usize,
+    /// Label threshold: an MKP is an inlier (label 1) when its ground-truth residual
+    /// `|next_from_prev · p_i − p_{i+1}|` is below this (metres). Same default as lodo-mkp's inlier statistics.
+    pub label_threshold_m: f64,
+}
+
+/// A regression module (PointNet classification structure turned regressor, no T-Net, 3 outputs).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RegressorConfig {
+    /// Layer widths.
+    pub widths: PointNetWidths,
+    /// The network's raw outputs are multiplied by this to give physical units, and the L2 loss is computed on
+    /// targets divided by it, so both heads see targets of order 1 (rotation: quaternion vector part, ~0.01 per
+    /// KITTI frame; translation: metres, ~1 per frame).
+    pub output_scale: f64,
+    /// Rotation only: yaw augmentation (Algorithm 2). `None` = no augmentation. Read as the bound of the random
+    /// yaw in radians: β ~ U(−r, r) (r = 0.05 rad ≈ 2.9°, about the largest yaw change between two KITTI scans).
+    pub aug_ratio: Option<f64>,
+    /// Rotation only: augmented copies appended per training sample (the batch grows by this factor + 1).
+    pub aug_copies: usize,
+}
+
+/// How the 6 numbers of an MKP row are fed to the networks.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputConfig {
+    /// `true`: each row becomes `(p_i / point_scale_m, (p_{i+1} − p_i) / diff_scale_m)`, a fixed invertible linear
+    /// map that makes the small frame-to-frame displacement visible at order 1. `false`: `(p_i, p_{i+1}) /
+    /// point_scale_m` (the paper's raw rows, scaled).
+    pub use_difference: bool,
+    /// Scale of point coordinates (metres).
+    pub point_scale_m: f64,
+    /// Scale of the displacement `p_{i+1} − p_i` (metres).
+    pub diff_scale_m: f64,
+}
+
+/// The three networks.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Input encoding.
+    pub input: InputConfig,
+    /// Selection module.
+    pub selection: SelectionConfig,
+    /// Rotation module.
+    pub rotation: RegressorConfig,
+    /// Translation module.
+    pub translation: RegressorConfig,
+    /// Pairs with fewer real MKP rows than this are not given to the networks (the caller falls back).
+    pub min_mkps: usize,
+}
+
+/// Optimisation settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Adam learning rate (paper 1e-4).
+    pub learning_rate: f64,
+    /// Pairs per batch (paper 128).
+    pub batch_size: usize,
+    /// Maximum number of epochs.
+    pub epochs: usize,
+    /// Wall-clock budget in minutes: no new epoch starts when it would likely end past this. `None`: no limit.
+    pub max_minutes: Option<f64>,
+    /// Rows per pair fed to the selection module's *training* step (random real rows first). `None`: all rows
+    /// (paper). Top-k for the regressors is always taken from the scores of all rows, as at inference.
+    pub selection_subsample: Option<usize>,
+    /// Intra-op threads for libtorch (results are reproducible for a fixed thread count).
+    pub threads: i32,
+}
+
+/// A complete run configuration: what `config.json` in a run folder holds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LodoConfig {
+    /// Seed of weight initialisation, shuffling, subsampling, dropout and augmentation.
+    pub seed: u64,
+    /// Network settings.
+    pub model: ModelConfig,
+    /// Optimisation settings.
+    pub train: TrainConfig,
+}
+
+impl Default for LodoConfig {
+    fn default() -> Self {
+        Self::fast()
+    }
+}
+
+impl PointNetWidths {
+    /// PointNet segmentation (Qi et al.), without T-Net.
+    pub fn paper_segmentation() -> Self {
+        Self { encoder: vec![64, 64, 64, 128, 1024], head: vec![512, 256, 128], dropout: 0.0 }
+    }
+    /// PointNet classification (Qi et al.), without T-Net.
+    pub fn paper_classification() -> Self {
+        Self { encoder: vec![64, 64, 64, 128, 1024], head: vec![512, 256], dropout: 0.3 }
+    }
+}
+
+impl Default for SelectionConfig {
+    /// The paper's selection module.
+    fn default() -> Self {
+        Self {
+            widths: PointNetWidths::paper_segmentation(),
+            local_layer: 1,
+            top_k: 100,
+            label_threshold_m: 0.3,
+        }
+    }
+}
+
+impl RegressorConfig {
+    /// The paper's rotation module (augmentation r = 0.05).
+    pub fn paper_rotation() -> Self {
+        Self {
+            widths: PointNetWidths::paper_classification(),
+            output_scale: 0.01,
+            aug_ratio: Some(0.05),
+            aug_copies: 1,
+        }
+    }
+    /// The paper's translation module.
+    pub fn paper_translation() -> Self {
+        Self {
+            widths: PointNetWidths::paper_classification(),
+            output_scale: 1.0,
+            aug_ratio: None,
+            aug_copies: 0,
+        }
+    }
+}
+
+impl Default for InputConfig {
+    fn default() -> Self {
+        Self { use_difference: true, point_scale_m: 10.0, diff_scale_m: 1.0 }
+    }
+}
+
+impl Default for ModelConfig {
+    /// The paper's widths.
+    fn default() -> Self {
+        Self {
+            input: InputConfig::default(),
+            selection: SelectionConfig::default(),
+            rotation: RegressorConfig::paper_rotation(),
+            translation: RegressorConfig::paper_translation(),
+            min_mkps: 3,
+        }
+    }
+}
+
+impl ModelConfig {
+    /// Small widths that keep inference well under 5 ms per pair on one core and train in minutes.
+    pub fn fast() -> Self {
+        let seg = PointNetWidths { encoder: vec![64, 64, 128, 256], head: vec![128, 64], dropout: 0.0 };
+        let reg = PointNetWidths { encoder: vec![64, 64, 128, 256], head: vec![128, 64], dropout: 0.0 };
+        let mut m = Self::default();
+        m.selection.widths = seg;
+        m.rotation.widths = reg.clone();
+        m.translation.widths = reg;
+        m
+    }
+    /// Tiny widths for unit tests.
+    pub fn tiny() -> Self {
+        let w = PointNetWidths { encoder: vec![16, 16, 32], head: vec![16], dropout: 0.0 };
+        let mut m = Self::default();
+        m.selection.widths = w.clone();
+        m.selection.top_k = 16;
+        m.rotation.widths = w.clone();
+        m.translation.widths = w;
+        m
+    }
+}
+
+impl LodoConfig {
+    /// Default of `lodo train`: fast widths, batch 32, selection trained on 256 of the 1000 rows, 12 minutes.
+    pub fn fast() -> Self {
+        Self {
+            seed: 1,
+            model: ModelConfig::fast(),
+            train: TrainConfig {
+                learning_rate: 1e-3,
+                batch_size: 32,
+                epochs: 40,
+                max_minutes: Some(12.0),
+                selection_subsample: Some(256),
+                threads: 2,
+            },
+        }
+    }
+    /// The paper's settings: PointNet widths, Adam 1e-4, batch 128, all 1000 rows, no time limit.
+    pub fn paper() -> Self {
+        Self {
+            seed: 1,
+            model: ModelConfig::default(),
+            train: TrainConfig {
+                learning_rate: 1e-4,
+                batch_size: 128,
+                epochs: 100,
+                max_minutes: None,
+                selection_subsample: None,
+                threads: 2,
+            },
+        }
+    }
+    /// A preset by name: `fast`, `paper`, `tiny` (unit tests).
+    pub fn preset(name: &str) -> Result<Self> {
+        match name {
+            "fast" => Ok(Self::fast()),
+            "paper" => Ok(Self::paper()),
+            "tiny" => {
+                let mut c = Self::fast();
+                c.model = ModelConfig::tiny();
+                c.train.batch_size = 8;
+                c.train.selection_subsample = Some(64);
+                c.train.max_minutes = None;
+                Ok(c)
+            }
+            other => Err(ModelError::Config(format!("unknown preset {other:?} (fast, paper, tiny)"))),
+        }
+    }
+
+    /// Read a JSON config file (every field must be present: write one with `lodo train --print-config`).
+    pub fn from_file(path: &std::path::Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| ModelError::io(path, e))?;
+        serde_json::from_str(&text).map_err(|e| ModelError::Config(format!("{}: {e}", path.display())))
+    }
+
+    /// Pretty JSON.
+    pub fn to_json(&self) -> String {
+        // Serialising plain structs of numbers, strings and vectors cannot fail.
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Set one field by dotted path, e.g. `rotation.aug_ratio=0.04`, `model.selection.top_k=50`,
+    /// `train.epochs=3`, `rotation.aug_ratio=null` (no augmentation). A path that does not start with `seed`,
+    /// `model` or `train` is looked up under `model.` and then `train.`. The value is JSON (numbers, `null`,
+    /// `true`, lists) or else a string.
+    pub fn set(&mut self, assignment: &str) -> Result<()> {
+        let (key, value) = assignment
+            .split_once('=')
+            .ok_or_else(|| ModelError::Config(format!("--set {assignment:?}: expected KEY=VALUE")))?;
+        let value: serde_json::Value = serde_json::from_str(value.trim())
+            .unwrap_or_else(|_| serde_json::Value::String(value.trim().into()));
+        let mut root = serde_json::to_value(&*self).map_err(|e| ModelError::Config(e.to_string()))?;
+        let key = key.trim();
+        let candidates = [key.to_string(), format!("model.{key}"), format!("train.{key}")];
+        let path = candidates
+            .iter()
+            .find(|c| lookup(&root, c).is_some())
+            .ok_or_else(|| ModelError::Config(format!("--set: no config field {key:?}")))?;
+        if let Some(slot) = lookup_mut(&mut root, path) {
+            *slot = value;
+        }
+        *self = serde_json::from_value(root)
+            .map_err(|e| ModelError::Config(format!("--set {assignment}: {e}")))?;
+        self.validate()
+    }
+
+    /// Check the values make sense.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(ModelError::Config(m));
+        let m = &self.model;
+        for (name, w) in [
+            ("selection", &m.selection.widths),
+            ("rotation", &m.rotation.widths),
+            ("translation", &m.translation.widths),
+        ] {
+            if w.encoder.is_empty() || w.encoder.iter().chain(&w.head).any(|&x| x <= 0) {
+                return bad(format!("{name}: encoder must be non-empty and all widths positive"));
+            }
+            if !(0.0..1.0).contains(&w.dropout) {
+                return bad(format!("{name}: dropout must be in [0, 1)"));
+            }
+        }
+        if m.selection.local_layer >= m.selection.widths.encoder.len() {
+            return bad("selection.local_layer must index an encoder layer".into());
+        }
+        if m.selection.top_k == 0 {
+            return bad("selection.top_k must be positive".into());
+        }
+        if let Some(r) = m.rotation.aug_ratio
+            && !(r > 0.0 && r < std::f64::consts::PI)
+        {
+            return bad(format!("rotation.aug_ratio {r}: must be in (0, π) radians, or null for none"));
+        }
+        if self.train.batch_size == 0 || self.train.learning_rate <= 0.0 || self.train.threads <= 0 {
+            return bad("train: batch_size, learning_rate and threads must be positive".into());
+        }
+        if m.input.point_scale_m <= 0.0 || m.input.diff_scale_m <= 0.0 {
+            return bad("input scales must be positive".into());
+        }
+        if m.rotation.output_scale <= 0.0 || m.translation.output_scale <= 0.0 {
+            return bad("output_scale must be positive".into());
+        }
+        Ok(())
+    }
+}
+
+fn lookup<'a>(v: &'a serde_json::Value, path: &str) -> Option<&'a serde_json::Value> {
+    path.split('.').try_fold(v, |v, k| v.as_object()?.get(k))
+}
+
+fn lookup_mut<'a>(v: &'a mut serde_json::Value, path: &str) -> Option<&'a mut serde_json::Value> {
+    path.split('.').try_fold(v, |v, k| v.as_object_mut()?.get_mut(k))
+}

@@ -1,0 +1,95 @@
+//! Inference: a trained LodoNet loaded from a run folder, turning the MKP rows of one scan pair into a motion.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::Isometry3;
+use tch::Tensor;
+
+use crate::config::LodoConfig;
+use crate::model::{BatchPrediction, Networks};
+use crate::train::{best_weights_path, read_run_config};
+use crate::{ModelError, Result};
+
+/// A trained LodoNet (selection, rotation, translation) ready for inference on the CPU.
+pub struct LodoNet {
+    nets: Networks,
+    config: LodoConfig,
+    weights: PathBuf,
+}
+
+impl LodoNet {
+    /// Load `run_dir/config.json` and the best weights `run_dir/best.safetensors` (as written by `lodo train`).
+    pub fn load(run_dir: &Path) -> Result<Self> {
+        let run = read_run_config(run_dir)?;
+        Self::from_parts(run.config, &best_weights_path(run_dir))
+    }
+
+    /// Networks built from `config` with the weights of a safetensors file.
+    pub fn from_parts(config: LodoConfig, weights: &Path) -> Result<Self> {
+        config.validate()?;
+        let mut nets = Networks::new(&config.model);
+        nets.load_weights(weights)?;
+        Ok(Self { nets, config, weights: weights.to_path_buf() })
+    }
+
+    /// Wrap freshly trained (or random) networks.
+    pub fn from_networks(nets: Networks, config: LodoConfig) -> Self {
+        Self { nets, config, weights: PathBuf::new() }
+    }
+
+    /// The configuration it was trained with.
+    pub fn config(&self) -> &LodoConfig {
+        &self.config
+    }
+
+    /// The weight file it was loaded from (empty for in-memory networks).
+    pub fn weights_path(&self) -> &Path {
+        &self.weights
+    }
+
+    /// The networks.
+    pub fn networks(&self) -> &Networks {
+        &self.nets
+    }
+
+    /// `next_from_prev` of one pair from its MKP rows (`[x_i, y_i, z_i, x_{i+1}, y_{i+1}, z_{i+1}]`, metres, any
+    /// number of rows) and a mask (`true` = real row; `None` = all real). Fails with
+    /// [`ModelError::TooFewMkps`] when fewer than `model.min_mkps` rows are real.
+    pub fn predict(&self, rows: &[[f32; 6]], mask: Option<&[bool]>) -> Result<Isometry3<f64>> {
+        if let Some(m) = mask
+            && m.len() != rows.len()
+        {
+            return Err(ModelError::Input(format!("{} rows but {} mask entries", rows.len(), m.len())));
+        }
+        let maskf: Vec<f32> = (0..rows.len())
+            .map(|i| {
+                let real = mask.is_none_or(|m| m[i]) && rows[i].iter().all(|v| v.is_finite());
+                if real { 1.0 } else { 0.0 }
+            })
+            .collect();
+        let real = maskf.iter().filter(|&&m| m > 0.0).count();
+        if real < self.config.model.min_mkps {
+            return Err(ModelError::TooFewMkps { got: real, need: self.config.model.min_mkps });
+        }
+        let flat: Vec<f32> =
+            rows.iter().zip(&maskf).flat_map(|(r, &m)| if m > 0.0 { *r } else { [0.0; 6] }).collect();
+        let n = rows.len() as i64;
+        let t = Tensor::from_slice(&flat).view([1, n, 6]);
+        let mt = Tensor::from_slice(&maskf).view([1, n]);
+        let out = Networks::motions(&self.nets.predict_batch(&t, &mt))?;
+        out.into_iter().next().ok_or_else(|| ModelError::Input("empty prediction".into()))
+    }
+
+    /// Batch inference: rows `[B, N, 6]` f32 and mask `[B, N]` (1 = real) → one `next_from_prev` per pair.
+    /// The caller is responsible for pairs with no real rows (their estimate is meaningless).
+    pub fn predict_tensor(&self, rows: &Tensor, mask: &Tensor) -> Result<Vec<Isometry3<f64>>> {
+        let (rs, ms) = (rows.size(), mask.size());
+        if rs.len() != 3 || rs[2] != 6 || ms.len() != 2 || ms[..] != rs[..2] {
+            return Err(ModelError::Input(format!(
+                "rows {rs:?} / mask {ms:?}: expected [B, N, 6] and [B, N]"
+            )));
+        }
+        let pred: BatchPrediction = self.nets.predict_batch(&rows.to_kind(tch::Kind::Float), mask);
+        Networks::motions(&pred)
+    }
+}

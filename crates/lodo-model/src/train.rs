@@ -1,0 +1,612 @@
+//! Training: alternating updates of the selection module and of the two regressors, validation every epoch, a
+//! losses CSV, the best checkpoint, and exact resume from the last finished epoch.
+//!
+//! Run folder layout:
+//!
+//! ```text
+//! RUN_DIR/config.json            every hyper-parameter and the seed (LodoConfig), plus the data it was trained on
+//! RUN_DIR/best.safetensors       weights of the epoch with the lowest validation loss (what LodoNet::load reads)
+//! RUN_DIR/best.json              that epoch's record
+//! RUN_DIR/losses.csv             one line per finished epoch
+//! RUN_DIR/state.json             resume state: epochs done, history, name of the last checkpoint
+//! RUN_DIR/last-epoch-NNN.safetensors  weights + Adam moments after epoch NNN (only the newest is kept)
+//! ```
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use nalgebra::{Isometry3, UnitQuaternion};
+use rand::{RngExt, SeedableRng, seq::SliceRandom};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use tch::{Kind, Reduction, Tensor, nn::ModuleT};
+
+use crate::adam::Adam;
+use crate::config::LodoConfig;
+use crate::data::MkpSequence;
+use crate::model::{MODULES, Networks, read_tensors, write_tensors};
+use crate::quat::{vector_from_rotation, yaw};
+use crate::{ModelError, Result};
+
+/// Losses and errors of one finished epoch (a line of `losses.csv`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EpochRecord {
+    /// 1-based epoch.
+    pub epoch: usize,
+    /// Mean masked BCE of the selection module over the epoch's training steps.
+    pub train_selection: f64,
+    /// Mean rotation L2 loss (normalised units, includes augmented copies).
+    pub train_rotation: f64,
+    /// Mean translation L2 loss (normalised units).
+    pub train_translation: f64,
+    /// Validation selection BCE (all rows).
+    pub val_selection: f64,
+    /// Validation rotation L2 loss (normalised, no augmentation).
+    pub val_rotation: f64,
+    /// Validation translation L2 loss (normalised).
+    pub val_translation: f64,
+    /// Validation mean translation error of the predicted motion, metres.
+    pub val_t_err_m: f64,
+    /// Validation mean rotation error of the predicted motion, degrees.
+    pub val_r_err_deg: f64,
+    /// Validation: fraction of the top-k selected real rows that are inliers.
+    pub val_topk_inlier: f64,
+    /// Training throughput, pairs per second (selection + regressor steps).
+    pub pairs_per_s: f64,
+    /// Wall-clock seconds of the epoch (training + validation).
+    pub epoch_s: f64,
+}
+
+impl EpochRecord {
+    /// The validation score the best checkpoint minimises: rotation + translation loss (both normalised).
+    pub fn val_score(&self) -> f64 {
+        self.val_rotation + self.val_translation
+    }
+    const CSV_HEADER: &str = "epoch,train_selection,train_rotation,train_translation,val_selection,val_rotation,\
+val_translation,val_t_err_m,val_r_err_deg,val_topk_inlier,pairs_per_s,epoch_s";
+    fn csv_line(&self) -> String {
+        format!(
+            "{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.5},{:.5},{:.4},{:.1},{:.1}",
+            self.epoch,
+            self.train_selection,
+            self.train_rotation,
+            self.train_translation,
+            self.val_selection,
+            self.val_rotation,
+            self.val_translation,
+            self.val_t_err_m,
+            self.val_r_err_deg,
+            self.val_topk_inlier,
+            self.pairs_per_s,
+            self.epoch_s
+        )
+    }
+}
+
+/// Resume state (`state.json`).
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+struct RunState {
+    epochs_done: usize,
+    history: Vec<EpochRecord>,
+    best_epoch: Option<usize>,
+    last_checkpoint: Option<String>,
+    adam_steps: [i64; 3],
+}
+
+/// What a run folder's `config.json` holds: the configuration and the data it was trained on.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunConfig {
+    /// Every hyper-parameter and the seed.
+    pub config: LodoConfig,
+    /// Training sequences (names).
+    pub train_sequences: Vec<String>,
+    /// Validation sequences (names).
+    pub val_sequences: Vec<String>,
+}
+
+/// Progress callbacks (the CLI draws a progress bar with them).
+pub trait TrainObserver {
+    /// An epoch starts with `steps` training steps.
+    fn epoch_start(&mut self, _epoch: usize, _epochs: usize, _steps: usize) {}
+    /// A step finished; running means of the three losses so far in this epoch.
+    fn step(&mut self, _step: usize, _selection: f64, _rotation: f64, _translation: f64) {}
+    /// An epoch finished (training and validation).
+    fn epoch_end(&mut self, _record: &EpochRecord, _is_best: bool) {}
+    /// A notice (resume, time budget).
+    fn message(&mut self, _text: &str) {}
+}
+
+/// An observer that ignores everything.
+pub struct Silent;
+impl TrainObserver for Silent {}
+
+/// Result of [`train`].
+#[derive(Clone, Debug)]
+pub struct TrainSummary {
+    /// Every finished epoch, including those of earlier (resumed) runs.
+    pub history: Vec<EpochRecord>,
+    /// The best epoch (1-based).
+    pub best_epoch: Option<usize>,
+    /// Epochs run by this call.
+    pub epochs_run: usize,
+    /// Epoch count resumed from.
+    pub resumed_from: usize,
+    /// Why training stopped.
+    pub stop_reason: String,
+}
+
+/// One training or validation pair.
+#[derive(Clone, Copy)]
+struct PairRef {
+    seq: usize,
+    pair: usize,
+}
+
+fn usable_pairs(seqs: &[MkpSequence], min_mkps: usize) -> Vec<PairRef> {
+    let mut out = Vec::new();
+    for (s, seq) in seqs.iter().enumerate() {
+        for p in 0..seq.len() {
+            if seq.pair_mask(p).iter().filter(|&&m| m != 0).count() >= min_mkps {
+                out.push(PairRef { seq: s, pair: p });
+            }
+        }
+    }
+    out
+}
+
+/// A batch on the CPU, as tensors.
+struct Batch {
+    rows: Tensor,
+    mask: Tensor,
+    labels: Tensor,
+    motions: Vec<Isometry3<f64>>,
+}
+
+fn rows_per_pair(seqs: &[MkpSequence]) -> Result<usize> {
+    let m = seqs.first().map(|s| s.rows).unwrap_or(0);
+    if let Some(bad) = seqs.iter().find(|s| s.rows != m) {
+        return Err(ModelError::Input(format!(
+            "sequence {} has {} rows per pair, others {m}",
+            bad.name, bad.rows
+        )));
+    }
+    Ok(m)
+}
+
+/// Gather pairs into tensors. With `subsample = Some(s)`, each pair keeps `s` rows: its real rows in random order
+/// first, then filler.
+fn make_batch(
+    seqs: &[MkpSequence],
+    refs: &[PairRef],
+    subsample: Option<usize>,
+    threshold_m: f64,
+    rng: &mut ChaCha8Rng,
+) -> Batch {
+    let m = seqs[refs[0].seq].rows;
+    let s = subsample.map_or(m, |s| s.min(m));
+    let b = refs.len();
+    let mut rows = Vec::with_capacity(b * s * 6);
+    let mut mask = Vec::with_capacity(b * s);
+    let mut labels = Vec::with_capacity(b * s);
+    let mut motions = Vec::with_capacity(b);
+    let mut order: Vec<usize> = Vec::with_capacity(m);
+    for r in refs {
+        let seq = &seqs[r.seq];
+        let (mk, ma, re) = (seq.pair_mkps(r.pair), seq.pair_mask(r.pair), seq.pair_residual_m(r.pair));
+        order.clear();
+        if s < m {
+            let mut real: Vec<usize> = (0..m).filter(|&i| ma[i] != 0).collect();
+            real.shuffle(rng);
+            order.extend(real);
+            order.extend((0..m).filter(|&i| ma[i] == 0));
+            order.truncate(s);
+        } else {
+            order.extend(0..m);
+        }
+        for &i in &order {
+            rows.extend_from_slice(&mk[i * 6..i * 6 + 6]);
+            let real = ma[i] != 0;
+            mask.push(if real { 1.0f32 } else { 0.0 });
+            labels.push(if real && f64::from(re[i]) < threshold_m { 1.0f32 } else { 0.0 });
+        }
+        motions.push(seq.next_from_prev[r.pair]);
+    }
+    let (b, s) = (b as i64, s as i64);
+    Batch {
+        rows: Tensor::from_slice(&rows).view([b, s, 6]),
+        mask: Tensor::from_slice(&mask).view([b, s]),
+        labels: Tensor::from_slice(&labels).view([b, s]),
+        motions,
+    }
+}
+
+fn targets(motions: &[Isometry3<f64>], rot_scale: f64, trans_scale: f64) -> (Tensor, Tensor) {
+    let b = motions.len() as i64;
+    let mut r = Vec::with_capacity(motions.len() * 3);
+    let mut t = Vec::with_capacity(motions.len() * 3);
+    for m in motions {
+        r.extend(vector_from_rotation(&m.rotation).map(|x| (x / rot_scale) as f32));
+        t.extend([m.translation.x, m.translation.y, m.translation.z].map(|x| (x / trans_scale) as f32));
+    }
+    (Tensor::from_slice(&r).view([b, 3]), Tensor::from_slice(&t).view([b, 3]))
+}
+
+/// Masked binary cross-entropy of selection logits against labels, mean over real rows.
+pub fn selection_loss(logits: &Tensor, labels: &Tensor, mask: &Tensor) -> Tensor {
+    let bce = logits.binary_cross_entropy_with_logits::<Tensor>(labels, None, None, Reduction::None);
+    (bce * mask).sum(Kind::Float) / mask.sum(Kind::Float).clamp_min(1.0)
+}
+
+/// L2 loss: squared Euclidean distance per sample, mean over the batch.
+pub fn l2_loss(pred: &Tensor, target: &Tensor) -> Tensor {
+    (pred - target).square().sum_dim_intlist([1i64].as_slice(), false, Kind::Float).mean(Kind::Float)
+}
+
+/// Yaw augmentation (Algorithm 2, our reading): for each pair, draw β ~ U(−r, r), rotate the frame-(i+1) points
+/// by Yaw(β) and compose the ground truth: `next_from_prev' = Yaw(β) · next_from_prev`. Returns the augmented
+/// selected rows and their rotation targets (normalised).
+fn augment(
+    sel: &Tensor,
+    motions: &[Isometry3<f64>],
+    ratio: f64,
+    rot_scale: f64,
+    rng: &mut ChaCha8Rng,
+) -> (Tensor, Tensor) {
+    let b = motions.len() as i64;
+    let mut yt = Vec::with_capacity(motions.len() * 9);
+    let mut tgt = Vec::with_capacity(motions.len() * 3);
+    for m in motions {
+        let beta = rng.random_range(-ratio..ratio);
+        let y = yaw(beta);
+        // Row vectors: q' = q · Yᵀ.
+        let ytm = y.matrix().transpose();
+        for r in 0..3 {
+            for c in 0..3 {
+                yt.push(ytm[(r, c)] as f32);
+            }
+        }
+        let rot = UnitQuaternion::from_rotation_matrix(&y) * m.rotation;
+        tgt.extend(vector_from_rotation(&rot).map(|x| (x / rot_scale) as f32));
+    }
+    let yt = Tensor::from_slice(&yt).view([b, 3, 3]);
+    let p = sel.narrow(2, 0, 3);
+    let q = sel.narrow(2, 3, 3).bmm(&yt);
+    (Tensor::cat(&[p, q], 2), Tensor::from_slice(&tgt).view([b, 3]))
+}
+
+fn epoch_rng(seed: u64, epoch: usize, stream: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((epoch as u64) << 8) ^ stream)
+}
+
+/// Validation figures of a set of sequences with the current networks.
+pub fn evaluate(nets: &Networks, seqs: &[MkpSequence], config: &LodoConfig) -> Result<EpochRecord> {
+    let refs = usable_pairs(seqs, config.model.min_mkps);
+    let mut rec = EpochRecord::default();
+    if refs.is_empty() {
+        return Ok(rec);
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let (mut n, mut sel_in, mut sel_all) = (0usize, 0.0f64, 0.0f64);
+    let thr = config.model.selection.label_threshold_m;
+    for chunk in refs.chunks(64) {
+        let batch = make_batch(seqs, chunk, None, thr, &mut rng);
+        let (rt, tt) = targets(
+            &batch.motions,
+            config.model.rotation.output_scale,
+            config.model.translation.output_scale,
+        );
+        let (bce, pred, sel_mask, sel_labels) = tch::no_grad(|| {
+            let x = nets.encode(&batch.rows, &batch.mask);
+            let logits = nets.selection.forward_t(&x, false);
+            let bce = selection_loss(&logits, &batch.labels, &batch.mask).double_value(&[]);
+            let scores = logits.sigmoid() * &batch.mask + (&batch.mask - 1.0);
+            let k = (config.model.selection.top_k as i64).min(batch.rows.size()[1]);
+            let (_, idx) = scores.topk(k, 1, true, true);
+            let sel = batch.rows.gather(1, &idx.unsqueeze(-1).expand([-1, -1, 6], false), false);
+            let sel_mask = batch.mask.gather(1, &idx, false);
+            let sel_labels = batch.labels.gather(1, &idx, false);
+            (bce, nets.regress(&sel, &sel_mask, false), sel_mask, sel_labels)
+        });
+        let c = chunk.len() as f64;
+        rec.val_selection += bce * c;
+        let rl = l2_loss(&(&pred.rotation_vec / config.model.rotation.output_scale), &rt).double_value(&[]);
+        let tl =
+            l2_loss(&(&pred.translation_m / config.model.translation.output_scale), &tt).double_value(&[]);
+        rec.val_rotation += rl * c;
+        rec.val_translation += tl * c;
+        sel_in += sel_labels.sum(Kind::Float).double_value(&[]);
+        sel_all += sel_mask.sum(Kind::Float).double_value(&[]);
+        for (est, gt) in Networks::motions(&pred)?.iter().zip(&batch.motions) {
+            let e = est.inverse() * gt;
+            rec.val_t_err_m += e.translation.vector.norm();
+            rec.val_r_err_deg += e.rotation.angle().to_degrees();
+        }
+        n += chunk.len();
+    }
+    let n = n as f64;
+    rec.val_selection /= n;
+    rec.val_rotation /= n;
+    rec.val_translation /= n;
+    rec.val_t_err_m /= n;
+    rec.val_r_err_deg /= n;
+    rec.val_topk_inlier = if sel_all > 0.0 { sel_in / sel_all } else { 0.0 };
+    Ok(rec)
+}
+
+struct Optimisers {
+    selection: Adam,
+    rotation: Adam,
+    translation: Adam,
+}
+
+impl Optimisers {
+    fn new(nets: &Networks, lr: f64) -> Self {
+        Self {
+            selection: Adam::new(&nets.selection_vs, lr),
+            rotation: Adam::new(&nets.rotation_vs, lr),
+            translation: Adam::new(&nets.translation_vs, lr),
+        }
+    }
+    fn all(&self) -> [&Adam; 3] {
+        [&self.selection, &self.rotation, &self.translation]
+    }
+    fn all_mut(&mut self) -> [&mut Adam; 3] {
+        [&mut self.selection, &mut self.rotation, &mut self.translation]
+    }
+}
+
+fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| ModelError::Config(e.to_string()))?;
+    lodo_kitti::write_atomic(path, text.as_bytes())?;
+    Ok(())
+}
+
+fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(|e| ModelError::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| ModelError::checkpoint(path, format!("unreadable JSON: {e}")))
+}
+
+/// Read a run folder's `config.json`.
+pub fn read_run_config(run_dir: &Path) -> Result<RunConfig> {
+    read_json(&run_dir.join("config.json"))
+}
+
+/// The training data of a run.
+pub struct TrainData<'a> {
+    /// Training sequences.
+    pub train: &'a [MkpSequence],
+    /// Validation sequences (the best checkpoint is chosen on them).
+    pub val: &'a [MkpSequence],
+}
+
+/// Train (or resume training) into `run_dir`.
+///
+/// If `run_dir/state.json` exists the run resumes after its last finished epoch; the stored configuration must
+/// equal `config` except for `train.epochs` and `train.max_minutes`, which may be changed to extend a run.
+pub fn train(
+    run_dir: &Path,
+    data: &TrainData<'_>,
+    config: &LodoConfig,
+    observer: &mut dyn TrainObserver,
+) -> Result<TrainSummary> {
+    config.validate()?;
+    if data.train.is_empty() || data.val.is_empty() {
+        return Err(ModelError::Input("need at least one training and one validation sequence".into()));
+    }
+    rows_per_pair(&[data.train, data.val].concat())?;
+    std::fs::create_dir_all(run_dir).map_err(|e| ModelError::io(run_dir, e))?;
+    tch::set_num_threads(config.train.threads);
+    let run_config = RunConfig {
+        config: config.clone(),
+        train_sequences: data.train.iter().map(|s| s.name.clone()).collect(),
+        val_sequences: data.val.iter().map(|s| s.name.clone()).collect(),
+    };
+    let state_path = run_dir.join("state.json");
+    let config_path = run_dir.join("config.json");
+
+    tch::manual_seed(config.seed as i64);
+    let mut nets = Networks::new(&config.model);
+    let mut opts = Optimisers::new(&nets, config.train.learning_rate);
+    let mut state = RunState::default();
+
+    if state_path.is_file() {
+        let stored: RunConfig = read_json(&config_path)?;
+        let mut a = stored.clone();
+        let mut b = run_config.clone();
+        for c in [&mut a.config, &mut b.config] {
+            c.train.epochs = 0;
+            c.train.max_minutes = None;
+        }
+        if a != b {
+            let (sa, sb) =
+                (serde_json::to_value(&a).unwrap_or_default(), serde_json::to_value(&b).unwrap_or_default());
+            return Err(ModelError::ResumeMismatch {
+                path: run_dir.into(),
+                message: first_difference(&sa, &sb, ""),
+            });
+        }
+        state = read_json(&state_path)?;
+        if let Some(name) = &state.last_checkpoint {
+            let path = run_dir.join(name);
+            let tensors = read_tensors(&path)?;
+            nets.load_named(&tensors, &path)?;
+            for (i, (m, opt)) in MODULES.iter().zip(opts.all_mut()).enumerate() {
+                opt.load_state(&tensors, &format!("adam.{m}"), state.adam_steps[i], &path)?;
+            }
+        }
+        observer.message(&format!("resuming {} after epoch {}", run_dir.display(), state.epochs_done));
+    }
+    write_json(&config_path, &run_config)?;
+
+    let train_refs = usable_pairs(data.train, config.model.min_mkps);
+    if train_refs.is_empty() {
+        return Err(ModelError::Input("no training pair has enough real MKP rows".into()));
+    }
+    let resumed_from = state.epochs_done;
+    let started = Instant::now();
+    let budget_s = config.train.max_minutes.map(|m| m * 60.0);
+    let mut last_epoch_s = 0.0f64;
+    let mut epochs_run = 0;
+    let mut stop_reason = format!("reached {} epochs", config.train.epochs);
+    let tc = &config.train;
+    let bs = tc.batch_size;
+    let steps = train_refs.len().div_ceil(bs);
+
+    while state.epochs_done < tc.epochs {
+        if let Some(b) = budget_s
+            && started.elapsed().as_secs_f64() + last_epoch_s > b
+        {
+            stop_reason = format!("time budget of {:.1} min", b / 60.0);
+            break;
+        }
+        let epoch = state.epochs_done + 1;
+        let t0 = Instant::now();
+        tch::manual_seed((config.seed as i64).wrapping_mul(1000).wrapping_add(epoch as i64));
+        let mut rng = epoch_rng(config.seed, epoch, 1);
+        let mut order = train_refs.clone();
+        order.shuffle(&mut rng);
+        observer.epoch_start(epoch, tc.epochs, steps);
+        let (mut ls, mut lr_, mut lt) = (0.0, 0.0, 0.0);
+        for (step, chunk) in order.chunks(bs).enumerate() {
+            let (s, r, t) = train_step(&nets, &mut opts, data.train, chunk, config, &mut rng);
+            ls += s;
+            lr_ += r;
+            lt += t;
+            let k = (step + 1) as f64;
+            observer.step(step + 1, ls / k, lr_ / k, lt / k);
+        }
+        let train_s = t0.elapsed().as_secs_f64();
+        let mut rec = evaluate(&nets, data.val, config)?;
+        rec.epoch = epoch;
+        rec.train_selection = ls / steps as f64;
+        rec.train_rotation = lr_ / steps as f64;
+        rec.train_translation = lt / steps as f64;
+        rec.pairs_per_s = train_refs.len() as f64 / train_s.max(1e-9);
+        rec.epoch_s = t0.elapsed().as_secs_f64();
+        last_epoch_s = rec.epoch_s;
+
+        let best_score = state.best_epoch.and_then(|e| state.history.get(e - 1)).map(EpochRecord::val_score);
+        let is_best = best_score.is_none_or(|b| rec.val_score() < b);
+        if is_best {
+            nets.save_weights(&run_dir.join("best.safetensors"))?;
+            write_json(&run_dir.join("best.json"), &rec)?;
+            state.best_epoch = Some(epoch);
+        }
+        // Checkpoint, then the state that names it, then remove the older checkpoint.
+        let ckpt = format!("last-epoch-{epoch:03}.safetensors");
+        let mut tensors = nets.named_weights();
+        for (m, opt) in MODULES.iter().zip(opts.all()) {
+            tensors.extend(opt.state_tensors(&format!("adam.{m}")));
+        }
+        write_tensors(&run_dir.join(&ckpt), &tensors)?;
+        let previous = state.last_checkpoint.replace(ckpt);
+        state.epochs_done = epoch;
+        state.adam_steps = [opts.selection.step, opts.rotation.step, opts.translation.step];
+        state.history.push(rec.clone());
+        write_csv(&run_dir.join("losses.csv"), &state.history)?;
+        write_json(&state_path, &state)?;
+        if let Some(p) = previous
+            && Some(&p) != state.last_checkpoint.as_ref()
+        {
+            let _ = std::fs::remove_file(run_dir.join(p));
+        }
+        observer.epoch_end(&rec, is_best);
+        epochs_run += 1;
+    }
+    Ok(TrainSummary {
+        history: state.history,
+        best_epoch: state.best_epoch,
+        epochs_run,
+        resumed_from,
+        stop_reason,
+    })
+}
+
+fn write_csv(path: &Path, history: &[EpochRecord]) -> Result<()> {
+    let mut text = String::from(EpochRecord::CSV_HEADER);
+    text.push('\n');
+    for r in history {
+        text.push_str(&r.csv_line());
+        text.push('\n');
+    }
+    lodo_kitti::write_atomic(path, text.as_bytes())?;
+    Ok(())
+}
+
+fn first_difference(a: &serde_json::Value, b: &serde_json::Value, at: &str) -> String {
+    match (a.as_object(), b.as_object()) {
+        (Some(x), Some(y)) => {
+            for (k, va) in x {
+                let vb = y.get(k).unwrap_or(&serde_json::Value::Null);
+                if va != vb {
+                    return first_difference(
+                        va,
+                        vb,
+                        &format!("{at}{}{k}", if at.is_empty() { "" } else { "." }),
+                    );
+                }
+            }
+            format!("{at} differs")
+        }
+        _ => format!("{at}: stored {a}, asked {b}"),
+    }
+}
+
+/// One alternating step: (1) update the selection module on its masked BCE; (2) with the updated selection
+/// (eval mode, no gradient), take the top-k rows of every pair from *all* its rows and update the rotation
+/// module (on the selected rows plus yaw-augmented copies) and the translation module (on the selected rows).
+fn train_step(
+    nets: &Networks,
+    opts: &mut Optimisers,
+    seqs: &[MkpSequence],
+    chunk: &[PairRef],
+    config: &LodoConfig,
+    rng: &mut ChaCha8Rng,
+) -> (f64, f64, f64) {
+    let mc = &config.model;
+    let thr = mc.selection.label_threshold_m;
+    // (1) selection
+    let sub = make_batch(seqs, chunk, config.train.selection_subsample, thr, rng);
+    opts.selection.zero_grad();
+    let logits = nets.selection.forward_t(&nets.encode(&sub.rows, &sub.mask), true);
+    let sel_loss = selection_loss(&logits, &sub.labels, &sub.mask);
+    sel_loss.backward();
+    opts.selection.step();
+
+    // (2) regressors on the top-k of all rows
+    let full = if config.train.selection_subsample.is_some() {
+        make_batch(seqs, chunk, None, thr, rng)
+    } else {
+        sub
+    };
+    let (sel, sel_mask) = nets.select_top_k(&full.rows, &full.mask);
+    let (rt, tt) = targets(&full.motions, mc.rotation.output_scale, mc.translation.output_scale);
+    let mut rot_in = vec![sel.shallow_clone()];
+    let mut rot_tgt = vec![rt];
+    if let Some(r) = mc.rotation.aug_ratio {
+        for _ in 0..mc.rotation.aug_copies {
+            let (rows, tgt) = augment(&sel, &full.motions, r, mc.rotation.output_scale, rng);
+            rot_in.push(rows);
+            rot_tgt.push(tgt);
+        }
+    }
+    let copies = rot_in.len() as i64;
+    let rot_rows = Tensor::cat(&rot_in, 0);
+    let rot_mask = sel_mask.repeat([copies, 1]);
+    let rot_tgt = Tensor::cat(&rot_tgt, 0);
+    opts.rotation.zero_grad();
+    opts.translation.zero_grad();
+    let rot_pred = nets.rotation.forward_t(&nets.encode(&rot_rows, &rot_mask), true);
+    let trans_pred = nets.translation.forward_t(&nets.encode(&sel, &sel_mask), true);
+    let rot_loss = l2_loss(&rot_pred, &rot_tgt);
+    let trans_loss = l2_loss(&trans_pred, &tt);
+    (&rot_loss + &trans_loss).backward();
+    opts.rotation.step();
+    opts.translation.step();
+    (sel_loss.double_value(&[]), rot_loss.double_value(&[]), trans_loss.double_value(&[]))
+}
+
+/// Path of the best weights in a run folder.
+pub fn best_weights_path(run_dir: &Path) -> PathBuf {
+    run_dir.join("best.safetensors")
+}

@@ -1,0 +1,344 @@
+//! Tests of lodo-model on small synthetic MKP datasets written in the exact file format of `lodo preprocess`.
+
+use std::collections::HashMap;
+
+use approx::assert_relative_eq;
+use lodo_model::data::{SyntheticSpec, load_sequence, load_sequences, synthetic_sequence, write_sequence};
+use lodo_model::model::{Networks, read_tensors, write_tensors};
+use lodo_model::nets::encode_rows;
+use lodo_model::quat::{rotation_from_vector, vector_from_rotation};
+use lodo_model::train::{Silent, TrainData, l2_loss, selection_loss, train};
+use lodo_model::{LodoConfig, LodoNet, MkpFrontEnd, ModelError, MotionSource, Odometry};
+use nalgebra::{UnitQuaternion, Vector3};
+use tch::{Kind, Tensor, nn::ModuleT};
+
+fn tiny() -> LodoConfig {
+    let mut c = LodoConfig::preset("tiny").unwrap();
+    c.train.threads = 1;
+    c
+}
+
+fn spec(pairs: usize, seed: u64) -> SyntheticSpec {
+    SyntheticSpec { pairs, rows: 64, seed, ..Default::default() }
+}
+
+#[test]
+fn dataset_file_round_trips_and_bad_files_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = synthetic_sequence(&spec(5, 3));
+    let path = dir.path().join("00.safetensors");
+    write_sequence(&path, &seq).unwrap();
+    let back = load_sequence(&path).unwrap();
+    assert_eq!(back.len(), 5);
+    assert_eq!(back.rows, 64);
+    assert_eq!(back.mkps, seq.mkps);
+    assert_eq!(back.mask, seq.mask);
+    for (a, b) in back.next_from_prev.iter().zip(&seq.next_from_prev) {
+        assert_relative_eq!(a.to_homogeneous(), b.to_homogeneous(), epsilon = 1e-12);
+    }
+    // Residuals agree with the motions (the file's own definition).
+    for p in 0..back.len() {
+        let rows = back.pair_mkps(p);
+        for i in 0..back.rows {
+            if back.pair_mask(p)[i] == 0 {
+                continue;
+            }
+            let r = &rows[i * 6..i * 6 + 6];
+            let pi = nalgebra::Point3::new(r[0], r[1], r[2]).cast::<f64>();
+            let qi = nalgebra::Point3::new(r[3], r[4], r[5]).cast::<f64>();
+            let res = (back.next_from_prev[p] * pi - qi).norm();
+            assert!((res - f64::from(back.pair_residual_m(p)[i])).abs() < 1e-3);
+        }
+    }
+    let loaded = load_sequences(dir.path(), &["00".to_string()]).unwrap();
+    assert_eq!(loaded[0].name, "00");
+    let err = load_sequences(dir.path(), &["07".to_string()]).unwrap_err();
+    assert!(matches!(err, ModelError::MissingSequence { .. }), "{err}");
+
+    // Wrong dtype for the mask: a clear error naming the tensor.
+    let bad = dir.path().join("bad.safetensors");
+    let t = vec![
+        ("mkps".to_string(), Tensor::zeros([2, 4, 6], (Kind::Float, tch::Device::Cpu))),
+        ("mask".to_string(), Tensor::zeros([2, 4], (Kind::Float, tch::Device::Cpu))),
+        ("residual_m".to_string(), Tensor::zeros([2, 4], (Kind::Float, tch::Device::Cpu))),
+        ("next_from_prev".to_string(), Tensor::eye(4, (Kind::Double, tch::Device::Cpu)).repeat([2, 1, 1])),
+    ];
+    write_tensors(&bad, &t).unwrap();
+    let err = load_sequence(&bad).unwrap_err().to_string();
+    assert!(err.contains("mask") && err.contains("dtype"), "{err}");
+    std::fs::write(&bad, b"not safetensors").unwrap();
+    assert!(matches!(load_sequence(&bad), Err(ModelError::Dataset { .. })));
+}
+
+#[test]
+fn shapes_and_masks() {
+    let c = tiny();
+    tch::manual_seed(0);
+    let nets = Networks::new(&c.model);
+    let seq = synthetic_sequence(&spec(3, 1));
+    let rows = Tensor::from_slice(&seq.mkps).view([3, 64, 6]);
+    let mask = Tensor::from_slice(&seq.mask).view([3, 64]).to_kind(Kind::Float);
+    let x = encode_rows(&rows, &mask, &c.model.input);
+    assert_eq!(x.size(), [3, 64, 7]);
+    assert_eq!(nets.selection.forward_t(&x, false).size(), [3, 64]);
+    assert_eq!(nets.rotation.forward_t(&x, false).size(), [3, 3]);
+    assert_eq!(nets.translation.forward_t(&x, false).size(), [3, 3]);
+    let (sel, sel_mask) = nets.select_top_k(&rows, &mask);
+    assert_eq!(sel.size(), [3, 16, 6]);
+    assert_eq!(sel_mask.size(), [3, 16]);
+    // Filler rows are never selected while real rows remain.
+    assert_eq!(sel_mask.sum(Kind::Float).double_value(&[]), 48.0);
+
+    // Filler rows do not change any output, whatever their contents.
+    let garbage = Tensor::randn([3, 64, 6], (Kind::Float, tch::Device::Cpu)) * 100.0;
+    let keep = mask.unsqueeze(-1);
+    let rows2 = &rows * &keep + garbage * (1.0 - &keep);
+    let a = nets.predict_batch(&rows, &mask);
+    let b = nets.predict_batch(&rows2, &mask);
+    assert!(a.rotation_vec.equal(&b.rotation_vec));
+    assert!(a.translation_m.equal(&b.translation_m));
+    let sa = nets.scores(&rows, &mask, false) * &mask;
+    let sb = nets.scores(&rows2, &mask, false) * &mask;
+    assert!(sa.equal(&sb));
+
+    // Filler rows do not count in the selection loss.
+    let logits = Tensor::randn([3, 64], (Kind::Float, tch::Device::Cpu));
+    let labels = Tensor::ones([3, 64], (Kind::Float, tch::Device::Cpu));
+    let l1 = selection_loss(&logits, &labels, &mask);
+    let logits2 = &logits * &mask + (1.0 - &mask) * -50.0;
+    let l2 = selection_loss(&logits2, &labels, &mask);
+    assert_relative_eq!(l1.double_value(&[]), l2.double_value(&[]), epsilon = 1e-6);
+}
+
+#[test]
+fn gradients_reach_every_parameter() {
+    let c = tiny();
+    tch::manual_seed(0);
+    let nets = Networks::new(&c.model);
+    let seq = synthetic_sequence(&spec(4, 2));
+    let rows = Tensor::from_slice(&seq.mkps).view([4, 64, 6]);
+    let mask = Tensor::from_slice(&seq.mask).view([4, 64]).to_kind(Kind::Float);
+    let x = encode_rows(&rows, &mask, &c.model.input);
+    let labels = Tensor::from_slice(&seq.residual_m).view([4, 64]).lt(0.3).to_kind(Kind::Float) * &mask;
+    let sel = selection_loss(&nets.selection.forward_t(&x, true), &labels, &mask);
+    let target = Tensor::ones([4, 3], (Kind::Float, tch::Device::Cpu));
+    let rot = l2_loss(&nets.rotation.forward_t(&x, true), &target);
+    let trans = l2_loss(&nets.translation.forward_t(&x, true), &target);
+    (sel + rot + trans).backward();
+    let weights = nets.named_weights();
+    assert!(weights.len() > 10);
+    for (name, t) in weights {
+        let g = t.grad();
+        assert!(g.defined(), "{name}: no gradient");
+        assert!(g.abs().sum(Kind::Float).double_value(&[]) > 0.0, "{name}: zero gradient");
+    }
+}
+
+fn write_dataset(dir: &std::path::Path) {
+    for (name, seed, pairs) in [("00", 11, 48), ("01", 12, 16)] {
+        write_sequence(&dir.join(format!("{name}.safetensors")), &synthetic_sequence(&spec(pairs, seed)))
+            .unwrap();
+    }
+}
+
+#[test]
+fn tiny_batch_can_be_overfit() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = synthetic_sequence(&SyntheticSpec { pairs: 8, rows: 64, seed: 5, ..Default::default() });
+    let mut c = tiny();
+    c.train.epochs = 800;
+    c.train.batch_size = 8;
+    c.train.learning_rate = 3e-3;
+    c.train.selection_subsample = None;
+    c.model.rotation.aug_ratio = None;
+    let data = TrainData { train: std::slice::from_ref(&seq), val: std::slice::from_ref(&seq) };
+    let s = train(dir.path(), &data, &c, &mut Silent).unwrap();
+    let first = &s.history[0];
+    let last = s.history.last().unwrap();
+    eprintln!("first {first:?}\nlast {last:?}");
+    assert!(last.train_selection < 0.5 * first.train_selection, "selection did not fit");
+    assert!(last.val_translation < 0.05 * first.val_translation, "translation did not fit");
+    assert!(last.val_rotation < 0.1 * first.val_rotation, "rotation did not fit");
+    assert!(last.val_t_err_m < 0.1, "t_err {}", last.val_t_err_m);
+}
+
+#[test]
+fn training_is_deterministic_resumes_exactly_and_checkpoints_reload_bit_identically() {
+    let data_dir = tempfile::tempdir().unwrap();
+    write_dataset(data_dir.path());
+    let seqs = load_sequences(data_dir.path(), &["00".into(), "01".into()]).unwrap();
+    let (tr, va) = seqs.split_at(1);
+    let data = TrainData { train: tr, val: va };
+    let mut c = tiny();
+    c.train.epochs = 3;
+
+    let a = tempfile::tempdir().unwrap();
+    let sa = train(a.path(), &data, &c, &mut Silent).unwrap();
+    assert_eq!(sa.history.len(), 3);
+    // Interrupted after 1 epoch, then restarted with the same folder and a larger epoch count.
+    let b = tempfile::tempdir().unwrap();
+    let mut c1 = c.clone();
+    c1.train.epochs = 1;
+    train(b.path(), &data, &c1, &mut Silent).unwrap();
+    let sb = train(b.path(), &data, &c, &mut Silent).unwrap();
+    assert_eq!(sb.resumed_from, 1);
+    assert_eq!(sb.epochs_run, 2);
+    // (Records of epochs before the restart come back through state.json, so compare with a tolerance; the
+    // weights below are compared bit for bit.)
+    for (x, y) in sa.history.iter().zip(&sb.history) {
+        assert_relative_eq!(x.train_selection, y.train_selection, max_relative = 1e-12);
+        assert_relative_eq!(x.val_rotation, y.val_rotation, max_relative = 1e-12);
+        assert_relative_eq!(x.val_translation, y.val_translation, max_relative = 1e-12);
+    }
+    let wa = read_tensors(&a.path().join("best.safetensors")).unwrap();
+    let wb = read_tensors(&b.path().join("best.safetensors")).unwrap();
+    assert_eq!(wa.len(), wb.len());
+    for (k, t) in &wa {
+        assert!(t.equal(&wb[k]), "{k} differs between the uninterrupted and the resumed run");
+    }
+    assert!(a.path().join("losses.csv").is_file());
+    let csv = std::fs::read_to_string(a.path().join("losses.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 4);
+
+    // A different config in the same folder is refused.
+    let mut c2 = c.clone();
+    c2.seed = 99;
+    let err = train(a.path(), &data, &c2, &mut Silent).unwrap_err();
+    assert!(matches!(err, ModelError::ResumeMismatch { .. }), "{err}");
+
+    // Reload: bit-identical outputs to the in-memory networks of the saved weights.
+    let model = LodoNet::load(a.path()).unwrap();
+    let again = LodoNet::load(a.path()).unwrap();
+    let seq = &va[0];
+    let rows: Vec<[f32; 6]> = seq.pair_mkps(0).chunks_exact(6).map(|r| r.try_into().unwrap()).collect();
+    let mask: Vec<bool> = seq.pair_mask(0).iter().map(|&m| m != 0).collect();
+    let m1 = model.predict(&rows, Some(&mask)).unwrap();
+    let m2 = again.predict(&rows, Some(&mask)).unwrap();
+    assert_eq!(m1.to_homogeneous(), m2.to_homogeneous());
+    let mut fresh = Networks::new(&c.model);
+    fresh.load_named(&wa, &a.path().join("best.safetensors")).unwrap();
+    let r = Tensor::from_slice(seq.pair_mkps(0)).view([1, 64, 6]);
+    let m = Tensor::from_slice(seq.pair_mask(0)).view([1, 64]).to_kind(Kind::Float);
+    let p1 = fresh.predict_batch(&r, &m);
+    let p2 = model.networks().predict_batch(&r, &m);
+    assert!(p1.rotation_vec.equal(&p2.rotation_vec) && p1.translation_m.equal(&p2.translation_m));
+}
+
+#[test]
+fn corrupt_or_mismatched_checkpoints_give_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = tiny();
+    tch::manual_seed(0);
+    let nets = Networks::new(&c.model);
+    let path = dir.path().join("w.safetensors");
+    nets.save_weights(&path).unwrap();
+
+    // Other widths.
+    let mut other = c.model.clone();
+    other.rotation.widths.encoder = vec![8, 8, 8];
+    let err = LodoNet::from_parts(LodoConfig { model: other, ..c.clone() }, &path).err().unwrap().to_string();
+    assert!(err.contains("bad checkpoint") && err.contains("rotation."), "{err}");
+    // Missing tensor.
+    let mut t: HashMap<String, Tensor> = read_tensors(&path).unwrap();
+    t.remove("translation.out.bias");
+    let list: Vec<(String, Tensor)> = t.into_iter().collect();
+    write_tensors(&path, &list).unwrap();
+    let err = LodoNet::from_parts(c.clone(), &path).err().unwrap().to_string();
+    assert!(err.contains("translation.out.bias") && err.contains("missing"), "{err}");
+    // Corrupt bytes.
+    std::fs::write(&path, b"\x10\x00\x00\x00\x00\x00\x00\x00{garbage").unwrap();
+    let err = LodoNet::from_parts(c.clone(), &path).err().unwrap().to_string();
+    assert!(err.contains("bad checkpoint"), "{err}");
+    // Truncated real file.
+    nets.save_weights(&path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+    assert!(matches!(LodoNet::from_parts(c.clone(), &path), Err(ModelError::Checkpoint { .. })));
+    // Missing run folder.
+    assert!(LodoNet::load(&dir.path().join("nope")).is_err());
+}
+
+#[test]
+fn quaternion_sign_convention_round_trips() {
+    for (axis, angle) in [
+        (Vector3::z(), 0.03),
+        (Vector3::new(1.0, 2.0, -0.5), -0.2),
+        (Vector3::x(), 3.0),
+        (Vector3::new(-0.3, 0.1, 1.0), 1.2),
+    ] {
+        let r = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle);
+        // Both signs of the quaternion give the same vector, with w >= 0.
+        let neg = UnitQuaternion::new_unchecked(-r.into_inner());
+        let v = vector_from_rotation(&r);
+        assert_eq!(v, vector_from_rotation(&neg));
+        let back = rotation_from_vector(v);
+        assert!(back.w >= 0.0);
+        assert_relative_eq!(back.angle_to(&r), 0.0, epsilon = 1e-9);
+    }
+    // Small rotations: v ≈ axis · angle / 2.
+    let v = vector_from_rotation(&UnitQuaternion::from_euler_angles(0.0, 0.0, 0.02));
+    assert_relative_eq!(v[2], 0.01, epsilon = 1e-6);
+    // Too long vectors are clamped, not NaN.
+    let q = rotation_from_vector([2.0, 0.0, 0.0]);
+    assert!(q.w.is_finite());
+}
+
+#[test]
+fn config_set_and_presets() {
+    let mut c = LodoConfig::fast();
+    c.set("rotation.aug_ratio=0.04").unwrap();
+    assert_eq!(c.model.rotation.aug_ratio, Some(0.04));
+    c.set("rotation.aug_ratio=null").unwrap();
+    assert_eq!(c.model.rotation.aug_ratio, None);
+    c.set("selection.top_k=50").unwrap();
+    assert_eq!(c.model.selection.top_k, 50);
+    c.set("epochs=3").unwrap();
+    assert_eq!(c.train.epochs, 3);
+    assert!(c.set("selection.nope=1").is_err());
+    assert!(c.set("rotation.aug_ratio=-1").is_err());
+    let p = LodoConfig::paper();
+    assert_eq!(p.model.selection.widths.encoder, [64, 64, 64, 128, 1024]);
+    assert_eq!((p.train.batch_size, p.train.learning_rate), (128, 1e-4));
+    let json = p.to_json();
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("c.json"), json).unwrap();
+    assert_eq!(LodoConfig::from_file(&dir.path().join("c.json")).unwrap(), p);
+}
+
+struct FakeFrontEnd {
+    seq: lodo_model::data::MkpSequence,
+    next: usize,
+}
+
+impl MkpFrontEnd for FakeFrontEnd {
+    fn push_scan(&mut self, _points: &[[f32; 4]]) -> Result<Option<Vec<[f32; 6]>>, String> {
+        let i = self.next;
+        self.next += 1;
+        if i == 0 {
+            return Ok(None);
+        }
+        let p = i - 1;
+        if p == 1 {
+            return Ok(Some(vec![])); // no usable MKPs
+        }
+        let rows = self.seq.pair_mkps(p).chunks_exact(6).zip(self.seq.pair_mask(p));
+        Ok(Some(rows.filter(|(_, m)| **m != 0).map(|(r, _)| r.try_into().unwrap()).collect()))
+    }
+}
+
+#[test]
+fn streaming_odometry_counts_fallbacks() {
+    let c = tiny();
+    tch::manual_seed(0);
+    let model = LodoNet::from_networks(Networks::new(&c.model), c.clone());
+    let fe = FakeFrontEnd { seq: synthetic_sequence(&spec(4, 9)), next: 0 };
+    let mut odo = Odometry::new(fe, model);
+    assert!(odo.push(&[]).unwrap().is_none());
+    let a = odo.push(&[]).unwrap().unwrap();
+    assert_eq!(a.source, MotionSource::Network);
+    let b = odo.push(&[]).unwrap().unwrap();
+    assert_eq!(b.source, MotionSource::ConstantVelocityFallback);
+    assert_eq!(b.next_from_prev, a.next_from_prev);
+    let _ = odo.push(&[]).unwrap().unwrap();
+    assert_eq!((odo.pairs(), odo.fallbacks()), (3, 1));
+}

@@ -1,0 +1,84 @@
+//! Scan-to-scan ICP odometry on kitti-mini (or any KITTI-layout folder), printing the frame-to-frame error of
+//! every pair against ground truth. A tuning aid; `lodo odometry` is the real command.
+//!
+//! `cargo run --release -p lodo-register --example kitti_mini -- [DIR] [po2po|po2pl|gicp]`
+
+use std::time::Instant;
+
+use lodo_register::geometry::relative_error;
+use lodo_register::{IcpMethod, IcpOdometry, IcpOdometryConfig};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().collect();
+    let dir = args
+        .get(1)
+        .map(std::path::PathBuf::from)
+        .or_else(lodo_kitti::testdata::kitti_mini_dir)
+        .ok_or("no dir")?;
+    let method = match args.get(2).map(String::as_str) {
+        Some("po2po") => IcpMethod::PointToPoint,
+        Some("gicp") => IcpMethod::Gicp,
+        _ => IcpMethod::PointToPlane,
+    };
+    let mut cfg = IcpOdometryConfig::default();
+    cfg.icp.method = method;
+    if let Ok(v) = std::env::var("VOX_T") {
+        cfg.prepare.target_voxel_m = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("VOX_S") {
+        cfg.prepare.source_voxel_m = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("RANGE") {
+        cfg.model_range_m = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("SIGMA0") {
+        cfg.initial_sigma_m = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("MINCORR") {
+        cfg.min_correspondence_m = v.parse()?;
+    }
+    let (mut st, mut sr, mut n, mut pairs_time) = (0.0, 0.0, 0, 0.0);
+    for id in lodo_kitti::list_sequences(&dir)? {
+        let seq = lodo_kitti::Sequence::open(&dir, &id)?;
+        let gt = lodo_kitti::next_from_prev(&seq.lidar_poses().ok_or("no poses")?);
+        let mut odo = IcpOdometry::new(cfg.clone());
+        for i in 0..seq.len() {
+            let scan = seq.scan(i)?;
+            let t0 = Instant::now();
+            let step = odo.push(scan.xyz())?;
+            let dt = t0.elapsed().as_secs_f64();
+            if let Some(step) = step {
+                pairs_time += dt;
+                let (t, r) = relative_error(&step.next_from_prev, &gt[i - 1]);
+                st += t;
+                sr += r.to_degrees();
+                n += 1;
+                let info = match &step.estimate {
+                    Ok(reg) => format!(
+                        "it {} inl {} rmse {:.3} ratio {:.2e} deg {:?}",
+                        reg.iterations,
+                        reg.inliers,
+                        reg.rmse_m,
+                        reg.eigenvalue_ratio.unwrap_or(0.0),
+                        reg.degeneracy.as_ref().map(|d| d.directions)
+                    ),
+                    Err(e) => e.to_string(),
+                };
+                println!(
+                    "{id} {i}: t {:.1} cm r {:.3} deg  sigma {:.3}  {:.0} ms  {info}",
+                    t * 100.0,
+                    r.to_degrees(),
+                    odo.sigma_m(),
+                    dt * 1e3
+                );
+            }
+        }
+    }
+    println!(
+        "mean t {:.2} cm  mean r {:.3} deg  over {n} pairs, {:.1} pairs/s",
+        st / n as f64 * 100.0,
+        sr / n as f64,
+        n as f64 / pairs_time
+    );
+    Ok(())
+}

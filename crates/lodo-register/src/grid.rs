@@ -1,0 +1,360 @@
+//! Scans prepared for ICP: range filtering, a voxel hash grid of per-voxel moments (centroid, local covariance,
+//! normal) used as the *target*, and a coarser voxel downsampling used as the *source*.
+//!
+//! The grid is the nearest-neighbour structure: a voxel hash map suits LiDAR (sparse, large extent, near-uniform
+//! density after downsampling), builds in one pass, and answers fixed-radius queries by visiting only the voxels
+//! that overlap the query ball. Each target voxel stores the centroid of the raw points in it; its normal and
+//! covariance come from the moments of the voxel and its 26 neighbours (a 3-voxel box, using every raw point,
+//! not just the downsampled ones).
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+use nalgebra::{Matrix3, Vector3};
+use rayon::prelude::*;
+
+use crate::{RegisterError, Result};
+
+/// How a scan is filtered and downsampled.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PrepareConfig {
+    /// Points nearer than this to the sensor are dropped (the vehicle itself, ground next to it), metres.
+    pub min_range_m: f32,
+    /// Points farther than this are dropped (sparse, noisy), metres.
+    pub max_range_m: f32,
+    /// Voxel edge of the target grid (centroids, normals), metres.
+    pub target_voxel_m: f32,
+    /// Voxel edge of the source downsampling (first point per voxel), metres.
+    pub source_voxel_m: f32,
+    /// Minimum raw points in a voxel's 3×3×3 neighbourhood for a normal/covariance.
+    pub min_points_for_normal: u32,
+}
+
+impl Default for PrepareConfig {
+    fn default() -> Self {
+        Self {
+            min_range_m: 2.0,
+            max_range_m: 100.0,
+            target_voxel_m: 0.5,
+            source_voxel_m: 1.0,
+            min_points_for_normal: 6,
+        }
+    }
+}
+
+/// Multiplicative hash of a packed voxel key (the std SipHash is several times slower here).
+#[derive(Default, Clone, Copy)]
+pub(crate) struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 = (self.0.rotate_left(5) ^ u64::from(*b)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        let h = (self.0 ^ v).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        self.0 = h ^ (h >> 29);
+    }
+}
+
+pub(crate) type KeyMap<V> = HashMap<u64, V, BuildHasherDefault<KeyHasher>>;
+
+/// Pack integer voxel coordinates (21 bits each, ±1 048 576 voxels) into one key.
+#[inline]
+pub(crate) fn pack(x: i32, y: i32, z: i32) -> u64 {
+    const M: u64 = (1 << 21) - 1;
+    ((x as u64 & M) << 42) | ((y as u64 & M) << 21) | (z as u64 & M)
+}
+
+#[inline]
+fn cell_of(p: &Vector3<f32>, inv: f32) -> [i32; 3] {
+    [(p.x * inv).floor() as i32, (p.y * inv).floor() as i32, (p.z * inv).floor() as i32]
+}
+
+#[derive(Clone, Copy, Default)]
+struct Moments {
+    n: u32,
+    s: [f64; 3],
+    ss: [f64; 6], // xx xy xz yy yz zz
+}
+
+impl Moments {
+    fn add_point(&mut self, p: &Vector3<f64>) {
+        self.n += 1;
+        for i in 0..3 {
+            self.s[i] += p[i];
+        }
+        self.ss[0] += p.x * p.x;
+        self.ss[1] += p.x * p.y;
+        self.ss[2] += p.x * p.z;
+        self.ss[3] += p.y * p.y;
+        self.ss[4] += p.y * p.z;
+        self.ss[5] += p.z * p.z;
+    }
+    fn add(&mut self, o: &Moments) {
+        self.n += o.n;
+        for i in 0..3 {
+            self.s[i] += o.s[i];
+        }
+        for i in 0..6 {
+            self.ss[i] += o.ss[i];
+        }
+    }
+    fn mean(&self) -> Vector3<f64> {
+        Vector3::new(self.s[0], self.s[1], self.s[2]) / f64::from(self.n)
+    }
+    fn covariance(&self) -> Matrix3<f64> {
+        let n = f64::from(self.n);
+        let m = self.mean();
+        let e = Matrix3::new(
+            self.ss[0], self.ss[1], self.ss[2], self.ss[1], self.ss[3], self.ss[4], self.ss[2], self.ss[4],
+            self.ss[5],
+        ) / n;
+        e - m * m.transpose()
+    }
+}
+
+/// Smallest eigenvalue's unit eigenvector of a symmetric 3×3 matrix, with the smallest and middle eigenvalues
+/// (closed form, Smith 1961: an order of magnitude faster than an iterative solver; this runs per voxel).
+fn smallest_eigen(a: &Matrix3<f64>) -> Option<(Vector3<f64>, f64, f64)> {
+    let p1 = a[(0, 1)].powi(2) + a[(0, 2)].powi(2) + a[(1, 2)].powi(2);
+    let q = a.trace() / 3.0;
+    let p2 = (a[(0, 0)] - q).powi(2) + (a[(1, 1)] - q).powi(2) + (a[(2, 2)] - q).powi(2) + 2.0 * p1;
+    let p = (p2 / 6.0).sqrt();
+    if !(p.is_finite() && p > 1e-12) {
+        return None; // isotropic (or zero): no preferred direction
+    }
+    let b = (a - Matrix3::identity() * q) / p;
+    let r = (b.determinant() / 2.0).clamp(-1.0, 1.0);
+    let phi = r.acos() / 3.0;
+    let l_max = q + 2.0 * p * phi.cos();
+    let l_min = q + 2.0 * p * (phi + 2.0 * std::f64::consts::PI / 3.0).cos();
+    let l_mid = 3.0 * q - l_max - l_min;
+    let m = a - Matrix3::identity() * l_min;
+    let (r0, r1, r2) = (m.row(0).transpose(), m.row(1).transpose(), m.row(2).transpose());
+    let c = [r0.cross(&r1), r0.cross(&r2), r1.cross(&r2)];
+    let best = c.iter().max_by(|x, y| x.norm_squared().total_cmp(&y.norm_squared()))?;
+    let norm = best.norm();
+    if !(norm.is_finite() && norm > 0.0) {
+        return None;
+    }
+    Some((best / norm, l_min, l_mid))
+}
+
+/// A scan ready for ICP, both as target (voxel grid with normals) and as source (downsampled points).
+#[derive(Debug, Clone)]
+pub struct PreparedScan {
+    /// Per target voxel: centroid of its raw points.
+    pub(crate) centroids: Vec<Vector3<f32>>,
+    /// Per target voxel: unit normal of the 3×3×3 neighbourhood (zero when not available).
+    pub(crate) normals: Vec<Vector3<f32>>,
+    /// Per target voxel: GICP covariance of the neighbourhood, eigenvalues regularised to (ε, 1, 1).
+    pub(crate) covariances: Vec<Matrix3<f32>>,
+    /// Per target voxel: a normal/covariance exists.
+    pub(crate) has_normal: Vec<bool>,
+    /// Source points (one raw point per source voxel).
+    pub(crate) source: Vec<Vector3<f32>>,
+    /// For each source point, the target voxel it lies in (for its own covariance in GICP).
+    pub(crate) source_cell: Vec<u32>,
+    /// Search buckets: voxels of twice the target voxel edge, each a range of `bucket_items`.
+    pub(crate) inv_bucket: f32,
+    pub(crate) buckets: KeyMap<(u32, u32)>,
+    /// Target voxel indices grouped by bucket.
+    pub(crate) bucket_items: Vec<u32>,
+    /// Mean range of the source points, metres (scales rotation against translation).
+    pub(crate) mean_range_m: f64,
+    /// Raw points kept after range filtering.
+    pub(crate) kept_points: usize,
+}
+
+/// GICP regularisation: covariance eigenvalues become (ε, 1, 1) (Segal et al.).
+pub const GICP_EPSILON: f64 = 1e-3;
+
+impl PreparedScan {
+    /// Filter, voxelise and compute normals for one scan (`[x, y, z]` in its LiDAR frame, metres). Non-finite
+    /// points are skipped. An empty result is allowed here; registering against it gives
+    /// [`RegisterError::EmptyScan`].
+    pub fn new(points: impl IntoIterator<Item = [f32; 3]>, config: &PrepareConfig) -> Result<Self> {
+        let ok = |v: f32| v.is_finite() && v > 0.0;
+        if !(ok(config.target_voxel_m)
+            && ok(config.source_voxel_m)
+            && config.max_range_m > config.min_range_m)
+        {
+            return Err(RegisterError::InvalidInput(format!("bad scan preparation settings: {config:?}")));
+        }
+        let inv_cell = 1.0 / config.target_voxel_m;
+        let inv_src = 1.0 / config.source_voxel_m;
+        let (min2, max2) = (config.min_range_m.powi(2), config.max_range_m.powi(2));
+        let mut cells: KeyMap<u32> = KeyMap::default();
+        let mut moments: Vec<Moments> = Vec::new();
+        let mut keys: Vec<[i32; 3]> = Vec::new();
+        let mut src_seen: KeyMap<()> = KeyMap::default();
+        let mut source = Vec::new();
+        let mut source_cell = Vec::new();
+        let mut kept = 0usize;
+        let mut first_points: Vec<Vector3<f32>> = Vec::new();
+        let mut last = (u64::MAX, 0u32);
+        let points = points.into_iter();
+        cells.reserve(points.size_hint().0 / 6);
+        for p in points {
+            let v = Vector3::new(p[0], p[1], p[2]);
+            let r2 = v.norm_squared();
+            if !r2.is_finite() || r2 < min2 || r2 > max2 {
+                continue;
+            }
+            kept += 1;
+            let c = cell_of(&v, inv_cell);
+            let next = moments.len() as u32;
+            let key = pack(c[0], c[1], c[2]);
+            // Scans come ordered along the rings: consecutive points usually share a voxel, skip the hash then.
+            let idx = if key == last.0 && next > 0 { last.1 } else { *cells.entry(key).or_insert(next) };
+            last = (key, idx);
+            if idx == next {
+                moments.push(Moments::default());
+                keys.push(c);
+            }
+            moments[idx as usize].add_point(&v.cast::<f64>());
+            if idx == next {
+                first_points.push(v);
+            }
+        }
+        // Source: the first raw point of each source voxel, visiting target voxels in creation order (one hash
+        // insert per target voxel instead of per raw point).
+        for (idx, v) in first_points.iter().enumerate() {
+            let s = cell_of(v, inv_src);
+            if src_seen.insert(pack(s[0], s[1], s[2]), ()).is_none() {
+                source.push(*v);
+                source_cell.push(idx as u32);
+            }
+        }
+        let min_n = config.min_points_for_normal.max(3);
+        let per_cell: Vec<(Vector3<f32>, Vector3<f32>, Matrix3<f32>, bool)> = (0..moments.len())
+            .into_par_iter()
+            .map(|i| {
+                let centroid = moments[i].mean().cast::<f32>();
+                let [x, y, z] = keys[i];
+                let mut acc = Moments::default();
+                for dx in -1..=1 {
+                    for dy in -1..=1 {
+                        for dz in -1..=1 {
+                            if let Some(&j) = cells.get(&pack(x + dx, y + dy, z + dz)) {
+                                acc.add(&moments[j as usize]);
+                            }
+                        }
+                    }
+                }
+                if acc.n < min_n {
+                    return (centroid, Vector3::zeros(), Matrix3::identity(), false);
+                }
+                let Some((n, l_min, l_mid)) = smallest_eigen(&acc.covariance()) else {
+                    return (centroid, Vector3::zeros(), Matrix3::identity(), false);
+                };
+                let ok = l_mid > 1e-8 && l_min.is_finite();
+                // V diag(ε, 1, 1) Vᵀ = I − (1 − ε) n nᵀ.
+                let reg = Matrix3::identity() - n * n.transpose() * (1.0 - GICP_EPSILON);
+                (centroid, n.cast::<f32>(), reg.cast::<f32>(), ok)
+            })
+            .collect();
+        let mut centroids = Vec::with_capacity(per_cell.len());
+        let mut normals = Vec::with_capacity(per_cell.len());
+        let mut covariances = Vec::with_capacity(per_cell.len());
+        let mut has_normal = Vec::with_capacity(per_cell.len());
+        for (c, n, cov, ok) in per_cell {
+            centroids.push(c);
+            normals.push(n);
+            covariances.push(cov);
+            has_normal.push(ok);
+        }
+        let mean_range_m = if source.is_empty() {
+            0.0
+        } else {
+            source.iter().map(|p| f64::from(p.norm())).sum::<f64>() / source.len() as f64
+        };
+        // Search buckets of 2× the voxel edge: a query of radius ≤ 2 voxels visits at most 27 buckets (8 when the
+        // radius is ≤ 1 voxel) instead of up to 125 voxels.
+        let inv_bucket = inv_cell * 0.5;
+        let mut keyed: Vec<(u64, u32)> = centroids
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let b = cell_of(c, inv_bucket);
+                (pack(b[0], b[1], b[2]), i as u32)
+            })
+            .collect();
+        keyed.sort_unstable();
+        let mut buckets: KeyMap<(u32, u32)> = KeyMap::default();
+        let mut bucket_items = Vec::with_capacity(keyed.len());
+        let mut start = 0usize;
+        while start < keyed.len() {
+            let key = keyed[start].0;
+            let mut end = start;
+            while end < keyed.len() && keyed[end].0 == key {
+                bucket_items.push(keyed[end].1);
+                end += 1;
+            }
+            buckets.insert(key, (start as u32, (end - start) as u32));
+            start = end;
+        }
+        Ok(Self {
+            inv_bucket,
+            buckets,
+            bucket_items,
+            centroids,
+            normals,
+            covariances,
+            has_normal,
+            source,
+            source_cell,
+            mean_range_m,
+            kept_points: kept,
+        })
+    }
+
+    /// Number of target voxels.
+    pub fn target_len(&self) -> usize {
+        self.centroids.len()
+    }
+    /// Number of source points.
+    pub fn source_len(&self) -> usize {
+        self.source.len()
+    }
+    /// Raw points kept after range filtering.
+    pub fn kept_points(&self) -> usize {
+        self.kept_points
+    }
+
+    /// The largest search radius [`Self::nearest`] answers exactly (two voxel edges), metres.
+    pub fn max_search_radius_m(&self) -> f32 {
+        1.0 / self.inv_bucket
+    }
+
+    /// Nearest target centroid within `max_dist` (≤ [`Self::max_search_radius_m`]) of `q`: (squared distance,
+    /// voxel index). Visits only the buckets whose box overlaps the query ball.
+    #[inline]
+    pub(crate) fn nearest(&self, q: &Vector3<f32>, max_dist: f32) -> Option<(f32, u32)> {
+        let lo = cell_of(&(q - Vector3::repeat(max_dist)), self.inv_bucket);
+        let hi = cell_of(&(q + Vector3::repeat(max_dist)), self.inv_bucket);
+        let mut best = max_dist * max_dist;
+        let mut best_idx = None;
+        for x in lo[0]..=hi[0] {
+            for y in lo[1]..=hi[1] {
+                for z in lo[2]..=hi[2] {
+                    if let Some(&(start, len)) = self.buckets.get(&pack(x, y, z)) {
+                        for &j in &self.bucket_items[start as usize..(start + len) as usize] {
+                            let d = (self.centroids[j as usize] - q).norm_squared();
+                            if d < best {
+                                best = d;
+                                best_idx = Some(j);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        best_idx.map(|j| (best, j))
+    }
+}

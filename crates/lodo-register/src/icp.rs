@@ -1,0 +1,269 @@
+//! ICP between two prepared scans: point-to-point, point-to-plane and GICP, with a Geman–McClure robust kernel,
+//! Gauss–Newton steps on SE(3), and degeneracy-aware updates (solution remapping: directions the Hessian does not
+//! constrain keep the initial guess instead of drifting).
+
+use nalgebra::{Isometry3, Matrix3, Matrix6, SymmetricEigen, Vector6};
+use rayon::prelude::*;
+
+use crate::geometry::{exp_increment, is_finite, skew};
+use crate::grid::PreparedScan;
+use crate::{Degeneracy, RegisterError, Registration, Result};
+
+/// Which ICP cost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IcpMethod {
+    /// Point to point (Besl & McKay): ‖T·q − p‖².
+    PointToPoint,
+    /// Point to plane (Chen & Medioni): (n·(T·q − p))².
+    PointToPlane,
+    /// Generalized ICP (Segal et al.): dᵀ (C_p + R C_q Rᵀ)⁻¹ d with plane-like covariances.
+    Gicp,
+}
+
+/// ICP settings (per registration).
+#[derive(Debug, Clone, PartialEq)]
+pub struct IcpConfig {
+    /// The cost.
+    pub method: IcpMethod,
+    /// Gauss–Newton iterations at most.
+    pub max_iterations: usize,
+    /// Converged when the increment's rotation (rad) × mean range + translation (m) is below this, metres.
+    pub tolerance_m: f64,
+    /// Correspondences farther apart than this are ignored, metres.
+    pub max_correspondence_m: f64,
+    /// Geman–McClure kernel scale, metres: residual r gets weight (k² / (k² + r²))².
+    pub kernel_m: f64,
+    /// Fewer matches than this: no estimate.
+    pub min_matches: usize,
+    /// A direction of the (range-scaled) Hessian with eigenvalue below this fraction of the largest counts as
+    /// unconstrained and keeps the initial guess.
+    pub degeneracy_ratio: f64,
+}
+
+impl Default for IcpConfig {
+    fn default() -> Self {
+        Self {
+            method: IcpMethod::PointToPlane,
+            max_iterations: 40,
+            tolerance_m: 5e-4,
+            max_correspondence_m: 1.0,
+            kernel_m: 0.3,
+            min_matches: 50,
+            degeneracy_ratio: 2e-3,
+        }
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Acc {
+    h: Matrix6<f64>,
+    g: Vector6<f64>,
+    sse: f64,
+    wsum: f64,
+    n: usize,
+}
+
+impl Acc {
+    fn zero() -> Self {
+        Self { h: Matrix6::zeros(), g: Vector6::zeros(), sse: 0.0, wsum: 0.0, n: 0 }
+    }
+    fn merge(mut self, o: Acc) -> Acc {
+        self.h += o.h;
+        self.g += o.g;
+        self.sse += o.sse;
+        self.wsum += o.wsum;
+        self.n += o.n;
+        self
+    }
+}
+
+#[inline]
+fn gm_weight(r2: f64, k2: f64) -> f64 {
+    let w = k2 / (k2 + r2);
+    w * w
+}
+
+fn accumulate(
+    source: &PreparedScan,
+    target: &PreparedScan,
+    pose: &Isometry3<f64>,
+    config: &IcpConfig,
+) -> Acc {
+    let r = pose.rotation.to_rotation_matrix().into_inner();
+    let rf = r.cast::<f32>();
+    let tf = pose.translation.vector.cast::<f32>();
+    let max_d = (config.max_correspondence_m as f32).min(target.max_search_radius_m());
+    let k2 = config.kernel_m * config.kernel_m;
+    source
+        .source
+        .par_chunks(512)
+        .enumerate()
+        .map(|(chunk_i, chunk)| {
+            let mut acc = Acc::zero();
+            for (j, q) in chunk.iter().enumerate() {
+                let y = rf * q + tf;
+                let Some((_, idx)) = target.nearest(&y, max_d) else { continue };
+                let idx = idx as usize;
+                let yd = y.cast::<f64>();
+                let p = target.centroids[idx].cast::<f64>();
+                let d = yd - p;
+                // Jacobian of T·q under a left increment [ω; t]: [−[y]×, I].
+                let jr = -skew(&yd);
+                match config.method {
+                    IcpMethod::PointToPoint => {
+                        let w = gm_weight(d.norm_squared(), k2);
+                        let mut j = nalgebra::Matrix3x6::zeros();
+                        j.fixed_view_mut::<3, 3>(0, 0).copy_from(&jr);
+                        j.fixed_view_mut::<3, 3>(0, 3).copy_from(&Matrix3::identity());
+                        acc.h += j.transpose() * j * w;
+                        acc.g += j.transpose() * d * w;
+                        acc.sse += d.norm_squared();
+                    }
+                    IcpMethod::PointToPlane => {
+                        if !target.has_normal[idx] {
+                            continue;
+                        }
+                        let n = target.normals[idx].cast::<f64>();
+                        let e = n.dot(&d);
+                        let w = gm_weight(e * e, k2);
+                        let mut j = Vector6::zeros();
+                        j.fixed_rows_mut::<3>(0).copy_from(&yd.cross(&n));
+                        j.fixed_rows_mut::<3>(3).copy_from(&n);
+                        acc.h += j * j.transpose() * w;
+                        acc.g += j * (e * w);
+                        acc.sse += e * e;
+                    }
+                    IcpMethod::Gicp => {
+                        if !target.has_normal[idx] {
+                            continue;
+                        }
+                        let si = source.source_cell[chunk_i * 512 + j] as usize;
+                        let cq = if source.has_normal[si] {
+                            source.covariances[si].cast::<f64>()
+                        } else {
+                            Matrix3::identity()
+                        };
+                        let cp = target.covariances[idx].cast::<f64>();
+                        let Some(m) = (cp + r * cq * r.transpose()).try_inverse() else { continue };
+                        let w = gm_weight(d.norm_squared(), k2);
+                        let mut j = nalgebra::Matrix3x6::zeros();
+                        j.fixed_view_mut::<3, 3>(0, 0).copy_from(&jr);
+                        j.fixed_view_mut::<3, 3>(0, 3).copy_from(&Matrix3::identity());
+                        let jtm = j.transpose() * m;
+                        acc.h += jtm * j * w;
+                        acc.g += jtm * d * w;
+                        acc.sse += d.norm_squared();
+                    }
+                }
+                acc.wsum += 1.0;
+                acc.n += 1;
+            }
+            acc
+        })
+        .reduce(Acc::zero, Acc::merge)
+}
+
+/// Solve H δ = −g on the range-scaled problem, zeroing directions with eigenvalue below `ratio`·λ_max.
+fn remapped_step(h: &Matrix6<f64>, g: &Vector6<f64>, scale_m: f64, ratio: f64) -> (Vector6<f64>, usize, f64) {
+    let l = scale_m.max(1.0);
+    let d = Vector6::new(l, l, l, 1.0, 1.0, 1.0);
+    let di = d.map(|v| 1.0 / v);
+    let hs = Matrix6::from_fn(|i, j| h[(i, j)] * di[i] * di[j]);
+    let gs = g.component_mul(&di);
+    let eig = SymmetricEigen::new(hs);
+    let lmax = eig.eigenvalues.iter().cloned().fold(0.0f64, f64::max);
+    let lmin = eig.eigenvalues.iter().cloned().fold(f64::INFINITY, f64::min);
+    let mut step = Vector6::zeros();
+    let mut degenerate = 0;
+    for k in 0..6 {
+        let lambda = eig.eigenvalues[k];
+        let v = eig.eigenvectors.column(k);
+        if lmax > 0.0 && lambda > ratio * lmax {
+            step -= v * (v.dot(&gs) / lambda);
+        } else {
+            degenerate += 1;
+        }
+    }
+    let ratio_out = if lmax > 0.0 { (lmin / lmax).max(0.0) } else { 0.0 };
+    (step.component_mul(&di), degenerate, ratio_out)
+}
+
+/// Register scan `next` against scan `prev`: find `next_from_prev` (maps points of `prev`'s frame into `next`'s),
+/// starting from `guess_next_from_prev` (e.g. constant velocity). Internally `next`'s source points are aligned
+/// to `prev`'s target grid.
+pub fn register(
+    prev: &PreparedScan,
+    next: &PreparedScan,
+    guess_next_from_prev: &Isometry3<f64>,
+    config: &IcpConfig,
+) -> Result<Registration> {
+    if !(config.max_correspondence_m > 0.0
+        && config.kernel_m > 0.0
+        && config.max_correspondence_m.is_finite())
+    {
+        return Err(RegisterError::InvalidInput(format!(
+            "ICP needs positive finite distances (max correspondence {} m, kernel {} m)",
+            config.max_correspondence_m, config.kernel_m
+        )));
+    }
+    let needed = config.min_matches.max(6);
+    if prev.target_len() < needed {
+        return Err(RegisterError::EmptyScan { which: "previous", points: prev.target_len(), needed });
+    }
+    if next.source_len() < needed {
+        return Err(RegisterError::EmptyScan { which: "next", points: next.source_len(), needed });
+    }
+    if !is_finite(guess_next_from_prev) {
+        return Err(RegisterError::InvalidInput("non-finite initial guess".into()));
+    }
+    let mut pose = guess_next_from_prev.inverse(); // prev_from_next
+    let scale = next.mean_range_m;
+    let mut converged = false;
+    let mut iterations = 0;
+    let mut degeneracy = None;
+    let mut eigen_ratio = 0.0;
+    for _ in 0..config.max_iterations.max(1) {
+        iterations += 1;
+        let acc = accumulate(next, prev, &pose, config);
+        if acc.n < needed {
+            return Err(RegisterError::TooFewMatches {
+                found: acc.n,
+                max_distance_m: config.max_correspondence_m,
+                needed,
+            });
+        }
+        let (delta, bad, ratio) = remapped_step(&acc.h, &acc.g, scale, config.degeneracy_ratio);
+        if !delta.iter().all(|v| v.is_finite()) {
+            return Err(RegisterError::NonFinite { solver: "ICP" });
+        }
+        eigen_ratio = ratio;
+        degeneracy = (bad > 0).then_some(Degeneracy { directions: bad, eigenvalue_ratio: ratio });
+        pose = exp_increment(&delta) * pose;
+        let step = delta.fixed_rows::<3>(0).norm() * scale.max(1.0) + delta.fixed_rows::<3>(3).norm();
+        if step < config.tolerance_m {
+            converged = true;
+            break;
+        }
+    }
+    if !is_finite(&pose) {
+        return Err(RegisterError::NonFinite { solver: "ICP" });
+    }
+    let fin = accumulate(next, prev, &pose, config);
+    if fin.n < needed {
+        return Err(RegisterError::TooFewMatches {
+            found: fin.n,
+            max_distance_m: config.max_correspondence_m,
+            needed,
+        });
+    }
+    Ok(Registration {
+        next_from_prev: pose.inverse(),
+        inliers: fin.n,
+        candidates: next.source_len(),
+        rmse_m: (fin.sse / fin.n as f64).sqrt(),
+        iterations,
+        converged,
+        degeneracy,
+        eigenvalue_ratio: Some(eigen_ratio),
+    })
+}

@@ -1,0 +1,40 @@
+//! Registration for lodo: the closed-form and ICP solvers that LodoNet is compared with, and a hybrid that uses
+//! the same matched keypoint pairs (MKPs) as the network.
+//!
+//! * On MKP rows (`[f32; 6]`: xyz in frame i, xyz in frame i+1): weighted Kabsch/Umeyama ([`kabsch()`]),
+//!   RANSAC around it ([`ransac()`]), and the paper's linearized small-motion system iterated to convergence
+//!   ([`linearized()`]). Weights are an input, so the network's selection scores can drive them.
+//! * On whole scans: [`PreparedScan`] (range filter, voxel hash grid with normals and covariances, source
+//!   downsampling) and [`register`] (point-to-point, point-to-plane, GICP; Geman–McClure kernel;
+//!   degeneracy-aware steps). [`IcpOdometry`] streams scans with a constant-velocity guess and KISS-ICP's adaptive
+//!   threshold; the hybrid passes an MKP estimate as its initial guess.
+//!
+//! Every estimate is `next_from_prev: Isometry3<f64>` (maps points of frame i into frame i+1). When the data do
+//! not determine a motion (fewer than 3 MKPs, collinear points, empty scans) the result is an explicit
+//! [`RegisterError`], never NaN or a panic; directions a scan pair cannot constrain (a featureless corridor) are
+//! flagged in [`Registration::degeneracy`] and kept at the initial guess.
+//!
+//! Architecture invariant: depends on no other lodo crate (it works on plain arrays) and on neither OpenCV nor
+//! libtorch.
+
+mod error;
+pub mod geometry;
+mod grid;
+mod icp;
+mod kabsch;
+mod linearized;
+mod odometry;
+mod ransac;
+mod types;
+
+pub use error::RegisterError;
+pub use grid::{GICP_EPSILON, PrepareConfig, PreparedScan};
+pub use icp::{IcpConfig, IcpMethod, register};
+pub use kabsch::{COINCIDENT_SPREAD_M, COLLINEAR_RATIO, kabsch};
+pub use linearized::{LinearizedConfig, linearized};
+pub use odometry::{AdaptiveThreshold, IcpOdometry, IcpOdometryConfig, OdometryStep};
+pub use ransac::{RansacConfig, RansacEstimate, ransac};
+pub use types::{Degeneracy, Mkp, Registration};
+
+/// Result alias for this crate.
+pub type Result<T, E = RegisterError> = std::result::Result<T, E>;

@@ -1,0 +1,176 @@
+//! Streaming scan-to-scan odometry around [`register`]: each scan is prepared once and serves as the target of
+//! the next pair; the initial guess is constant velocity (or a caller's estimate, for the hybrid); the search
+//! distance and kernel adapt to how well the motion model has predicted so far (as in KISS-ICP, Vizzo et al.).
+
+use nalgebra::Isometry3;
+
+use crate::grid::{PrepareConfig, PreparedScan};
+use crate::icp::{IcpConfig, register};
+use crate::{RegisterError, Registration, Result};
+
+/// KISS-ICP's adaptive threshold: σ = RMS of past motion-model deviations larger than `min_motion_m`
+/// (rotation turned into metres at `range_m`); `initial_m` until there is one. ICP then searches within 3σ with
+/// a kernel of σ/3.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AdaptiveThreshold {
+    /// σ before any deviation is recorded, metres.
+    pub initial_m: f64,
+    /// Deviations at or below this are not recorded (they would shrink σ to noise), metres.
+    pub min_motion_m: f64,
+    /// Range at which a rotation deviation is expressed as a displacement, metres.
+    pub range_m: f64,
+    sse: f64,
+    samples: usize,
+}
+
+impl AdaptiveThreshold {
+    /// A threshold with nothing recorded.
+    pub fn new(initial_m: f64, min_motion_m: f64, range_m: f64) -> Self {
+        Self { initial_m, min_motion_m, range_m, sse: 0.0, samples: 0 }
+    }
+    /// The current σ, metres.
+    pub fn sigma_m(&self) -> f64 {
+        if self.samples == 0 { self.initial_m } else { (self.sse / self.samples as f64).sqrt() }
+    }
+    /// Record how far the final estimate was from the prediction.
+    pub fn update(&mut self, predicted: &Isometry3<f64>, estimated: &Isometry3<f64>) {
+        let dev = predicted.inverse() * estimated;
+        let e = 2.0 * self.range_m * (dev.rotation.angle() / 2.0).sin() + dev.translation.vector.norm();
+        if e.is_finite() && e > self.min_motion_m {
+            self.sse += e * e;
+            self.samples += 1;
+        }
+    }
+}
+
+/// Settings of [`IcpOdometry`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct IcpOdometryConfig {
+    /// Scan filtering and voxel sizes.
+    pub prepare: PrepareConfig,
+    /// The ICP (its `max_correspondence_m` / `kernel_m` are overridden by the adaptive threshold).
+    pub icp: IcpConfig,
+    /// σ before the motion model has a record, metres (KISS-ICP: 2 m).
+    pub initial_sigma_m: f64,
+    /// Deviations at or below this do not enter σ, metres.
+    pub min_motion_m: f64,
+    /// Range for turning rotation deviations into metres.
+    pub model_range_m: f64,
+    /// Search distance = `sigma_factor`·σ, kernel = σ / `sigma_factor`.
+    pub sigma_factor: f64,
+    /// Lower bound of the search distance, metres (keeps enough matches when σ gets tiny).
+    pub min_correspondence_m: f64,
+    /// Upper bound of the search distance, metres (bounds the cost of a query).
+    pub max_correspondence_m: f64,
+}
+
+impl Default for IcpOdometryConfig {
+    fn default() -> Self {
+        Self {
+            prepare: PrepareConfig::default(),
+            icp: IcpConfig::default(),
+            initial_sigma_m: 2.0,
+            min_motion_m: 0.1,
+            model_range_m: 100.0,
+            sigma_factor: 3.0,
+            min_correspondence_m: 0.5,
+            max_correspondence_m: 1.0,
+        }
+    }
+}
+
+/// One step of [`IcpOdometry`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct OdometryStep {
+    /// The estimate, or why there is none.
+    pub estimate: Result<Registration>,
+    /// The motion the tracker will use for this pair: the estimate, or the constant-velocity prediction when
+    /// there is none.
+    pub next_from_prev: Isometry3<f64>,
+    /// The constant-velocity prediction for this pair.
+    pub predicted: Isometry3<f64>,
+}
+
+/// Scan-to-scan ICP odometry over a stream of scans.
+#[derive(Debug, Clone)]
+pub struct IcpOdometry {
+    config: IcpOdometryConfig,
+    prev: Option<PreparedScan>,
+    last_motion: Isometry3<f64>,
+    threshold: AdaptiveThreshold,
+}
+
+impl IcpOdometry {
+    /// A tracker that has seen no scan.
+    pub fn new(config: IcpOdometryConfig) -> Self {
+        let threshold =
+            AdaptiveThreshold::new(config.initial_sigma_m, config.min_motion_m, config.model_range_m);
+        Self { config, prev: None, last_motion: Isometry3::identity(), threshold }
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &IcpOdometryConfig {
+        &self.config
+    }
+
+    /// The constant-velocity prediction for the next pair (identity before any motion).
+    pub fn predicted(&self) -> Isometry3<f64> {
+        self.last_motion
+    }
+
+    /// Current σ of the adaptive threshold, metres.
+    pub fn sigma_m(&self) -> f64 {
+        self.threshold.sigma_m()
+    }
+
+    /// Add a scan (`[x, y, z]`, metres, its LiDAR frame). Returns `None` for the first scan; afterwards the step
+    /// for the pair (previous scan, this scan). `guess` replaces the constant-velocity initial guess (the hybrid
+    /// passes its MKP estimate here) and `sigma_m` the adaptive σ for this pair. Errors are only for invalid
+    /// settings; a pair without an estimate is reported inside the step and falls back to constant velocity.
+    pub fn push_with_guess(
+        &mut self,
+        points: impl IntoIterator<Item = [f32; 3]>,
+        guess: Option<(Isometry3<f64>, f64)>,
+    ) -> Result<Option<OdometryStep>> {
+        let scan = PreparedScan::new(points, &self.config.prepare)?;
+        let Some(prev) = self.prev.replace(scan) else { return Ok(None) };
+        let Some(next) = self.prev.as_ref() else { return Ok(None) };
+        let predicted = self.last_motion;
+        let (init, sigma) = guess.unwrap_or((predicted, self.threshold.sigma_m()));
+        let mut icp = self.config.icp.clone();
+        icp.max_correspondence_m = (self.config.sigma_factor * sigma)
+            .clamp(self.config.min_correspondence_m, self.config.max_correspondence_m);
+        icp.kernel_m = (sigma / self.config.sigma_factor).max(1e-3);
+        let estimate = register(&prev, next, &init, &icp);
+        let motion = match &estimate {
+            Ok(reg) => {
+                self.threshold.update(&predicted, &reg.next_from_prev);
+                reg.next_from_prev
+            }
+            Err(e) if !e.is_no_estimate() => return Err(e.clone()),
+            Err(_) => predicted,
+        };
+        self.last_motion = motion;
+        Ok(Some(OdometryStep { estimate, next_from_prev: motion, predicted }))
+    }
+
+    /// [`Self::push_with_guess`] with the constant-velocity guess.
+    pub fn push(&mut self, points: impl IntoIterator<Item = [f32; 3]>) -> Result<Option<OdometryStep>> {
+        self.push_with_guess(points, None)
+    }
+}
+
+impl RegisterError {
+    /// A short label for summaries ("too few correspondences", "degenerate", …).
+    pub fn short_label(&self) -> &'static str {
+        match self {
+            Self::TooFewCorrespondences { .. } => "too few correspondences",
+            Self::DegenerateCorrespondences { .. } => "degenerate correspondences",
+            Self::NoConsensus { .. } => "no RANSAC consensus",
+            Self::EmptyScan { .. } => "empty scan",
+            Self::TooFewMatches { .. } => "too few ICP matches",
+            Self::NonFinite { .. } => "non-finite result",
+            Self::InvalidInput(_) => "invalid input",
+        }
+    }
+}

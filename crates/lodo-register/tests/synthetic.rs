@@ -1,0 +1,312 @@
+//! Synthetic motions, noise, outliers and degenerate inputs for the MKP solvers and ICP.
+
+use lodo_register::{
+    IcpConfig, IcpMethod, LinearizedConfig, Mkp, PrepareConfig, PreparedScan, RansacConfig, RegisterError,
+    kabsch, linearized, ransac, register,
+};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+fn motion(yaw_deg: f64, pitch_deg: f64, t: [f64; 3]) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(t[0], t[1], t[2]),
+        UnitQuaternion::from_euler_angles(0.3f64.to_radians(), pitch_deg.to_radians(), yaw_deg.to_radians()),
+    )
+}
+
+fn err(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
+    lodo_register::geometry::relative_error(a, b)
+}
+
+/// MKPs of a motion: points spread like a LiDAR scene (5–40 m, ground to 3 m), with Gaussian noise.
+fn mkps(truth: &Isometry3<f64>, n: usize, noise_m: f64, seed: u64) -> Vec<Mkp> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let noise = Normal::new(0.0, noise_m.max(1e-12)).unwrap();
+    (0..n)
+        .map(|_| {
+            let r: f64 = rng.random_range(5.0..40.0);
+            let a: f64 = rng.random_range(-3.1..3.1);
+            let p = Point3::new(r * a.cos(), r * a.sin(), rng.random_range(-1.7..1.5));
+            let q = truth * p;
+            let mut row = [p.x as f32, p.y as f32, p.z as f32, q.x as f32, q.y as f32, q.z as f32];
+            if noise_m > 0.0 {
+                for v in row.iter_mut().skip(3) {
+                    *v += noise.sample(&mut rng) as f32;
+                }
+            }
+            row
+        })
+        .collect()
+}
+
+#[test]
+fn kabsch_recovers_exact_motion() {
+    let truth = motion(4.0, -1.0, [1.2, -0.1, 0.05]);
+    let m = mkps(&truth, 200, 0.0, 1);
+    let reg = kabsch(&m, None).unwrap();
+    let (t, r) = err(&reg.next_from_prev, &truth);
+    assert!(t < 1e-4 && r < 1e-5, "t {t} r {r}");
+}
+
+#[test]
+fn kabsch_weights_ignore_zero_weight_outliers() {
+    let truth = motion(-2.0, 0.5, [0.8, 0.2, 0.0]);
+    let mut m = mkps(&truth, 100, 0.0, 2);
+    let mut w = vec![1.0f32; 100];
+    for i in 0..30 {
+        m[i][3] += 5.0;
+        w[i] = 0.0;
+    }
+    let reg = kabsch(&m, Some(&w)).unwrap();
+    let (t, r) = err(&reg.next_from_prev, &truth);
+    assert!(t < 1e-4 && r < 1e-5, "t {t} r {r}");
+    assert!(matches!(kabsch(&m, Some(&w[..10])), Err(RegisterError::InvalidInput(_))));
+}
+
+#[test]
+fn kabsch_handles_planar_points_without_reflection() {
+    // All points on the ground plane z = -1.7: a reflection through that plane fits equally well unless the
+    // solver corrects the determinant.
+    let truth = motion(10.0, 0.0, [1.0, 0.5, 0.0]);
+    let mut m = mkps(&truth, 50, 0.0, 3);
+    for row in m.iter_mut() {
+        let p = Point3::new(row[0] as f64, row[1] as f64, -1.7);
+        let q = truth * p;
+        *row = [p.x as f32, p.y as f32, p.z as f32, q.x as f32, q.y as f32, q.z as f32];
+    }
+    let reg = kabsch(&m, None).unwrap();
+    assert!(reg.next_from_prev.rotation.to_rotation_matrix().matrix().determinant() > 0.99);
+    let (t, r) = err(&reg.next_from_prev, &truth);
+    assert!(t < 1e-4 && r < 1e-5, "t {t} r {r}");
+}
+
+#[test]
+fn noisy_mkps_give_proportionate_error() {
+    let truth = motion(3.0, 0.2, [1.0, 0.0, 0.02]);
+    let m = mkps(&truth, 500, 0.05, 4);
+    let reg = kabsch(&m, None).unwrap();
+    let (t, r) = err(&reg.next_from_prev, &truth);
+    assert!(t < 0.02 && r < 0.1f64.to_radians(), "t {t} r {}", r.to_degrees());
+    assert!((reg.rmse_m - 0.05 * 3f64.sqrt()).abs() < 0.02, "rmse {}", reg.rmse_m);
+}
+
+#[test]
+fn ransac_finds_motion_with_70_percent_outliers() {
+    let truth = motion(5.0, -0.5, [1.3, -0.2, 0.03]);
+    let mut m = mkps(&truth, 400, 0.03, 5);
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let outliers = 280; // 70 %
+    for row in m.iter_mut().take(outliers) {
+        // Wrong matches: the "next" point is some other scene point, metres away.
+        row[3] = rng.random_range(-40.0..40.0);
+        row[4] = rng.random_range(-40.0..40.0);
+        row[5] = rng.random_range(-1.7..1.5);
+    }
+    let cfg = RansacConfig { threshold_m: 0.15, ..RansacConfig::default() };
+    let est = ransac(&m, None, &cfg).unwrap();
+    let (t, r) = err(&est.registration.next_from_prev, &truth);
+    assert!(t < 0.02 && r < 0.1f64.to_radians(), "t {t} r {}", r.to_degrees());
+    let true_inliers = est.inlier_mask[outliers..].iter().filter(|b| **b).count();
+    let false_inliers = est.inlier_mask[..outliers].iter().filter(|b| **b).count();
+    assert!(true_inliers > 110, "{true_inliers}");
+    assert!(false_inliers < 5, "{false_inliers}");
+    // Deterministic for a seed.
+    let again = ransac(&m, None, &cfg).unwrap();
+    assert_eq!(est, again);
+    // Plain Kabsch on the same rows is far off: RANSAC is doing the work.
+    let naive = kabsch(&m, None).unwrap();
+    assert!(err(&naive.next_from_prev, &truth).0 > 0.5);
+}
+
+#[test]
+fn linearized_converges_to_the_motion_and_single_step_is_approximate() {
+    let truth = motion(8.0, 1.0, [1.5, 0.3, 0.05]);
+    let m = mkps(&truth, 300, 0.0, 7);
+    let reg = linearized(&m, None, &LinearizedConfig::default()).unwrap();
+    let (t, r) = err(&reg.next_from_prev, &truth);
+    assert!(t < 1e-4 && r < 1e-5, "t {t} r {r}");
+    assert!(reg.converged);
+    let one =
+        linearized(&m, None, &LinearizedConfig { max_iterations: 1, ..LinearizedConfig::default() }).unwrap();
+    let (t1, _) = err(&one.next_from_prev, &truth);
+    assert!(t1 > 1e-3, "a single linear step should not be exact for 8° yaw: {t1}");
+}
+
+#[test]
+fn linearized_robust_kernel_resists_outliers() {
+    let truth = motion(2.0, 0.0, [1.0, 0.0, 0.0]);
+    let mut m = mkps(&truth, 300, 0.02, 8);
+    for row in m.iter_mut().take(60) {
+        row[3] += 3.0;
+    }
+    let cfg =
+        LinearizedConfig { robust_kernel_m: Some(0.2), max_iterations: 50, ..LinearizedConfig::default() };
+    let reg = linearized(&m, None, &cfg).unwrap();
+    let (t, _) = err(&reg.next_from_prev, &truth);
+    assert!(t < 0.05, "{t}");
+}
+
+#[test]
+fn degenerate_mkps_give_explicit_no_estimate() {
+    let truth = motion(1.0, 0.0, [1.0, 0.0, 0.0]);
+    let two = mkps(&truth, 2, 0.0, 9);
+    for e in
+        [kabsch(&two, None).unwrap_err(), linearized(&two, None, &LinearizedConfig::default()).unwrap_err()]
+    {
+        assert!(matches!(e, RegisterError::TooFewCorrespondences { found: 2, needed: 3 }), "{e}");
+        assert!(e.is_no_estimate());
+    }
+    assert!(matches!(
+        ransac(&[], None, &RansacConfig::default()),
+        Err(RegisterError::TooFewCorrespondences { .. })
+    ));
+    // Collinear: points on a line along x.
+    let line: Vec<Mkp> = (0..20)
+        .map(|i| {
+            let p = Point3::new(i as f64, 2.0, 0.0);
+            let q = truth * p;
+            [p.x as f32, p.y as f32, p.z as f32, q.x as f32, q.y as f32, q.z as f32]
+        })
+        .collect();
+    assert!(matches!(kabsch(&line, None), Err(RegisterError::DegenerateCorrespondences { .. })));
+    assert!(matches!(
+        linearized(&line, None, &LinearizedConfig::default()),
+        Err(RegisterError::DegenerateCorrespondences { .. })
+    ));
+    assert!(ransac(&line, None, &RansacConfig::default()).is_err());
+    // Coincident points and non-finite rows.
+    let same = vec![[1.0f32, 2.0, 3.0, 1.5, 2.0, 3.0]; 10];
+    assert!(matches!(kabsch(&same, None), Err(RegisterError::DegenerateCorrespondences { .. })));
+    let nan = vec![[f32::NAN; 6]; 10];
+    assert!(matches!(kabsch(&nan, None), Err(RegisterError::TooFewCorrespondences { found: 0, .. })));
+}
+
+/// A synthetic street: ground, two building walls with windows (boxes), poles. Points in the world frame.
+fn street(seed: u64, corridor_only: bool) -> Vec<Vector3<f64>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut pts = Vec::new();
+    for _ in 0..40000 {
+        pts.push(Vector3::new(rng.random_range(-40.0..40.0), rng.random_range(-8.0..8.0), -1.7));
+    }
+    for side in [-8.0, 8.0] {
+        for _ in 0..20000 {
+            pts.push(Vector3::new(rng.random_range(-40.0..40.0), side, rng.random_range(-1.7..6.0)));
+        }
+    }
+    if !corridor_only {
+        for k in 0..12 {
+            let (cx, cy) = (-35.0 + 6.0 * k as f64, if k % 2 == 0 { -6.0 } else { 5.5 });
+            for _ in 0..800 {
+                let a: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                pts.push(Vector3::new(cx + 0.15 * a.cos(), cy + 0.15 * a.sin(), rng.random_range(-1.7..3.0)));
+            }
+            // a box (parked car / bin)
+            for _ in 0..1500 {
+                let f = rng.random_range(0..3);
+                let (u, v): (f64, f64) = (rng.random_range(0.0..1.0), rng.random_range(0.0..1.0));
+                let p = match f {
+                    0 => Vector3::new(cx + 1.0 + 2.0 * u, cy + 0.8, -1.7 + 1.4 * v),
+                    1 => Vector3::new(cx + 1.0, cy + 0.8 - 1.6 * u, -1.7 + 1.4 * v),
+                    _ => Vector3::new(cx + 1.0 + 2.0 * u, cy + 0.8 - 1.6 * v, -0.3),
+                };
+                pts.push(p);
+            }
+        }
+    }
+    pts
+}
+
+fn view(world: &[Vector3<f64>], world_from_sensor: &Isometry3<f64>, noise: f64, seed: u64) -> Vec<[f32; 3]> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let n = Normal::new(0.0, noise.max(1e-12)).unwrap();
+    let sensor_from_world = world_from_sensor.inverse();
+    world
+        .iter()
+        .map(|p| {
+            let q = sensor_from_world * Point3::from(*p);
+            [
+                (q.x + n.sample(&mut rng)) as f32,
+                (q.y + n.sample(&mut rng)) as f32,
+                (q.z + n.sample(&mut rng)) as f32,
+            ]
+        })
+        .filter(|p| (p[0] * p[0] + p[1] * p[1]).sqrt() < 35.0)
+        .collect()
+}
+
+fn icp_case(method: IcpMethod) -> (f64, f64) {
+    let world = street(10, false);
+    let world_from_0 = Isometry3::identity();
+    let world_from_1 = motion(2.0, 0.1, [1.1, 0.1, 0.01]);
+    let truth = world_from_1.inverse() * world_from_0; // next_from_prev
+    let cfg = PrepareConfig::default();
+    let s0 = PreparedScan::new(view(&world, &world_from_0, 0.01, 11), &cfg).unwrap();
+    let s1 = PreparedScan::new(view(&world, &world_from_1, 0.01, 12), &cfg).unwrap();
+    // Start from a guess 30 cm / 0.5° off, as constant velocity typically is.
+    let guess = motion(-0.5, 0.0, [0.25, -0.15, 0.0]) * truth;
+    let icp = IcpConfig { method, max_correspondence_m: 1.0, kernel_m: 0.3, ..IcpConfig::default() };
+    let reg = register(&s0, &s1, &guess, &icp).unwrap();
+    assert!(reg.degeneracy.is_none(), "{:?}", reg.degeneracy);
+    err(&reg.next_from_prev, &truth)
+}
+
+#[test]
+fn icp_point_to_plane_recovers_synthetic_motion() {
+    let (t, r) = icp_case(IcpMethod::PointToPlane);
+    assert!(t < 0.02 && r < 0.05f64.to_radians(), "t {t} r {}", r.to_degrees());
+}
+
+#[test]
+fn gicp_recovers_synthetic_motion() {
+    let (t, r) = icp_case(IcpMethod::Gicp);
+    assert!(t < 0.02 && r < 0.05f64.to_radians(), "t {t} r {}", r.to_degrees());
+}
+
+#[test]
+fn icp_point_to_point_recovers_synthetic_motion() {
+    // Point-to-point between voxel centroids is biased by sampling; a looser bound.
+    let (t, r) = icp_case(IcpMethod::PointToPoint);
+    assert!(t < 0.08 && r < 0.2f64.to_radians(), "t {t} r {}", r.to_degrees());
+}
+
+#[test]
+fn featureless_corridor_is_flagged_and_keeps_the_guess_along_it() {
+    let world = street(13, true);
+    let world_from_1 = motion(0.0, 0.0, [1.0, 0.0, 0.0]);
+    let truth = world_from_1.inverse();
+    let cfg = PrepareConfig::default();
+    let s0 = PreparedScan::new(view(&world, &Isometry3::identity(), 0.005, 14), &cfg).unwrap();
+    let s1 = PreparedScan::new(view(&world, &world_from_1, 0.005, 15), &cfg).unwrap();
+    // Guess wrong by 0.3 m along the corridor (x) and 0.2 m across it (y).
+    let guess = Isometry3::translation(-0.3, 0.2, 0.0) * truth;
+    let reg = register(&s0, &s1, &guess, &IcpConfig::default()).unwrap();
+    let deg = reg.degeneracy.as_ref().expect("corridor must be flagged");
+    assert!(deg.directions >= 1, "{deg:?}");
+    let t = reg.next_from_prev.translation.vector;
+    let g = guess.translation.vector;
+    assert!(t.iter().all(|v| v.is_finite()));
+    // Across the corridor the walls fix y; along it the guess is kept.
+    assert!((t.y - truth.translation.vector.y).abs() < 0.03, "y {}", t.y);
+    assert!((t.x - g.x).abs() < 0.05, "x {} vs guess {}", t.x, g.x);
+}
+
+#[test]
+fn empty_scans_give_no_estimate() {
+    let cfg = PrepareConfig::default();
+    let empty = PreparedScan::new(std::iter::empty(), &cfg).unwrap();
+    let world = street(16, false);
+    let full = PreparedScan::new(view(&world, &Isometry3::identity(), 0.01, 17), &cfg).unwrap();
+    for (a, b) in [(&empty, &full), (&full, &empty), (&empty, &empty)] {
+        let e = register(a, b, &Isometry3::identity(), &IcpConfig::default()).unwrap_err();
+        assert!(matches!(e, RegisterError::EmptyScan { .. }), "{e}");
+    }
+    // NaN points are skipped, not propagated.
+    let nan = PreparedScan::new(vec![[f32::NAN; 3]; 100], &cfg).unwrap();
+    assert_eq!(nan.kept_points(), 0);
+    // Scans that do not overlap at all: too few matches.
+    let far = Isometry3::translation(500.0, 0.0, 0.0);
+    let e = register(&full, &full, &far, &IcpConfig::default()).unwrap_err();
+    assert!(matches!(e, RegisterError::TooFewMatches { .. }), "{e}");
+}

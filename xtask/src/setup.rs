@@ -1,6 +1,7 @@
 //! `cargo xtask setup`: install what is missing, quickly and idempotently.
 //!
-//! * Debian packages `libopencv-dev clang libclang-dev` (for the `opencv` crate), with `apt-get` when running as
+//! * Debian packages `libopencv-dev clang libclang-dev` (for the `opencv` crate) and the font packages the plots
+//!   need (`pkg-config libfontconfig1-dev fonts-dejavu-core`), with `apt-get` when running as
 //!   root; otherwise the exact command to run is printed and setup fails.
 //! * libtorch 2.15.0 (for the `tch` crate) from PyPI's `torch==2.15.0` wheel, installed with `pip --target` into a
 //!   per-machine cache folder (`$LODO_CACHE_DIR`, else `$XDG_CACHE_HOME/lodo`, else `~/.cache/lodo`), never into the
@@ -14,7 +15,10 @@ use std::process::{Command, Stdio};
 
 use anyhow::{Context, Result, bail};
 
-const DEBIAN_PACKAGES: [&str; 3] = ["libopencv-dev", "clang", "libclang-dev"];
+/// `libopencv-dev clang libclang-dev` for the `opencv` crate; `pkg-config libfontconfig1-dev fonts-dejavu-core` for
+/// the plots (plotters renders text with a system TrueType font found through fontconfig).
+const DEBIAN_PACKAGES: [&str; 6] =
+    ["libopencv-dev", "clang", "libclang-dev", "pkg-config", "libfontconfig1-dev", "fonts-dejavu-core"];
 const TORCH_VERSION: &str = "2.15.0";
 /// What pip installs: the torch wheel without its dependency set, plus the two CUDA libraries that
 /// `libtorch_cpu.so` needs at load time even on a CPU-only machine.

@@ -12,7 +12,9 @@ pub enum KittiError {
         source: std::io::Error,
     },
     /// A `.bin` scan whose length is not a whole number of 16-byte points.
-    #[error("{path}: {len_bytes} bytes is not a multiple of 16 (float32 x, y, z, reflectance per point): truncated or not a KITTI scan")]
+    #[error(
+        "{path}: {len_bytes} bytes is not a multiple of 16 (float32 x, y, z, reflectance per point): truncated or not a KITTI scan"
+    )]
     ScanSize {
         /// The scan file.
         path: PathBuf,
@@ -38,7 +40,9 @@ pub enum KittiError {
         message: String,
     },
     /// `calib.txt` without the LiDAR-to-camera transform.
-    #[error("{path}: no `Tr:` line (LiDAR-to-camera transform); lodo needs it to convert KITTI camera-frame poses to the LiDAR frame")]
+    #[error(
+        "{path}: no `Tr:` line (LiDAR-to-camera transform); lodo needs it to convert KITTI camera-frame poses to the LiDAR frame"
+    )]
     MissingTr {
         /// The calibration file.
         path: PathBuf,
@@ -102,6 +106,23 @@ pub enum KittiError {
         left: usize,
         /// Length of the second list.
         right: usize,
+    },
+    /// A pose handed to the odometry metrics that cannot be evaluated: a non-finite number, or a rotation that is
+    /// not a unit quaternion / proper rotation.
+    #[error("{trajectory} pose {index}: {problem}")]
+    BadPose {
+        /// Which trajectory ("ground truth", "estimate").
+        trajectory: &'static str,
+        /// 0-based frame index.
+        index: usize,
+        /// What is wrong with it.
+        problem: String,
+    },
+    /// An empty trajectory handed to the odometry metrics.
+    #[error("{trajectory}: no poses to evaluate")]
+    EmptyTrajectory {
+        /// Which trajectory ("ground truth", "estimate").
+        trajectory: &'static str,
     },
 }
 

@@ -19,11 +19,15 @@
 //!
 //! Every error is a [`KittiError`] naming the file (and line, where there is one). Nothing here panics on input.
 //!
+//! [`metrics`] holds the KITTI odometry metrics, identical to the official devkit's t_rel / r_rel, plus
+//! frame-to-frame RPE and aligned ATE (reports and plots of them live in `lodo-eval`).
+//!
 //! Architecture invariant: this crate depends on no other lodo crate and on neither OpenCV nor libtorch.
 
 mod calib;
 mod error;
 mod fsutil;
+pub mod metrics;
 mod poses;
 mod scan;
 mod sequence;

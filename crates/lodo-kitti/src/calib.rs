@@ -28,7 +28,10 @@ impl Calibration {
                 out.push_str(&format!("P{i}: {}\n", format_row_major(p)));
             }
         }
-        out.push_str(&format!("Tr: {}\n", format_row_major(&self.cam_from_lidar.to_matrix().fixed_view::<3, 4>(0, 0).into_owned())));
+        out.push_str(&format!(
+            "Tr: {}\n",
+            format_row_major(&self.cam_from_lidar.to_matrix().fixed_view::<3, 4>(0, 0).into_owned())
+        ));
         out
     }
 }
@@ -49,7 +52,11 @@ pub(crate) fn parse_3x4(path: &Path, line_no: usize, text: &str) -> Result<Matri
     let mut n = 0;
     for tok in text.split_whitespace() {
         if n == 12 {
-            return Err(KittiError::parse(path, line_no, "more than 12 numbers (expected a 3x4 row-major matrix)"));
+            return Err(KittiError::parse(
+                path,
+                line_no,
+                "more than 12 numbers (expected a 3x4 row-major matrix)",
+            ));
         }
         let v: f64 =
             tok.parse().map_err(|_| KittiError::parse(path, line_no, format!("`{tok}` is not a number")))?;
@@ -60,7 +67,11 @@ pub(crate) fn parse_3x4(path: &Path, line_no: usize, text: &str) -> Result<Matri
         n += 1;
     }
     if n != 12 {
-        return Err(KittiError::parse(path, line_no, format!("{n} numbers, expected 12 (a 3x4 row-major matrix)")));
+        return Err(KittiError::parse(
+            path,
+            line_no,
+            format!("{n} numbers, expected 12 (a 3x4 row-major matrix)"),
+        ));
     }
     Ok(Matrix3x4::from_row_slice(&vals))
 }

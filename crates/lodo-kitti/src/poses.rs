@@ -59,13 +59,19 @@ pub fn write_poses(path: &Path, poses: &[Isometry3<f64>]) -> Result<()> {
 
 /// Camera-frame poses (`cam0_from_cam_i`, as in KITTI's files) to LiDAR-frame poses (`lidar0_from_lidar_i`):
 /// `T_lidar = Tr⁻¹ · T_cam · Tr` with `Tr = cam_from_lidar`.
-pub fn lidar_poses_from_cam(cam_poses: &[Isometry3<f64>], cam_from_lidar: &Isometry3<f64>) -> Vec<Isometry3<f64>> {
+pub fn lidar_poses_from_cam(
+    cam_poses: &[Isometry3<f64>],
+    cam_from_lidar: &Isometry3<f64>,
+) -> Vec<Isometry3<f64>> {
     let lidar_from_cam = cam_from_lidar.inverse();
     cam_poses.iter().map(|p| lidar_from_cam * p * cam_from_lidar).collect()
 }
 
 /// LiDAR-frame poses back to KITTI camera-frame poses: `T_cam = Tr · T_lidar · Tr⁻¹`.
-pub fn cam_poses_from_lidar(lidar_poses: &[Isometry3<f64>], cam_from_lidar: &Isometry3<f64>) -> Vec<Isometry3<f64>> {
+pub fn cam_poses_from_lidar(
+    lidar_poses: &[Isometry3<f64>],
+    cam_from_lidar: &Isometry3<f64>,
+) -> Vec<Isometry3<f64>> {
     let lidar_from_cam = cam_from_lidar.inverse();
     lidar_poses.iter().map(|p| cam_from_lidar * p * lidar_from_cam).collect()
 }

@@ -53,8 +53,9 @@ fn read_times(path: &Path) -> Result<Vec<f64>> {
         if t.is_empty() {
             continue;
         }
-        let v: f64 =
-            t.parse().map_err(|_| KittiError::parse(path, i + 1, format!("`{t}` is not a time in seconds")))?;
+        let v: f64 = t
+            .parse()
+            .map_err(|_| KittiError::parse(path, i + 1, format!("`{t}` is not a time in seconds")))?;
         if !v.is_finite() {
             return Err(KittiError::parse(path, i + 1, "non-finite time"));
         }

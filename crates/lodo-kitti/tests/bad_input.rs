@@ -20,12 +20,18 @@ fn make_dataset(root: &Path, n: usize) {
     std::fs::create_dir_all(seq.join("velodyne")).unwrap();
     std::fs::create_dir_all(root.join("poses")).unwrap();
     for i in 0..n {
-        std::fs::write(seq.join(format!("velodyne/{i:06}.bin")), scan_bytes(&[[1.0, 2.0, 3.0, 0.5], [4.0, 5.0, 6.0, 0.1]]))
-            .unwrap();
+        std::fs::write(
+            seq.join(format!("velodyne/{i:06}.bin")),
+            scan_bytes(&[[1.0, 2.0, 3.0, 0.5], [4.0, 5.0, 6.0, 0.1]]),
+        )
+        .unwrap();
     }
     std::fs::write(seq.join("calib.txt"), TR).unwrap();
-    std::fs::write(seq.join("times.txt"), (0..n).map(|i| format!("{:.6e}\n", i as f64 * 0.1)).collect::<String>())
-        .unwrap();
+    std::fs::write(
+        seq.join("times.txt"),
+        (0..n).map(|i| format!("{:.6e}\n", i as f64 * 0.1)).collect::<String>(),
+    )
+    .unwrap();
     std::fs::write(root.join("poses/00.txt"), IDENTITY.repeat(n)).unwrap();
 }
 
@@ -59,8 +65,11 @@ fn truncated_scan_is_refused_with_its_size() {
 fn non_finite_points_are_dropped_and_counted() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("000000.bin");
-    std::fs::write(&p, scan_bytes(&[[1.0, 2.0, 3.0, 0.5], [f32::NAN, 0.0, 0.0, 0.0], [0.0, f32::INFINITY, 1.0, 0.0]]))
-        .unwrap();
+    std::fs::write(
+        &p,
+        scan_bytes(&[[1.0, 2.0, 3.0, 0.5], [f32::NAN, 0.0, 0.0, 0.0], [0.0, f32::INFINITY, 1.0, 0.0]]),
+    )
+    .unwrap();
     let scan = read_scan(&p).unwrap();
     assert_eq!(scan.len(), 1);
     assert_eq!(scan.dropped_non_finite, 2);
@@ -142,7 +151,10 @@ fn times_count_mismatch_is_refused() {
     make_dataset(dir.path(), 3);
     std::fs::write(dir.path().join("sequences/00/times.txt"), "0.0\n0.1\n0.2\n0.3\n").unwrap();
     let err = Sequence::open(dir.path(), "00").unwrap_err();
-    assert!(matches!(err, KittiError::CountMismatch { what: "timestamps", found: 4, expected: 3, .. }), "{err}");
+    assert!(
+        matches!(err, KittiError::CountMismatch { what: "timestamps", found: 4, expected: 3, .. }),
+        "{err}"
+    );
 }
 
 #[test]
@@ -181,7 +193,12 @@ fn poses_round_trip_through_the_file_format() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("est.txt");
     let poses: Vec<Isometry3<f64>> = (0..5)
-        .map(|i| Isometry3::new(Vector3::new(i as f64, 0.5, -0.25 * i as f64), Vector3::new(0.01, 0.2 * i as f64, -0.03)))
+        .map(|i| {
+            Isometry3::new(
+                Vector3::new(i as f64, 0.5, -0.25 * i as f64),
+                Vector3::new(0.01, 0.2 * i as f64, -0.03),
+            )
+        })
         .collect();
     write_poses(&p, &poses).unwrap();
     assert!(!dir.path().join("est.txt.tmp").exists());

@@ -20,7 +20,8 @@ fn opens_both_sequences_with_expected_counts() {
             assert_eq!(scan.len(), bytes / 16);
             assert_eq!(scan.dropped_non_finite, 0);
             assert!((100_000..140_000).contains(&scan.len()), "seq {id} scan {i}: {} points", scan.len());
-            let max_range = scan.xyz().map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()).fold(0.0, f32::max);
+            let max_range =
+                scan.xyz().map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt()).fold(0.0, f32::max);
             assert!(max_range < 130.0 && max_range > 30.0, "max range {max_range}");
         }
     }
@@ -53,7 +54,9 @@ fn calibration_matches_the_file() {
 
 #[test]
 fn camera_to_lidar_conversion_moves_forward_along_lidar_x() {
-    let Some(root) = kitti_mini_or_skip("camera_to_lidar_conversion_moves_forward_along_lidar_x") else { return };
+    let Some(root) = kitti_mini_or_skip("camera_to_lidar_conversion_moves_forward_along_lidar_x") else {
+        return;
+    };
     for id in ["00", "04"] {
         let seq = Sequence::open(&root, id).unwrap();
         let lidar = seq.lidar_poses().unwrap();

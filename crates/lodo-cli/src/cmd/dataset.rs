@@ -22,14 +22,18 @@ pub struct Args {
 /// Run `lodo dataset`.
 pub fn run(args: Args) -> Result<()> {
     let ids = if args.sequences.is_empty() {
-        list_sequences(&args.kitti).with_context(|| format!("listing sequences of {}", args.kitti.display()))?
+        list_sequences(&args.kitti)
+            .with_context(|| format!("listing sequences of {}", args.kitti.display()))?
     } else {
         args.sequences.clone()
     };
     if ids.is_empty() {
         anyhow::bail!("{}: no sequences (expected sequences/XX/velodyne/*.bin)", args.kitti.display());
     }
-    println!("{:<6} {:>7} {:>9} {:>11} {:>12} {:>12}", "seq", "scans", "duration", "path [m]", "pts/scan", "non-finite");
+    println!(
+        "{:<6} {:>7} {:>9} {:>11} {:>12} {:>12}",
+        "seq", "scans", "duration", "path [m]", "pts/scan", "non-finite"
+    );
     for id in ids {
         let seq = Sequence::open(&args.kitti, &id)?;
         let duration = seq.times_s().and_then(|t| t.last().copied()).map(|t| format!("{t:.1} s"));

@@ -88,9 +88,9 @@ impl Default for SiftConfig {
         Self {
             n_features: 0,
             n_octave_layers: 3,
-            contrast_threshold: 0.01,
-            edge_threshold: 10.0,
-            sigma: 1.0,
+            contrast_threshold: 0.001,
+            edge_threshold: 20.0,
+            sigma: 0.8,
             wrap_pad_cols: 16,
         }
     }
@@ -266,11 +266,14 @@ pub struct MatchConfig {
     pub window_cols: usize,
     /// Half-height of the search window in rows.
     pub window_rows: usize,
+    /// Candidates whose SIFT sizes differ by more than this factor are skipped (0 = no check): consecutive scans
+    /// see a structure at nearly the same range, hence at nearly the same scale.
+    pub max_scale_ratio: f32,
 }
 
 impl Default for MatchConfig {
     fn default() -> Self {
-        Self { ratio: 0.8, mutual: true, window_cols: 32, window_rows: 4 }
+        Self { ratio: 0.8, mutual: true, window_cols: 24, window_rows: 2, max_scale_ratio: 2.0 }
     }
 }
 
@@ -289,12 +292,15 @@ pub struct Match {
 
 #[inline]
 fn dist2(a: &[u8], b: &[u8]) -> u32 {
-    let mut s = 0u32;
+    let (Ok(a), Ok(b)) = (<&[u8; DESCRIPTOR_LEN]>::try_from(a), <&[u8; DESCRIPTOR_LEN]>::try_from(b)) else {
+        return u32::MAX;
+    };
+    let mut s = 0i32;
     for k in 0..DESCRIPTOR_LEN {
-        let d = i32::from(a[k]) - i32::from(b[k]);
-        s += (d * d) as u32;
+        let d = i32::from(i16::from(a[k]) - i16::from(b[k]));
+        s += d * d;
     }
-    s
+    s as u32
 }
 
 #[derive(Clone, Copy)]
@@ -355,23 +361,43 @@ pub fn match_features(a: &Features, b: &Features, config: &MatchConfig) -> Resul
     let mut best_b = vec![Best::NONE; b.len()];
     let wc = config.window_cols.min(w / 2) as i64;
     let wr = config.window_rows as i64;
+    let max_sr = config.max_scale_ratio;
+    let check_scale = max_sr > 0.0;
     for (i, ka) in a.keypoints.iter().enumerate() {
         let Some((ra, ca)) = ka.pixel(h, w) else { continue };
         let da = a.descriptor(i);
         let r0 = (ra as i64 - wr).max(0) as usize;
         let r1 = (ra as i64 + wr).min(h as i64 - 1) as usize;
+        // The window's columns as at most two contiguous ranges (it may straddle the seam).
+        let (c0, c1) = (ca as i64 - wc, ca as i64 + wc);
+        let mut ranges = [(0usize, 0usize); 2];
+        let n_ranges = if c0 < 0 {
+            ranges[0] = (0, c1 as usize);
+            ranges[1] = ((c0 + w as i64) as usize, w - 1);
+            2
+        } else if c1 >= w as i64 {
+            ranges[0] = (c0 as usize, w - 1);
+            ranges[1] = (0, (c1 - w as i64) as usize);
+            2
+        } else {
+            ranges[0] = (c0 as usize, c1 as usize);
+            1
+        };
         for r in r0..=r1 {
-            for dc in -wc..=wc {
-                let c = (ca as i64 + dc).rem_euclid(w as i64) as usize;
-                let p = r * w + c;
-                for &j in &cells[cell_start[p] as usize..cell_start[p + 1] as usize] {
+            for &(lo, hi) in &ranges[..n_ranges] {
+                // Cells are row-major, so a column range of one row is one contiguous run of b's keypoints.
+                let (s0, s1) = (cell_start[r * w + lo] as usize, cell_start[r * w + hi + 1] as usize);
+                for &j in &cells[s0..s1] {
+                    if check_scale {
+                        let sb = b.keypoints[j as usize].size;
+                        if sb > ka.size * max_sr || ka.size > sb * max_sr {
+                            continue;
+                        }
+                    }
                     let d = dist2(da, b.descriptor(j as usize));
                     best_a[i].offer(d, j);
                     best_b[j as usize].offer(d, i as u32);
                 }
-            }
-            if 2 * wc + 1 > w as i64 {
-                // window covers the whole row: columns were visited once each already (wc ≤ w/2 guarantees it)
             }
         }
     }
@@ -404,6 +430,11 @@ pub fn match_brute_force(a: &Features, b: &Features, config: &MatchConfig) -> Ve
     let mut best_b = vec![Best::NONE; b.len()];
     for i in 0..a.len() {
         for j in 0..b.len() {
+            let (sa, sb) = (a.keypoints[i].size, b.keypoints[j].size);
+            let sr = config.max_scale_ratio;
+            if sr > 0.0 && (sb > sa * sr || sa > sb * sr) {
+                continue;
+            }
             let d = dist2(a.descriptor(i), b.descriptor(j));
             best_a[i].offer(d, j as u32);
             best_b[j].offer(d, i as u32);

@@ -83,10 +83,9 @@ impl FrontEndConfig {
         };
         match preset {
             Preset::Default => base,
-            Preset::Light => Self {
-                sift: SiftConfig { contrast_threshold: 0.02, n_features: 0, ..SiftConfig::default() },
-                ..base
-            },
+            Preset::Light => {
+                Self { sift: SiftConfig { contrast_threshold: 0.003, ..SiftConfig::default() }, ..base }
+            }
         }
     }
 }

@@ -28,7 +28,8 @@ pub use frontend::{
     FrameFeatures, FrameProcessor, FrameStatus, FrameTiming, FrontEnd, FrontEndConfig, NoEstimate, PairFrame,
     PairOutcome, PairResult, PairStats, Preset, match_frames,
 };
-pub use mkps::{DEFAULT_RESIDUAL_THRESHOLD_M, MkpInfo, Mkps, ROWS_PER_PAIR};
+pub use lodo_keypoints::opencv_single_threaded;
+pub use mkps::{DEFAULT_RESIDUAL_THRESHOLD_M, MkpInfo, Mkps, ROWS_PER_PAIR, residual_m};
 
 /// Result alias for this crate.
 pub type Result<T, E = MkpError> = std::result::Result<T, E>;

@@ -1,0 +1,115 @@
+//! Measure the front end on the kitti-mini pairs: per pair keypoints, matches, real MKPs, good MKPs (GT residual
+//! < 0.3 m) and per-stage times. Parameters can be overridden for tuning:
+//! `cargo run --release -p lodo-mkp --example measure -- [preset] [key=value ...]`
+//! keys: sigma, ct (contrast threshold), edge, layers, nfeat, ratio, wc, wr, mutual (0/1), mask (0/1).
+use std::time::Instant;
+
+use lodo_kitti::{Sequence, next_from_prev};
+use lodo_mkp::{DEFAULT_RESIDUAL_THRESHOLD_M, FrameProcessor, FrontEndConfig, Preset, match_frames};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut args = std::env::args().skip(1);
+    let preset: Preset = args.next().unwrap_or_else(|| "default".into()).parse()?;
+    let mut cfg = FrontEndConfig::preset(preset);
+    for kv in args {
+        let (k, v) = kv.split_once('=').ok_or("key=value")?;
+        match k {
+            "sigma" => cfg.sift.sigma = v.parse()?,
+            "ct" => cfg.sift.contrast_threshold = v.parse()?,
+            "edge" => cfg.sift.edge_threshold = v.parse()?,
+            "layers" => cfg.sift.n_octave_layers = v.parse()?,
+            "nfeat" => cfg.sift.n_features = v.parse()?,
+            "ratio" => cfg.matching.ratio = v.parse()?,
+            "wc" => cfg.matching.window_cols = v.parse()?,
+            "wr" => cfg.matching.window_rows = v.parse()?,
+            "mutual" => cfg.matching.mutual = v == "1",
+            "mask" => cfg.sift_on_real_pixels_only = v == "1",
+            _ => return Err(format!("unknown key {k}").into()),
+        }
+    }
+    let root = lodo_kitti::testdata::kitti_mini_dir().ok_or("kitti-mini not found")?;
+    let mut proc = FrameProcessor::new(cfg)?;
+    println!("| seq | pair | kp i | kp i+1 | matches | real MKPs | good | good % |");
+    println!("|---|---|---|---|---|---|---|---|");
+    let (mut tot_real, mut tot_good, mut n_pairs, mut min_real, mut min_good) =
+        (0, 0, 0, usize::MAX, usize::MAX);
+    let (mut t_proj, mut t_comp, mut t_eq, mut t_sift, mut t_match, mut n_frames, mut kps) =
+        (0.0, 0.0, 0.0, 0.0, 0.0, 0usize, 0usize);
+    let t_all = Instant::now();
+    for id in ["00", "04"] {
+        let seq = Sequence::open(&root, id)?;
+        let gt = next_from_prev(&seq.lidar_poses().ok_or("no poses")?);
+        let mut prev = None;
+        for i in 0..seq.len() {
+            let scan = seq.scan(i)?;
+            let f = proc.process(&scan.points)?;
+            t_proj += f.timing.project_s;
+            t_comp += f.timing.complete_s;
+            t_eq += f.timing.equalize_s;
+            t_sift += f.timing.sift_s;
+            n_frames += 1;
+            kps += f.features.len();
+            if let Some(p) = &prev {
+                let r = match_frames(p, &f, &cfg)?;
+                t_match += r.stats.match_s;
+                let good = r.mkps().map_or(0, |m| m.count_good(&gt[i - 1], DEFAULT_RESIDUAL_THRESHOLD_M));
+                let real = r.stats.real_mkps;
+                if let (Some(m), true) = (r.mkps(), std::env::var_os("DISP").is_some()) {
+                    let res = m.residuals_m(&gt[i - 1]);
+                    for (k, inf) in m.info.iter().enumerate() {
+                        let mut du = inf.pixel_next[0] - inf.pixel_prev[0];
+                        if du > 512.0 {
+                            du -= 1024.0
+                        }
+                        if du < -512.0 {
+                            du += 1024.0
+                        }
+                        let dv = inf.pixel_next[1] - inf.pixel_prev[1];
+                        eprintln!(
+                            "D {} {du:.1} {dv:.1} {:.3} {:.3} {:.1}",
+                            u8::from(res[k] < 0.3),
+                            res[k],
+                            inf.ratio,
+                            inf.pixel_prev[1]
+                        );
+                    }
+                }
+                println!(
+                    "| {id} | {}-{} | {} | {} | {} | {} | {} | {:.0} |",
+                    i - 1,
+                    i,
+                    r.stats.keypoints_prev,
+                    r.stats.keypoints_next,
+                    r.stats.matches,
+                    real,
+                    good,
+                    100.0 * good as f64 / real.max(1) as f64
+                );
+                tot_real += real;
+                tot_good += good;
+                min_real = min_real.min(real);
+                min_good = min_good.min(good);
+                n_pairs += 1;
+            }
+            prev = Some(f);
+        }
+    }
+    let nf = n_frames as f64;
+    println!(
+        "\npairs {n_pairs}: mean real {:.0} (min {min_real}), mean good {:.0} (min {min_good}), good share {:.0}%",
+        tot_real as f64 / n_pairs as f64,
+        tot_good as f64 / n_pairs as f64,
+        100.0 * tot_good as f64 / tot_real.max(1) as f64
+    );
+    println!(
+        "per frame (1 core): keypoints {:.0}; project {:.2} ms, complete {:.2} ms, equalize {:.2} ms, SIFT {:.1} ms, match {:.2} ms/pair; total incl. I/O {:.1} ms/frame",
+        kps as f64 / nf,
+        1e3 * t_proj / nf,
+        1e3 * t_comp / nf,
+        1e3 * t_eq / nf,
+        1e3 * t_sift / nf,
+        1e3 * t_match / n_pairs as f64,
+        1e3 * t_all.elapsed().as_secs_f64() / nf
+    );
+    Ok(())
+}

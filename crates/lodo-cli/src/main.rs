@@ -21,12 +21,15 @@ struct Cli {
 enum Command {
     /// Check a KITTI-layout dataset folder and summarise its sequences.
     Dataset(cmd::dataset::Args),
+    /// KITTI odometry metrics (devkit t_rel / r_rel, RPE, ATE): table, metrics.json and plots.
+    Eval(cmd::eval::Args),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Dataset(args) => cmd::dataset::run(args),
+        Command::Eval(args) => cmd::eval::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

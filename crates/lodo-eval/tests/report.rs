@@ -110,9 +110,12 @@ fn pairs_form_rules() {
     assert_eq!(methods, vec!["drifty"]);
     assert_eq!(seqs.iter().map(|s| s.name.as_str()).collect::<Vec<_>>(), vec!["00", "02"]);
     // Two methods on one sequence, labelled.
-    let (methods, seqs) =
-        load_pairs(&[gt2.clone()], &[d("drifty", "02"), d("noisy", "02")], &["A".into(), "B".into()])
-            .expect("load");
+    let (methods, seqs) = load_pairs(
+        std::slice::from_ref(&gt2),
+        &[d("drifty", "02"), d("noisy", "02")],
+        &["A".into(), "B".into()],
+    )
+    .expect("load");
     assert_eq!(methods, vec!["A", "B"]);
     assert_eq!(seqs[0].estimates.len(), 2);
     // Wrong counts.
@@ -121,7 +124,7 @@ fn pairs_form_rules() {
         Err(EvalError::Input(_))
     ));
     assert!(matches!(
-        load_pairs(&[gt2.clone()], &[d("drifty", "02")], &["a".into(), "b".into()]),
+        load_pairs(std::slice::from_ref(&gt2), &[d("drifty", "02")], &["a".into(), "b".into()]),
         Err(EvalError::Input(_))
     ));
     // A pose-count mismatch surfaces at evaluation, naming sequence and method.
@@ -157,4 +160,33 @@ fn dataset_form_rules() {
     // Default sequences: only those every method has.
     let (_, seqs) = load_dataset(&root, &[tmp.path().join("m")], &[], &[]).expect("load");
     assert_eq!(seqs.iter().map(|s| s.name.as_str()).collect::<Vec<_>>(), vec!["02"]);
+}
+
+#[test]
+fn kitti_mini_ground_truth_against_itself_in_another_world_frame() {
+    let Some(root) = lodo_kitti::testdata::kitti_mini_or_skip("kitti_mini_ground_truth_against_itself")
+    else {
+        return;
+    };
+    let gt = lodo_kitti::read_poses(&root.join("poses/00.txt")).expect("real poses");
+    // The same trajectory expressed in a world frame 10 m away and turned 30 degrees: relative errors are zero,
+    // and the ATE alignment undoes the change of frame.
+    let world = Isometry3::from_parts(
+        Translation3::new(10.0, -1.0, 3.0),
+        UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 30f64.to_radians()),
+    );
+    let moved: Vec<_> = gt.iter().map(|p| world * p).collect();
+    let eval =
+        evaluate(vec!["moved".into()], vec![SequenceInput { name: "00".into(), gt, estimates: vec![moved] }])
+            .expect("evaluate");
+    let m = &eval.sequences[0].metrics[0];
+    assert_eq!(m.segments.len(), 0, "10 frames: no 100 m segment");
+    let rpe = m.rpe.expect("9 pairs");
+    assert_eq!(rpe.pairs, 9);
+    assert!(rpe.t_rmse_cm < 1e-6 && rpe.r_rmse_deg < 1e-6, "{rpe:?}");
+    // Ten frames of a straight drive are collinear to ~1e-8 m (second and third singular values of the position
+    // covariance: 5e-11 and 1e-15 m²), so the rotation about the line is barely determined; the residual is
+    // micrometres, not zero.
+    assert!(m.ate.rmse_m < 1e-4, "{:?}", m.ate);
+    assert!(m.path_length_m > 5.0 && m.path_length_m < 20.0, "10 frames at city speed: {}", m.path_length_m);
 }

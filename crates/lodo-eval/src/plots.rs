@@ -216,10 +216,11 @@ impl Drawing for Trajectory {
             .draw()
             .map_err(de)?;
         chart
-            .draw_series(LineSeries::new(self.gt.iter().copied(), BLACK.stroke_width(2)))
+            // Wider than the methods' lines and drawn first, so an estimate on top of it leaves a black outline.
+            .draw_series(LineSeries::new(self.gt.iter().copied(), BLACK.stroke_width(5)))
             .map_err(de)?
             .label("ground truth")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], BLACK.stroke_width(2)));
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], BLACK.stroke_width(5)));
         for (i, (label, pts)) in self.methods.iter().enumerate() {
             let c = method_colour(i);
             chart

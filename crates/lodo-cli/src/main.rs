@@ -23,6 +23,8 @@ enum Command {
     Dataset(cmd::dataset::Args),
     /// KITTI odometry metrics (devkit t_rel / r_rel, RPE, ATE): table, metrics.json and plots.
     Eval(cmd::eval::Args),
+    /// Train LodoNet's selection, rotation and translation networks on MKP datasets.
+    Train(cmd::train::Args),
 }
 
 fn main() -> ExitCode {
@@ -30,6 +32,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Dataset(args) => cmd::dataset::run(args),
         Command::Eval(args) => cmd::eval::run(args),
+        Command::Train(args) => cmd::train::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -14,6 +14,21 @@ pub trait MkpFrontEnd {
     fn push_scan(&mut self, points: &[[f32; 4]]) -> std::result::Result<Option<Vec<[f32; 6]>>, String>;
 }
 
+/// The lodo front end (range image, depth completion, SIFT matching). Rows beyond
+/// [`lodo_mkp::ROWS_PER_PAIR`] (best Lowe ratio first) are dropped, as in the training datasets; a pair without
+/// estimate (empty scan, too few MKPs) gives an empty row list, so [`Odometry`] falls back.
+impl MkpFrontEnd for lodo_mkp::FrontEnd {
+    fn push_scan(&mut self, points: &[[f32; 4]]) -> std::result::Result<Option<Vec<[f32; 6]>>, String> {
+        let rows_per_pair = self.config().rows_per_pair;
+        match self.push(points).map_err(|e| e.to_string())? {
+            None => Ok(None),
+            Some(pair) => Ok(Some(
+                pair.mkps().map(|m| m.rows.iter().take(rows_per_pair).copied().collect()).unwrap_or_default(),
+            )),
+        }
+    }
+}
+
 /// Where a motion estimate came from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum MotionSource {
@@ -44,6 +59,14 @@ pub struct Odometry<F: MkpFrontEnd> {
     last_motion: Isometry3<f64>,
     pairs: usize,
     fallbacks: usize,
+}
+
+impl Odometry<lodo_mkp::FrontEnd> {
+    /// The lodo front end with `config` and a trained model.
+    pub fn with_front_end(config: lodo_mkp::FrontEndConfig, model: LodoNet) -> Result<Self> {
+        let fe = lodo_mkp::FrontEnd::new(config).map_err(|e| ModelError::FrontEnd(e.to_string()))?;
+        Ok(Self::new(fe, model))
+    }
 }
 
 impl<F: MkpFrontEnd> Odometry<F> {

@@ -1,4 +1,5 @@
 //! Tests of lodo-model on small synthetic MKP datasets written in the exact file format of `lodo preprocess`.
+#![allow(clippy::unwrap_used)]
 
 use std::collections::HashMap;
 

@@ -21,6 +21,8 @@ struct Cli {
 enum Command {
     /// Check a KITTI-layout dataset folder and summarise its sequences.
     Dataset(cmd::dataset::Args),
+    /// Simulate KITTI-layout LiDAR sequences with exact poses and SemanticKITTI labels.
+    Simulate(cmd::simulate::Args),
     /// KITTI odometry metrics (devkit t_rel / r_rel, RPE, ATE): table, metrics.json and plots.
     Eval(cmd::eval::Args),
     /// Train LodoNet's selection, rotation and translation networks on MKP datasets.
@@ -31,6 +33,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Dataset(args) => cmd::dataset::run(args),
+        Command::Simulate(args) => cmd::simulate::run(args),
         Command::Eval(args) => cmd::eval::run(args),
         Command::Train(args) => cmd::train::run(args),
     };

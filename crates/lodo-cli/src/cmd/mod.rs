@@ -3,3 +3,4 @@
 pub mod dataset;
 pub mod eval;
 pub mod train;
+pub mod simulate;

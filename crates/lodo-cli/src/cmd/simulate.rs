@@ -1,0 +1,127 @@
+//! `lodo simulate --out DIR [--sequences N] [--frames F] [--seed S] [--sensor hdl64e] [--style ...]`: write
+//! simulated KITTI-layout sequences with labels (see `lodo-sim` and docs/simulation.md).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use lodo_sim::{SensorModel, SimConfig, StyleChoice, sequence_id, simulate_sequence};
+
+/// Arguments of `lodo simulate`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Output dataset root (gets `sequences/XX/...` and `poses/XX.txt`).
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of sequences.
+    #[arg(long, default_value_t = 1)]
+    sequences: u32,
+    /// Scans per sequence (10 Hz).
+    #[arg(long, default_value_t = 200)]
+    frames: usize,
+    /// Master seed: same seed and arguments give byte-identical files.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Sensor: a built-in name (hdl64e) or a sensor .json file.
+    #[arg(long, default_value = "hdl64e")]
+    sensor: String,
+    /// World style: urban, suburban, highway, or mixed (sequence k gets urban/suburban/highway for k mod 3).
+    #[arg(long, default_value = "mixed")]
+    style: String,
+    /// Number of the first sequence ("00" by default).
+    #[arg(long, default_value_t = 0)]
+    first_sequence_id: u32,
+    /// Motion-compensated scans (every column fired from the reference pose) instead of KITTI's rolling sweep.
+    #[arg(long)]
+    no_motion_skew: bool,
+    /// Do not write SemanticKITTI labels.
+    #[arg(long)]
+    no_labels: bool,
+    /// Write into a non-empty output folder (replacing the sequences generated).
+    #[arg(long)]
+    force: bool,
+}
+
+/// Run `lodo simulate`.
+pub fn run(args: Args) -> Result<()> {
+    if args.sequences == 0 {
+        bail!("--sequences must be at least 1");
+    }
+    if args.frames == 0 {
+        bail!("--frames must be at least 1");
+    }
+    let last = args.first_sequence_id.checked_add(args.sequences - 1).unwrap_or(u32::MAX);
+    if last > 99 {
+        bail!("sequence ids {}..={last} do not fit two digits (at most 99)", args.first_sequence_id);
+    }
+    let style = StyleChoice::parse(&args.style)?;
+    let sensor = SensorModel::load(&args.sensor)?;
+    if args.out.exists() {
+        if !args.out.is_dir() {
+            bail!("{}: exists and is not a folder", args.out.display());
+        }
+        let non_empty = std::fs::read_dir(&args.out)
+            .with_context(|| format!("reading {}", args.out.display()))?
+            .next()
+            .is_some();
+        if non_empty && !args.force {
+            bail!("{}: exists and is not empty (use --force to write into it)", args.out.display());
+        }
+    }
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let mut config = SimConfig::new(args.frames, args.seed);
+    config.sensor = sensor;
+    config.style = style;
+    config.motion_skew = !args.no_motion_skew;
+    config.write_labels = !args.no_labels;
+    config.overwrite = args.force;
+    let total = args.frames as u64 * u64::from(args.sequences);
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} scans ({per_sec}, eta {eta})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let t0 = Instant::now();
+    let mut summaries = Vec::new();
+    for seq in args.first_sequence_id..=last {
+        bar.set_prefix(format!("seq {}", sequence_id(seq)?));
+        let summary = simulate_sequence(&config, &args.out, seq, &mut |_, _| bar.inc(1))
+            .with_context(|| format!("simulating sequence {seq:02} into {}", args.out.display()))?;
+        summaries.push(summary);
+    }
+    bar.finish_and_clear();
+    println!(
+        "{:<5} {:<9} {:>7} {:>10} {:>11} {:>9} {:>7} {:>13} {:>11}",
+        "seq", "style", "scans", "pts/scan", "path [m]", "prims", "agents", "cast scans/s", "all scans/s"
+    );
+    for s in &summaries {
+        println!(
+            "{:<5} {:<9} {:>7} {:>10.0} {:>11.1} {:>9} {:>7} {:>13.1} {:>11.1}",
+            s.id,
+            s.style.name(),
+            s.frames,
+            s.mean_points,
+            s.distance_m,
+            s.static_primitives,
+            s.agents,
+            s.render_scans_per_s(),
+            s.scans_per_s()
+        );
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    println!(
+        "wrote {total} scans to {} in {secs:.1} s: {:.1} scans/s on {} threads (sensor {}, seed {})",
+        args.out.display(),
+        total as f64 / secs.max(1e-9),
+        rayon_threads(),
+        config.sensor.name,
+        args.seed
+    );
+    Ok(())
+}
+
+fn rayon_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}

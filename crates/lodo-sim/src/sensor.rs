@@ -1,0 +1,253 @@
+//! The LiDAR model: beam table, resolution, range limits, noise and return model, as data.
+//!
+//! Built-in sensors are JSON files in `crates/lodo-sim/sensors/` compiled into the crate; another LiDAR
+//! (VLP-16/32, OS1-64/128) is a new JSON file, not new code ([`SensorModel::from_json`] reads any such file).
+
+use serde::{Deserialize, Serialize};
+
+use crate::SimError;
+
+/// The car's own body as the sensor sees it: an elliptic hood at height `z_m` (LiDAR frame) in front of the
+/// sensor that blocks the lowest beams looking forward, as in real KITTI scans.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EgoHood {
+    /// Forward reach of the hood from the sensor, metres.
+    pub x_m: f64,
+    /// Half width of the hood, metres.
+    pub half_width_m: f64,
+    /// Height of the hood plane in the LiDAR frame (negative: below the sensor), metres.
+    pub z_m: f64,
+}
+
+/// A spinning multi-beam LiDAR.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SensorModel {
+    /// Short name (`hdl64e`).
+    pub name: String,
+    /// Where the numbers come from.
+    #[serde(default)]
+    pub description: String,
+    /// Beam elevations in degrees, in the order the points are written (KITTI: top to bottom).
+    pub elevations_deg: Vec<f64>,
+    /// Firings per beam per revolution.
+    pub azimuth_steps: u32,
+    /// Revolutions per second (= scans per second).
+    pub rotation_hz: f64,
+    /// Returns nearer than this are discarded, metres.
+    pub min_range_m: f64,
+    /// Returns farther than this are discarded, metres.
+    pub max_range_m: f64,
+    /// Range noise standard deviation at zero range, metres.
+    pub range_noise_m: f64,
+    /// Additional range noise per metre of range.
+    pub range_noise_per_m: f64,
+    /// Standard deviation of a fixed per-beam range bias (calibration residual), metres.
+    pub beam_bias_m: f64,
+    /// Sensor height above the ground, metres.
+    pub mount_height_m: f64,
+    /// Range at which a surface of reflectivity 1 seen head-on is detected with probability 1/2, metres. The
+    /// detection signal is `reflectivity · cos(incidence)^incidence_exponent · (detection_range_m / range)²`.
+    pub detection_range_m: f64,
+    /// Exponent of the incidence-angle cosine in the detection signal (1 = Lambertian; smaller is kinder to
+    /// grazing ground returns).
+    pub incidence_exponent: f64,
+    /// Width of the detection threshold in log-signal units (logistic).
+    pub detection_softness: f64,
+    /// Probability that a return is lost at random.
+    pub random_dropout: f64,
+    /// The car body blocking low beams, if any.
+    pub ego_hood: Option<EgoHood>,
+    /// Per-beam probability of a return where one is possible (weaker lasers); empty = all 1.
+    #[serde(default)]
+    pub beam_return_rate: Vec<f64>,
+    /// Pitch of the sensor against the car body, degrees (the LiDAR frame, and so the poses, include it).
+    #[serde(default)]
+    pub mount_pitch_deg: f64,
+    /// Roll of the sensor against the car body, degrees.
+    #[serde(default)]
+    pub mount_roll_deg: f64,
+    /// Scale from surface reflectivity to the reported reflectance channel.
+    #[serde(default = "one")]
+    pub reflectance_gain: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+const HDL64E_JSON: &str = include_str!("../sensors/hdl64e.json");
+
+impl SensorModel {
+    /// The names of the built-in sensors.
+    pub const BUILT_IN: [&'static str; 1] = ["hdl64e"];
+
+    /// A built-in sensor by name.
+    pub fn built_in(name: &str) -> Result<Self, SimError> {
+        match name {
+            "hdl64e" => Self::from_json(HDL64E_JSON, "built-in hdl64e"),
+            other => {
+                Err(SimError::UnknownSensor { name: other.to_string(), known: Self::BUILT_IN.join(", ") })
+            }
+        }
+    }
+
+    /// The KITTI HDL-64E.
+    pub fn hdl64e() -> Self {
+        // The embedded file is checked by a unit test; fall back to an obviously broken model is impossible.
+        Self::built_in("hdl64e").unwrap_or_else(|_| Self::minimal())
+    }
+
+    fn minimal() -> Self {
+        Self {
+            name: "invalid".into(),
+            description: String::new(),
+            elevations_deg: vec![0.0],
+            azimuth_steps: 1,
+            rotation_hz: 10.0,
+            min_range_m: 1.0,
+            max_range_m: 100.0,
+            range_noise_m: 0.0,
+            range_noise_per_m: 0.0,
+            beam_bias_m: 0.0,
+            mount_height_m: 1.73,
+            detection_range_m: 150.0,
+            incidence_exponent: 0.35,
+            detection_softness: 0.3,
+            random_dropout: 0.0,
+            ego_hood: None,
+            beam_return_rate: Vec::new(),
+            reflectance_gain: 1.0,
+            mount_pitch_deg: 0.0,
+            mount_roll_deg: 0.0,
+        }
+    }
+
+    /// Parse and validate a sensor description. `origin` names the source in errors.
+    pub fn from_json(text: &str, origin: &str) -> Result<Self, SimError> {
+        let s: SensorModel = serde_json::from_str(text)
+            .map_err(|e| SimError::BadSensor { origin: origin.to_string(), message: e.to_string() })?;
+        s.validate().map_err(|message| SimError::BadSensor { origin: origin.to_string(), message })?;
+        Ok(s)
+    }
+
+    /// Load a sensor: a built-in name, or a path to a JSON file.
+    pub fn load(name_or_path: &str) -> Result<Self, SimError> {
+        if Self::BUILT_IN.contains(&name_or_path) {
+            return Self::built_in(name_or_path);
+        }
+        let path = std::path::Path::new(name_or_path);
+        if path.extension().is_some_and(|e| e == "json") {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| SimError::Io { path: path.to_path_buf(), source: e })?;
+            return Self::from_json(&text, name_or_path);
+        }
+        Err(SimError::UnknownSensor { name: name_or_path.to_string(), known: Self::BUILT_IN.join(", ") })
+    }
+
+    /// Check the numbers are usable.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.elevations_deg.is_empty() || self.elevations_deg.len() > 256 {
+            return Err(format!("{} beams (need 1..=256)", self.elevations_deg.len()));
+        }
+        if self.elevations_deg.iter().any(|e| !e.is_finite() || e.abs() >= 90.0) {
+            return Err("beam elevations must be finite and within (-90, 90) degrees".into());
+        }
+        if self.azimuth_steps == 0 || self.azimuth_steps > 100_000 {
+            return Err(format!("azimuth_steps {} (need 1..=100000)", self.azimuth_steps));
+        }
+        let positive = [
+            ("rotation_hz", self.rotation_hz),
+            ("max_range_m", self.max_range_m),
+            ("mount_height_m", self.mount_height_m),
+            ("detection_range_m", self.detection_range_m),
+            ("detection_softness", self.detection_softness),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} must be a positive number, got {v}"));
+            }
+        }
+        let non_negative = [
+            ("min_range_m", self.min_range_m),
+            ("range_noise_m", self.range_noise_m),
+            ("range_noise_per_m", self.range_noise_per_m),
+            ("beam_bias_m", self.beam_bias_m),
+            ("incidence_exponent", self.incidence_exponent),
+        ];
+        for (name, v) in non_negative {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name} must be a non-negative number, got {v}"));
+            }
+        }
+        if self.min_range_m >= self.max_range_m {
+            return Err("min_range_m must be below max_range_m".into());
+        }
+        if !self.beam_return_rate.is_empty() && self.beam_return_rate.len() != self.elevations_deg.len() {
+            return Err(format!(
+                "{} beam return rates for {} beams",
+                self.beam_return_rate.len(),
+                self.elevations_deg.len()
+            ));
+        }
+        if self.beam_return_rate.iter().any(|r| !(0.0..=1.0).contains(r)) {
+            return Err("beam return rates must lie in [0, 1]".into());
+        }
+        if !(self.reflectance_gain.is_finite() && self.reflectance_gain > 0.0) {
+            return Err(format!("reflectance_gain must be positive, got {}", self.reflectance_gain));
+        }
+        if !(0.0..1.0).contains(&self.random_dropout) {
+            return Err(format!("random_dropout {} outside [0, 1)", self.random_dropout));
+        }
+        Ok(())
+    }
+
+    /// Number of beams.
+    pub fn beams(&self) -> usize {
+        self.elevations_deg.len()
+    }
+
+    /// Rays per scan.
+    pub fn rays_per_scan(&self) -> usize {
+        self.beams() * self.azimuth_steps as usize
+    }
+
+    /// Duration of one sweep in seconds.
+    pub fn sweep_s(&self) -> f64 {
+        1.0 / self.rotation_hz
+    }
+
+    /// A copy with fewer beams and firings (every `beam_stride`-th beam, `azimuth_steps / az_divisor` steps), for
+    /// fast tests.
+    pub fn reduced(&self, beam_stride: usize, az_divisor: u32) -> Self {
+        let mut s = self.clone();
+        s.elevations_deg = self.elevations_deg.iter().step_by(beam_stride.max(1)).copied().collect();
+        s.beam_return_rate = self.beam_return_rate.iter().step_by(beam_stride.max(1)).copied().collect();
+        s.azimuth_steps = (self.azimuth_steps / az_divisor.max(1)).max(1);
+        s.name = format!("{}-reduced", self.name);
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn built_in_hdl64e_is_valid() {
+        let s = SensorModel::built_in("hdl64e").expect("valid");
+        assert_eq!(s.beams(), 64);
+        assert!(s.elevations_deg.windows(2).all(|w| w[0] > w[1]), "top to bottom");
+        assert!(s.elevations_deg[0] > 2.0 && s.elevations_deg[63] < -23.0);
+        assert!(matches!(SensorModel::built_in("vlp7"), Err(SimError::UnknownSensor { .. })));
+    }
+
+    #[test]
+    fn bad_json_is_rejected_with_reason() {
+        let mut s = SensorModel::hdl64e();
+        s.max_range_m = -1.0;
+        let text = serde_json::to_string(&s).expect("json");
+        let err = SensorModel::from_json(&text, "test").expect_err("invalid");
+        assert!(err.to_string().contains("max_range_m"), "{err}");
+        assert!(SensorModel::from_json("{", "x").is_err());
+    }
+}

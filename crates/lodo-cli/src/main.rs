@@ -21,6 +21,8 @@ struct Cli {
 enum Command {
     /// Check a KITTI-layout dataset folder and summarise its sequences.
     Dataset(cmd::dataset::Args),
+    /// Estimate a trajectory with a non-network method (MKP RANSAC, linearized, ICP variants, GICP, hybrid).
+    Odometry(cmd::odometry::Args),
     /// Simulate KITTI-layout LiDAR sequences with exact poses and SemanticKITTI labels.
     Simulate(cmd::simulate::Args),
     /// KITTI odometry metrics (devkit t_rel / r_rel, RPE, ATE): table, metrics.json and plots.
@@ -33,6 +35,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Dataset(args) => cmd::dataset::run(args),
+        Command::Odometry(args) => cmd::odometry::run(args),
         Command::Simulate(args) => cmd::simulate::run(args),
         Command::Eval(args) => cmd::eval::run(args),
         Command::Train(args) => cmd::train::run(args),

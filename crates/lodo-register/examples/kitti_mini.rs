@@ -37,6 +37,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Ok(v) = std::env::var("MINCORR") {
         cfg.min_correspondence_m = v.parse()?;
     }
+    cfg.deskew = std::env::var("DESKEW").is_ok();
     let (mut st, mut sr, mut n, mut pairs_time) = (0.0, 0.0, 0, 0.0);
     for id in lodo_kitti::list_sequences(&dir)? {
         let seq = lodo_kitti::Sequence::open(&dir, &id)?;

@@ -171,6 +171,9 @@ pub struct PreparedScan {
     pub(crate) kept_points: usize,
 }
 
+/// Centroid, normal, GICP covariance, and whether the normal exists.
+type CellGeometry = (Vector3<f32>, Vector3<f32>, Matrix3<f32>, bool);
+
 /// GICP regularisation: covariance eigenvalues become (ε, 1, 1) (Segal et al.).
 pub const GICP_EPSILON: f64 = 1e-3;
 
@@ -232,7 +235,7 @@ impl PreparedScan {
             }
         }
         let min_n = config.min_points_for_normal.max(3);
-        let per_cell: Vec<(Vector3<f32>, Vector3<f32>, Matrix3<f32>, bool)> = (0..moments.len())
+        let per_cell: Vec<CellGeometry> = (0..moments.len())
             .into_par_iter()
             .map(|i| {
                 let centroid = moments[i].mean().cast::<f32>();

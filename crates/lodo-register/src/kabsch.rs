@@ -30,7 +30,7 @@ pub(crate) fn pairs_from_mkps(mkps: &[Mkp], weights: Option<&[f32]>) -> Result<V
     let mut out = Vec::with_capacity(mkps.len());
     for (i, m) in mkps.iter().enumerate() {
         let weight = weights.map_or(1.0, |w| f64::from(w[i]));
-        if !(weight.is_finite() && weight > 0.0) || !m.iter().all(|v| v.is_finite()) {
+        if !(weight.is_finite() && weight > 0.0 && m.iter().all(|v| v.is_finite())) {
             continue;
         }
         out.push(Pair {

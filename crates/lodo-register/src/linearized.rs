@@ -78,7 +78,7 @@ pub fn linearized(mkps: &[Mkp], weights: Option<&[f32]>, config: &LinearizedConf
         let r_max = r[(0, 0)].abs();
         let r_min = r[(5, 5)].abs();
         let inv_cond = if r_max > 0.0 { r_min / r_max } else { 0.0 };
-        if !(inv_cond >= config.min_inverse_condition) {
+        if inv_cond.is_nan() || inv_cond < config.min_inverse_condition {
             return Err(RegisterError::DegenerateCorrespondences {
                 what: "ill-conditioned linear system (collinear or coincident points)",
                 ratio: inv_cond,

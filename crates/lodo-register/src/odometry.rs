@@ -62,6 +62,9 @@ pub struct IcpOdometryConfig {
     pub min_correspondence_m: f64,
     /// Upper bound of the search distance, metres (bounds the cost of a query).
     pub max_correspondence_m: f64,
+    /// Undo the motion during a sweep of a spinning LiDAR with constant velocity, taking each point's time from
+    /// its azimuth (the sweep starting and ending behind the sensor, as on KITTI's HDL-64E); off by default.
+    pub deskew: bool,
 }
 
 impl Default for IcpOdometryConfig {
@@ -75,6 +78,7 @@ impl Default for IcpOdometryConfig {
             sigma_factor: 3.0,
             min_correspondence_m: 0.5,
             max_correspondence_m: 1.0,
+            deskew: false,
         }
     }
 }
@@ -132,16 +136,67 @@ impl IcpOdometry {
         points: impl IntoIterator<Item = [f32; 3]>,
         guess: Option<(Isometry3<f64>, f64)>,
     ) -> Result<Option<OdometryStep>> {
-        let scan = PreparedScan::new(points, &self.config.prepare)?;
+        let scan = if self.config.deskew && self.prev.is_some() {
+            // Time s ∈ [0, 1] from azimuth; the point moves to the mid-sweep frame: exp((s − ½)·log(prev_from_next)).
+            let prev_from_next = self.last_motion.inverse();
+            let omega = prev_from_next.rotation.scaled_axis();
+            let t = prev_from_next.translation.vector;
+            let pts = points.into_iter().map(move |p| {
+                let s = 0.5 * (-(f64::from(p[1])).atan2(f64::from(p[0])) / std::f64::consts::PI + 1.0);
+                let f = s - 0.5;
+                let pose = Isometry3::from_parts(
+                    nalgebra::Translation3::from(t * f),
+                    nalgebra::UnitQuaternion::from_scaled_axis(omega * f),
+                );
+                let q = pose * nalgebra::Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+                [q.x as f32, q.y as f32, q.z as f32]
+            });
+            PreparedScan::new(pts, &self.config.prepare)?
+        } else {
+            PreparedScan::new(points, &self.config.prepare)?
+        };
         let Some(prev) = self.prev.replace(scan) else { return Ok(None) };
         let Some(next) = self.prev.as_ref() else { return Ok(None) };
         let predicted = self.last_motion;
-        let (init, sigma) = guess.unwrap_or((predicted, self.threshold.sigma_m()));
-        let mut icp = self.config.icp.clone();
-        icp.max_correspondence_m = (self.config.sigma_factor * sigma)
-            .clamp(self.config.min_correspondence_m, self.config.max_correspondence_m);
-        icp.kernel_m = (sigma / self.config.sigma_factor).max(1e-3);
-        let estimate = register(&prev, next, &init, &icp);
+        let cv_sigma = self.threshold.sigma_m();
+        let config = &self.config;
+        let icp_for = |sigma: f64| {
+            let mut icp = config.icp.clone();
+            icp.max_correspondence_m =
+                (config.sigma_factor * sigma).clamp(config.min_correspondence_m, config.max_correspondence_m);
+            icp.kernel_m = (sigma / config.sigma_factor).max(1e-3);
+            icp
+        };
+        let estimate = match guess {
+            None => register(&prev, next, &predicted, &icp_for(cv_sigma)),
+            Some((g, sigma)) => {
+                // Never search tighter than the motion model's own uncertainty: until σ has settled (first
+                // pairs) a wrong guess must still be recoverable.
+                let icp = icp_for(sigma.max(cv_sigma));
+                let from_guess = register(&prev, next, &g, &icp);
+                // A caller's guess can be wrong (bad matches): when it disagrees with constant velocity by more
+                // than half the search distance, also start from constant velocity and keep the result with the
+                // lower RMS residual (match counts favour zero motion: a LiDAR's ground rings move with it).
+                let apart =
+                    (g.inverse() * predicted).translation.vector.norm() > icp.max_correspondence_m * 0.5;
+                if apart {
+                    let from_cv = register(&prev, next, &predicted, &icp);
+                    match (from_guess, from_cv) {
+                        (Ok(a), Ok(b)) => {
+                            if b.rmse_m < a.rmse_m {
+                                Ok(b)
+                            } else {
+                                Ok(a)
+                            }
+                        }
+                        (Ok(a), Err(_)) => Ok(a),
+                        (Err(_), b) => b,
+                    }
+                } else {
+                    from_guess
+                }
+            }
+        };
         let motion = match &estimate {
             Ok(reg) => {
                 self.threshold.update(&predicted, &reg.next_from_prev);

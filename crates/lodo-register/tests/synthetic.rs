@@ -1,4 +1,5 @@
 //! Synthetic motions, noise, outliers and degenerate inputs for the MKP solvers and ICP.
+#![allow(clippy::unwrap_used)]
 
 use lodo_register::{
     IcpConfig, IcpMethod, LinearizedConfig, Mkp, PrepareConfig, PreparedScan, RansacConfig, RegisterError,

@@ -1,0 +1,372 @@
+//! `lodo odometry --kitti DIR --sequence XX --method M --out poses.txt`: estimate a trajectory frame by frame.
+//!
+//! Each method is an [`Estimator`]: it gets every scan in order and returns, from the second scan on, the motion
+//! of the pair (previous, this) or why there is none. The driver here owns everything else: lazy reading,
+//! fallback to constant velocity when there is no estimate, composing and writing the trajectory (KITTI
+//! camera-frame format), the progress bar, the summary and the comparison with ground truth.
+//!
+//! **Adding a method** (e.g. `lodonet`): add a variant to [`Method`], write a struct implementing [`Estimator`]
+//! (see [`MkpEstimator`] for one that uses the MKP front end), and add one arm to [`make_estimator`].
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use lodo_kitti::{Scan, Sequence};
+use lodo_mkp::{FrontEnd, FrontEndConfig};
+use lodo_register::geometry::relative_error;
+use lodo_register::{
+    IcpMethod, IcpOdometry, IcpOdometryConfig, LinearizedConfig, RansacConfig, Registration, linearized,
+    ransac,
+};
+use nalgebra::Isometry3;
+
+/// The odometry methods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Method {
+    /// SIFT MKPs (lodo-mkp front end) + RANSAC + Kabsch.
+    MkpRansac,
+    /// SIFT MKPs + RANSAC consensus + the paper's linearized system (§3.2), iterated.
+    Linearized,
+    /// Scan-to-scan ICP, point to point.
+    IcpPo2po,
+    /// Scan-to-scan ICP, point to plane.
+    IcpPo2pl,
+    /// Scan-to-scan generalized ICP.
+    Gicp,
+    /// MKP RANSAC estimate as the initial guess of a short point-to-plane ICP.
+    Hybrid,
+    /// LodoNet: SIFT MKPs + the trained selection / rotation / translation networks (needs --model RUN_DIR).
+    Lodonet,
+}
+
+/// Arguments of `lodo odometry`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Dataset root (holds `sequences/` and optionally `poses/`).
+    #[arg(long)]
+    kitti: PathBuf,
+    /// Sequence id, e.g. 07.
+    #[arg(long)]
+    sequence: String,
+    /// The method.
+    #[arg(long, value_enum)]
+    method: Method,
+    /// Output trajectory (KITTI pose format, camera frame of frame 0).
+    #[arg(long)]
+    out: PathBuf,
+    /// A trained model run folder (for network methods only).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Process at most this many frames.
+    #[arg(long)]
+    max_frames: Option<usize>,
+    /// RANSAC inlier threshold for the MKP methods, metres.
+    #[arg(long, default_value_t = RansacConfig::default().threshold_m)]
+    ransac_threshold_m: f64,
+    /// Target voxel edge of the ICP methods, metres.
+    #[arg(long)]
+    voxel_m: Option<f32>,
+    /// Print one line per pair.
+    #[arg(long)]
+    verbose: bool,
+}
+
+/// What an estimator says about one pair.
+pub enum PairEstimate {
+    /// A motion `next_from_prev` with the solver's figures.
+    Motion(Registration),
+    /// No motion; the reason (short label for the summary, full message).
+    NoEstimate {
+        /// Short label, grouped in the summary.
+        label: String,
+        /// Full message.
+        message: String,
+    },
+}
+
+impl PairEstimate {
+    fn no_estimate(label: &str, message: impl ToString) -> Self {
+        Self::NoEstimate { label: label.to_string(), message: message.to_string() }
+    }
+    fn from_register(r: lodo_register::Result<Registration>) -> Result<Self> {
+        match r {
+            Ok(reg) => Ok(Self::Motion(reg)),
+            Err(e) if e.is_no_estimate() => Ok(Self::no_estimate(e.short_label(), &e)),
+            Err(e) => Err(e.into()),
+        }
+    }
+}
+
+/// One odometry method: gets every scan in order.
+pub trait Estimator {
+    /// Process the next scan; `None` for the first scan, then the estimate of the pair (previous, this).
+    fn push(&mut self, scan: &Scan) -> Result<Option<PairEstimate>>;
+}
+
+/// The MKP methods: the streaming SIFT front end, then RANSAC (+ Kabsch or the linearized system).
+pub struct MkpEstimator {
+    front_end: FrontEnd,
+    ransac: RansacConfig,
+    refit_linearized: bool,
+}
+
+impl Estimator for MkpEstimator {
+    fn push(&mut self, scan: &Scan) -> Result<Option<PairEstimate>> {
+        let Some(pair) = self.front_end.push(&scan.points)? else { return Ok(None) };
+        let Some(mkps) = pair.mkps() else {
+            let reason = pair.no_estimate().map(|r| r.to_string()).unwrap_or_default();
+            return Ok(Some(PairEstimate::no_estimate("front end: no MKPs", reason)));
+        };
+        let est = match ransac(&mkps.rows, None, &self.ransac) {
+            Ok(est) => est,
+            Err(e) => return Ok(Some(PairEstimate::from_register(Err(e))?)),
+        };
+        if !self.refit_linearized {
+            return Ok(Some(PairEstimate::Motion(est.registration)));
+        }
+        // The paper's system on the consensus set (weights 1 for inliers, 0 for the rest).
+        let weights: Vec<f32> = est.inlier_mask.iter().map(|&m| if m { 1.0 } else { 0.0 }).collect();
+        Ok(Some(PairEstimate::from_register(linearized(
+            &mkps.rows,
+            Some(&weights),
+            &LinearizedConfig::default(),
+        ))?))
+    }
+}
+
+/// LodoNet: the MKP front end, then the trained networks (lodo-model). A pair without MKPs (or with fewer than
+/// the model's `min_mkps`) has no estimate: the driver falls back to constant velocity and counts it.
+pub struct LodonetEstimator {
+    front_end: FrontEnd,
+    model: lodo_model::LodoNet,
+}
+
+impl Estimator for LodonetEstimator {
+    fn push(&mut self, scan: &Scan) -> Result<Option<PairEstimate>> {
+        let Some(pair) = self.front_end.push(&scan.points)? else { return Ok(None) };
+        let Some(mkps) = pair.mkps() else {
+            let reason = pair.no_estimate().map(|r| r.to_string()).unwrap_or_default();
+            return Ok(Some(PairEstimate::no_estimate("front end: no MKPs", reason)));
+        };
+        let rows = &mkps.rows[..mkps.rows.len().min(self.front_end.config().rows_per_pair)];
+        match self.model.predict(rows, None) {
+            Ok(next_from_prev) => Ok(Some(PairEstimate::Motion(Registration {
+                next_from_prev,
+                inliers: rows.len(),
+                candidates: rows.len(),
+                rmse_m: f64::NAN,
+                iterations: 1,
+                converged: true,
+                degeneracy: None,
+                eigenvalue_ratio: None,
+            }))),
+            Err(e @ lodo_model::ModelError::TooFewMkps { .. }) => {
+                Ok(Some(PairEstimate::no_estimate("lodonet: too few MKPs", e)))
+            }
+            Err(e) => Err(e.into()),
+        }
+    }
+}
+
+/// Scan-to-scan ICP with a constant-velocity guess.
+pub struct IcpEstimator {
+    odometry: IcpOdometry,
+}
+
+fn icp_step(step: Option<lodo_register::OdometryStep>) -> Result<Option<PairEstimate>> {
+    match step {
+        None => Ok(None),
+        Some(s) => PairEstimate::from_register(s.estimate).map(Some),
+    }
+}
+
+impl Estimator for IcpEstimator {
+    fn push(&mut self, scan: &Scan) -> Result<Option<PairEstimate>> {
+        icp_step(self.odometry.push(scan.xyz())?)
+    }
+}
+
+/// The hybrid: MKP estimate (RANSAC inliers as weights) as the initial guess of a short point-to-plane ICP;
+/// constant velocity when the MKPs give no estimate.
+pub struct HybridEstimator {
+    front_end: FrontEnd,
+    ransac: RansacConfig,
+    odometry: IcpOdometry,
+    /// σ assumed for the MKP guess (search 3σ, kernel σ/3), metres.
+    guess_sigma_m: f64,
+}
+
+impl Estimator for HybridEstimator {
+    fn push(&mut self, scan: &Scan) -> Result<Option<PairEstimate>> {
+        let guess = match self.front_end.push(&scan.points)? {
+            Some(pair) => pair
+                .mkps()
+                .and_then(|m| ransac(&m.rows, None, &self.ransac).ok())
+                .map(|est| (est.registration.next_from_prev, self.guess_sigma_m)),
+            None => None,
+        };
+        icp_step(self.odometry.push_with_guess(scan.xyz(), guess)?)
+    }
+}
+
+fn icp_config(method: IcpMethod, args: &Args) -> IcpOdometryConfig {
+    let mut cfg = IcpOdometryConfig::default();
+    cfg.icp.method = method;
+    if let Some(v) = args.voxel_m {
+        cfg.prepare.target_voxel_m = v;
+        cfg.prepare.source_voxel_m = 2.0 * v;
+    }
+    cfg
+}
+
+/// Build the estimator of a method. Adding a method = one arm here.
+pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
+    if args.method == Method::Lodonet {
+        let dir =
+            args.model.as_ref().context("--method lodonet needs --model RUN_DIR (a `lodo train` output)")?;
+        let model = lodo_model::LodoNet::load(dir)
+            .with_context(|| format!("loading the model in {}", dir.display()))?;
+        let front_end = FrontEnd::new(FrontEndConfig::default()).context("setting up the MKP front end")?;
+        return Ok(Box::new(LodonetEstimator { front_end, model }));
+    }
+    if args.model.is_some() {
+        anyhow::bail!("--model is only used by network methods; {:?} does not take one", args.method);
+    }
+    let ransac = RansacConfig { threshold_m: args.ransac_threshold_m, ..RansacConfig::default() };
+    let front_end = || FrontEnd::new(FrontEndConfig::default()).context("setting up the MKP front end");
+    Ok(match args.method {
+        Method::MkpRansac => {
+            Box::new(MkpEstimator { front_end: front_end()?, ransac, refit_linearized: false })
+        }
+        Method::Linearized => {
+            Box::new(MkpEstimator { front_end: front_end()?, ransac, refit_linearized: true })
+        }
+        Method::IcpPo2po => {
+            Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::PointToPoint, args)) })
+        }
+        Method::IcpPo2pl => {
+            Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::PointToPlane, args)) })
+        }
+        Method::Gicp => {
+            Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::Gicp, args)) })
+        }
+        Method::Lodonet => anyhow::bail!("lodonet is built above"),
+        Method::Hybrid => {
+            let mut cfg = icp_config(IcpMethod::PointToPlane, args);
+            cfg.icp.max_iterations = 15;
+            Box::new(HybridEstimator {
+                front_end: front_end()?,
+                ransac,
+                odometry: IcpOdometry::new(cfg),
+                guess_sigma_m: 0.3,
+            })
+        }
+    })
+}
+
+/// Run `lodo odometry`.
+pub fn run(args: Args) -> Result<()> {
+    let seq = Sequence::open(&args.kitti, &args.sequence)
+        .with_context(|| format!("opening sequence {} of {}", args.sequence, args.kitti.display()))?;
+    let frames = args.max_frames.map_or(seq.len(), |m| m.min(seq.len()));
+    let mut estimator = make_estimator(&args)?;
+    let gt = seq.lidar_poses().map(|p| lodo_kitti::next_from_prev(&p[..frames]));
+
+    let bar = ProgressBar::new(frames as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} frames, {per_sec}, eta {eta}")
+            .context("progress bar template")?
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(format!("{:?} {}", args.method, args.sequence));
+
+    let mut world_from_lidar = vec![Isometry3::identity()];
+    let mut last_motion = Isometry3::identity();
+    let mut no_estimate: Vec<(String, usize)> = Vec::new();
+    let mut degenerate = 0usize;
+    let mut errors: Vec<(f64, f64)> = Vec::new();
+    let mut scan = Scan::default();
+    let (mut read_s, mut estimate_s) = (0.0, 0.0);
+    let started = Instant::now();
+    for i in 0..frames {
+        let t0 = Instant::now();
+        seq.scan_into(i, &mut scan)?;
+        let t1 = Instant::now();
+        let estimate = estimator.push(&scan).with_context(|| format!("frame {i}"))?;
+        estimate_s += t1.elapsed().as_secs_f64();
+        read_s += (t1 - t0).as_secs_f64();
+        bar.inc(1);
+        let Some(estimate) = estimate else { continue };
+        let motion = match estimate {
+            PairEstimate::Motion(reg) => {
+                if reg.degeneracy.is_some() {
+                    degenerate += 1;
+                }
+                reg.next_from_prev
+            }
+            PairEstimate::NoEstimate { label, message } => {
+                if args.verbose {
+                    bar.println(format!("pair {}-{i}: no estimate ({message}); constant velocity", i - 1));
+                }
+                match no_estimate.iter_mut().find(|(l, _)| *l == label) {
+                    Some(entry) => entry.1 += 1,
+                    None => no_estimate.push((label, 1)),
+                }
+                last_motion
+            }
+        };
+        last_motion = motion;
+        let prev = world_from_lidar[world_from_lidar.len() - 1];
+        world_from_lidar.push(prev * motion.inverse());
+        if let Some(gt) = &gt {
+            let (t, r) = relative_error(&motion, &gt[i - 1]);
+            errors.push((t, r));
+            if args.verbose {
+                bar.println(format!(
+                    "pair {}-{i}: t_err {:.1} cm, r_err {:.3}°",
+                    i - 1,
+                    t * 100.0,
+                    r.to_degrees()
+                ));
+            }
+        }
+    }
+    bar.finish_and_clear();
+    let wall_s = started.elapsed().as_secs_f64();
+    let cam = lodo_kitti::cam_poses_from_lidar(&world_from_lidar, &seq.calibration().cam_from_lidar);
+    lodo_kitti::write_poses(&args.out, &cam).with_context(|| format!("writing {}", args.out.display()))?;
+
+    let pairs = frames.saturating_sub(1);
+    println!("method {:?}, sequence {}: {frames} frames, {pairs} pairs", args.method, args.sequence);
+    println!(
+        "  speed: {:.1} frames/s end to end ({:.1} frames/s excluding scan reading; {:.1} ms/frame reading)",
+        frames as f64 / wall_s,
+        frames as f64 / estimate_s.max(1e-9),
+        read_s / frames.max(1) as f64 * 1e3
+    );
+    let failed: usize = no_estimate.iter().map(|(_, n)| n).sum();
+    println!("  no estimate: {failed} of {pairs} pairs (fell back to constant velocity)");
+    for (label, n) in &no_estimate {
+        println!("    {n} × {label}");
+    }
+    if degenerate > 0 {
+        println!(
+            "  degenerate geometry flagged in {degenerate} pairs (unconstrained directions kept at the guess)"
+        );
+    }
+    if !errors.is_empty() {
+        let n = errors.len() as f64;
+        let mut t: Vec<f64> = errors.iter().map(|e| e.0).collect();
+        t.sort_by(f64::total_cmp);
+        println!(
+            "  frame-to-frame error vs ground truth (LiDAR frame): mean {:.2} cm, median {:.2} cm, mean {:.3}°",
+            t.iter().sum::<f64>() / n * 100.0,
+            t[t.len() / 2] * 100.0,
+            errors.iter().map(|e| e.1.to_degrees()).sum::<f64>() / n
+        );
+    }
+    println!("  trajectory: {}", args.out.display());
+    Ok(())
+}

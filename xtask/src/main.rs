@@ -25,7 +25,7 @@ commands:
   setup                 install what lodo needs (Debian packages, libtorch in a per-machine cache); idempotent
   env                   print the shell exports a plain cargo user needs: eval \"$(cargo xtask env)\"
   test                  setup, then cargo fmt --check, cargo clippy -D warnings, cargo test --workspace
-  demo [--quick] [--out DIR]
+  demo [--quick|--tiny] [--out DIR]
                         the main job: simulate, preprocess, train, odometry, eval, report (see README)
   reproduce --kitti DIR the paper's protocol on real KITTI data
   preprocess|train|eval|odometry|simulate|inspect ARGS

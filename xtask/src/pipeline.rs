@@ -22,13 +22,40 @@ pub fn build_lodo(env: &Env) -> Result<PathBuf> {
 
 /// A simulated sequence of the demo.
 struct SimSequence {
-    id: &'static str,
+    id: u32,
     style: &'static str,
     frames: usize,
     seed: u64,
 }
 
-/// What the demo runs; `--quick` shrinks it.
+/// How much the demo does.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum DemoSize {
+    /// The default: 15 minutes of training, a 1.6 km test sequence.
+    Full,
+    /// `--quick`: 3 minutes of training, a 1.1 km test sequence.
+    Quick,
+    /// `--tiny`: a smoke test of every stage in a few minutes (CI runs it); its figures mean nothing.
+    Tiny,
+}
+
+impl DemoSize {
+    fn flag(self) -> &'static str {
+        match self {
+            DemoSize::Full => "",
+            DemoSize::Quick => " --quick",
+            DemoSize::Tiny => " --tiny",
+        }
+    }
+}
+
+impl SimSequence {
+    fn name(&self) -> String {
+        format!("{:02}", self.id)
+    }
+}
+
+/// What the demo runs; `--quick` and `--tiny` shrink it.
 struct DemoPlan {
     out: PathBuf,
     train: Vec<SimSequence>,
@@ -38,18 +65,21 @@ struct DemoPlan {
 }
 
 impl DemoPlan {
-    fn new(quick: bool, out: PathBuf) -> Self {
+    fn new(size: DemoSize, out: PathBuf) -> Self {
         // Training and validation worlds are urban and suburban; the test world is the open-road style, which no
         // training sequence uses, so the figures measure transfer to an unseen kind of scene.
-        let (train_frames, val_frames, test_frames, minutes) =
-            if quick { (250, 120, 1100, 3.0) } else { (700, 250, 1600, 15.0) };
+        let (train_frames, val_frames, test_frames, minutes) = match size {
+            DemoSize::Full => (700, 250, 1600, 15.0),
+            DemoSize::Quick => (250, 120, 1100, 3.0),
+            DemoSize::Tiny => (30, 20, 30, 0.3),
+        };
         let train = vec![
-            SimSequence { id: "00", style: "urban", frames: train_frames, seed: 1 },
-            SimSequence { id: "01", style: "suburban", frames: train_frames, seed: 2 },
-            SimSequence { id: "02", style: "urban", frames: train_frames, seed: 3 },
+            SimSequence { id: 0, style: "urban", frames: train_frames, seed: 1 },
+            SimSequence { id: 1, style: "suburban", frames: train_frames, seed: 2 },
+            SimSequence { id: 2, style: "urban", frames: train_frames, seed: 3 },
         ];
-        let val = SimSequence { id: "03", style: "suburban", frames: val_frames, seed: 4 };
-        let test = SimSequence { id: "10", style: "highway", frames: test_frames, seed: 10 };
+        let val = SimSequence { id: 3, style: "suburban", frames: val_frames, seed: 4 };
+        let test = SimSequence { id: 10, style: "highway", frames: test_frames, seed: 10 };
         Self { out, train, val, test, train_minutes: minutes }
     }
 
@@ -63,23 +93,24 @@ pub const DEMO_METHODS: [&str; 4] = ["lodonet", "mkp-ransac", "icp-po2pl", "hybr
 
 /// `cargo xtask demo [--quick] [--out DIR]`: the main job on built-in simulated data.
 pub fn demo(args: &[String]) -> Result<()> {
-    let mut quick = false;
-    let mut out = crate::workspace_root().join("out").join("demo");
+    let mut size = DemoSize::Full;
+    let mut out = None;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
-            "--quick" => quick = true,
-            "--out" => out = PathBuf::from(it.next().context("--out needs a folder")?),
-            other => bail!("unknown demo argument `{other}` (takes: --quick, --out DIR)"),
+            "--quick" => size = DemoSize::Quick,
+            "--tiny" => size = DemoSize::Tiny,
+            "--out" => out = Some(PathBuf::from(it.next().context("--out needs a folder")?)),
+            other => bail!("unknown demo argument `{other}` (takes: --quick, --tiny, --out DIR)"),
         }
     }
-    if quick {
-        out = out.with_file_name(format!(
-            "{}-quick",
-            out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "demo".into())
-        ));
-    }
-    let plan = DemoPlan::new(quick, out);
+    let default_name = match size {
+        DemoSize::Full => "demo",
+        DemoSize::Quick => "demo-quick",
+        DemoSize::Tiny => "demo-tiny",
+    };
+    let out = out.unwrap_or_else(|| crate::workspace_root().join("out").join(default_name));
+    let plan = DemoPlan::new(size, out);
     let env = setup::setup()?;
     let lodo = build_lodo(&env)?;
     let data = plan.out.join("data");
@@ -92,8 +123,7 @@ pub fn demo(args: &[String]) -> Result<()> {
     for s in plan.all() {
         let mut cmd = env.command(&lodo);
         cmd.arg("simulate").arg("--out").arg(&data);
-        cmd.args(["--sequences", "1", "--first-sequence-id"])
-            .arg(s.id.trim_start_matches('0').parse::<u32>().unwrap_or(0).to_string());
+        cmd.args(["--sequences", "1", "--first-sequence-id", &s.id.to_string()]);
         cmd.args([
             "--frames",
             &s.frames.to_string(),
@@ -103,13 +133,13 @@ pub fn demo(args: &[String]) -> Result<()> {
             s.style,
             "--force",
         ]);
-        stages.run(&format!("simulate-{}", s.id), cmd)?;
+        stages.run(&format!("simulate-{}", s.name()), cmd)?;
     }
 
-    let train_ids: Vec<&str> = plan.train.iter().map(|s| s.id).collect();
+    let train_ids: Vec<String> = plan.train.iter().map(SimSequence::name).collect();
     let mut cmd = env.command(&lodo);
     cmd.arg("preprocess").arg("--kitti").arg(&data).arg("--sequences");
-    cmd.arg([train_ids.clone(), vec![plan.val.id]].concat().join(",")).arg("--out").arg(&cache);
+    cmd.arg([train_ids.clone(), vec![plan.val.name()]].concat().join(",")).arg("--out").arg(&cache);
     stages.run("preprocess", cmd)?;
 
     let mut cmd = env.command(&lodo);
@@ -119,7 +149,7 @@ pub fn demo(args: &[String]) -> Result<()> {
         .arg("--train")
         .arg(train_ids.join(","))
         .arg("--val")
-        .arg(plan.val.id);
+        .arg(plan.val.name());
     cmd.arg("--out").arg(&run_dir).arg("--minutes").arg(plan.train_minutes.to_string());
     stages.run("train", cmd)?;
 
@@ -127,16 +157,19 @@ pub fn demo(args: &[String]) -> Result<()> {
         let method_dir = results.join(method);
         std::fs::create_dir_all(&method_dir)?;
         let mut cmd = env.command(&lodo);
-        cmd.arg("odometry").arg("--kitti").arg(&data).arg("--sequence").arg(plan.test.id);
-        cmd.arg("--method").arg(method).arg("--out").arg(method_dir.join(format!("{}.txt", plan.test.id)));
-        if method == "lodonet" || method == "hybrid" {
+        cmd.arg("odometry").arg("--kitti").arg(&data).arg("--sequence").arg(plan.test.name());
+        cmd.arg("--method")
+            .arg(method)
+            .arg("--out")
+            .arg(method_dir.join(format!("{}.txt", plan.test.name())));
+        if method == "lodonet" {
             cmd.arg("--model").arg(&run_dir);
         }
         stages.run(&format!("odometry-{method}"), cmd)?;
     }
 
     let mut cmd = env.command(&lodo);
-    cmd.arg("eval").arg("--kitti").arg(&data).arg("--sequences").arg(plan.test.id);
+    cmd.arg("eval").arg("--kitti").arg(&data).arg("--sequences").arg(plan.test.name());
     for method in DEMO_METHODS {
         cmd.arg("--results").arg(results.join(method)).arg("--label").arg(method);
     }
@@ -147,9 +180,9 @@ pub fn demo(args: &[String]) -> Result<()> {
 
     let seeds: Vec<String> = plan
         .all()
-        .map(|s| format!("sequence {} ({}, {} frames): seed {}", s.id, s.style, s.frames, s.seed))
+        .map(|s| format!("sequence {} ({}, {} frames): seed {}", s.name(), s.style, s.frames, s.seed))
         .collect();
-    let page = report::write_demo_report(&report_dir, &stages.records, &seeds, quick)?;
+    let page = report::write_demo_report(&report_dir, &stages.records, &seeds, size.flag())?;
     eprintln!("xtask: demo finished; report: {}", page.display());
     println!("{}", page.display());
     Ok(())

@@ -47,29 +47,31 @@ pub fn write_demo_report(
     report_dir: &Path,
     stages: &[StageRecord],
     seeds: &[String],
-    quick: bool,
+    flag: &str,
 ) -> Result<PathBuf> {
     let mut md = String::new();
-    writeln!(md, "# lodo demo report{}\n", if quick { " (quick mode)" } else { "" })?;
+    writeln!(
+        md,
+        "# lodo demo report{}\n",
+        if flag.is_empty() { String::new() } else { format!(" ({})", flag.trim()) }
+    )?;
     writeln!(md, "Machine: {}.\n", machine_description())?;
     writeln!(
         md,
         "LodoNet and the geometric baselines on a simulated test sequence whose world style was not used for \
          training. KITTI odometry metrics: t_rel in %, r_rel in deg/100 m, over 100–800 m segments.\n"
     )?;
-    let table = report_dir.join("table.md");
-    match std::fs::read_to_string(&table) {
-        Ok(t) => {
-            writeln!(md, "## Results\n\n{t}\n")?;
-        }
-        Err(_) => writeln!(md, "## Results\n\n(`lodo eval` wrote no table.md; see metrics.json)\n")?,
+    let metrics = report_dir.join("metrics.json");
+    match results_tables(&metrics) {
+        Ok(t) => writeln!(md, "## Results\n\n{t}")?,
+        Err(err) => writeln!(md, "## Results\n\n(no results table: {err:#})\n")?,
     }
-    let pngs = sorted_pngs(report_dir);
+    let pngs = sorted_pngs(&report_dir.join("plots"));
     if !pngs.is_empty() {
         writeln!(md, "## Plots\n")?;
         for p in &pngs {
             let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-            writeln!(md, "![{name}]({name})\n")?;
+            writeln!(md, "![{name}](plots/{name})\n")?;
         }
     }
     writeln!(md, "## Stages\n")?;
@@ -89,7 +91,7 @@ pub fn write_demo_report(
     writeln!(
         md,
         "`cargo xtask demo{}` reruns everything (finished stages are reused; delete the output folder to start over). The exact commands:\n",
-        if quick { " --quick" } else { "" }
+        flag
     )?;
     writeln!(md, "```sh")?;
     for s in stages {
@@ -115,6 +117,77 @@ pub fn write_demo_report(
     let html_path = report_dir.join("report.html");
     write_atomic(&html_path, &html)?;
     Ok(html_path)
+}
+
+fn fmt(v: &serde_json::Value, digits: usize) -> String {
+    v.as_f64().map(|x| format!("{x:.digits$}")).unwrap_or_else(|| "–".into())
+}
+
+/// Markdown tables from `lodo eval`'s metrics.json: Table-1-style drift per sequence and method, then the
+/// frame-to-frame error and ATE.
+pub fn results_tables(metrics: &Path) -> Result<String> {
+    let text = std::fs::read_to_string(metrics).with_context(|| format!("reading {}", metrics.display()))?;
+    let json: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", metrics.display()))?;
+    let methods: Vec<String> = json["methods"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|m| m.as_str().map(String::from)).collect())
+        .unwrap_or_default();
+    let sequences = json["sequences"].as_array().cloned().unwrap_or_default();
+    let mut md = String::new();
+    writeln!(
+        md,
+        "KITTI devkit drift over 100–800 m segments: t_rel in %, r_rel in deg/100 m (\"–\": no segment).\n"
+    )?;
+    write!(md, "| seq | path [m] |")?;
+    for m in &methods {
+        write!(md, " {m} t_rel [%] | {m} r_rel [deg/100 m] |")?;
+    }
+    writeln!(md, "\n|---|---:|{}", "---:|".repeat(2 * methods.len()))?;
+    for s in &sequences {
+        write!(md, "| {} | {} |", s["name"].as_str().unwrap_or("?"), fmt(&s["path_length_m"], 0))?;
+        for m in &methods {
+            let e = &s["methods"][m];
+            write!(md, " {} | {} |", fmt(&e["t_rel_pct"], 2), fmt(&e["r_rel_deg_per_100m"], 2))?;
+        }
+        writeln!(md)?;
+    }
+    write!(md, "| average (of sequences) | |")?;
+    for m in &methods {
+        let p = &json["pooled"][m];
+        write!(
+            md,
+            " {} | {} |",
+            fmt(&p["mean_of_sequences_t_rel_pct"], 2),
+            fmt(&p["mean_of_sequences_r_rel_deg_per_100m"], 2)
+        )?;
+    }
+    writeln!(md, "\n")?;
+    writeln!(
+        md,
+        "Frame-to-frame error (translation in cm, rotation in degrees) and ATE after SE(3) alignment (m):\n"
+    )?;
+    writeln!(
+        md,
+        "| seq | method | t mean [cm] | t median [cm] | t RMSE [cm] | r mean [deg] | ATE RMSE [m] |"
+    )?;
+    writeln!(md, "|---|---|---:|---:|---:|---:|---:|")?;
+    for s in &sequences {
+        for m in &methods {
+            let e = &s["methods"][m];
+            writeln!(
+                md,
+                "| {} | {m} | {} | {} | {} | {} | {} |",
+                s["name"].as_str().unwrap_or("?"),
+                fmt(&e["rpe"]["t_mean_cm"], 2),
+                fmt(&e["rpe"]["t_median_cm"], 2),
+                fmt(&e["rpe"]["t_rmse_cm"], 2),
+                fmt(&e["rpe"]["r_mean_deg"], 3),
+                fmt(&e["ate"]["rmse_m"], 2)
+            )?;
+        }
+    }
+    Ok(md)
 }
 
 fn write_atomic(path: &Path, text: &str) -> Result<()> {

@@ -21,12 +21,16 @@ struct Cli {
 enum Command {
     /// Check a KITTI-layout dataset folder and summarise its sequences.
     Dataset(cmd::dataset::Args),
-    /// Estimate a trajectory with a non-network method (MKP RANSAC, linearized, ICP variants, GICP, hybrid).
+    /// KITTI odometry metrics (devkit t_rel / r_rel, RPE, ATE): table, metrics.json and plots.
+    Eval(cmd::eval::Args),
+    /// Write PNGs of the front end's stages and the matches of a frame pair.
+    Inspect(cmd::inspect::Args),
+    /// Run the front end over whole sequences and write MKP datasets (safetensors).
+    Preprocess(cmd::preprocess::Args),
+    /// Estimate a trajectory: MKP RANSAC, linearized, ICP variants, GICP, hybrid, or LodoNet (--model RUN_DIR).
     Odometry(cmd::odometry::Args),
     /// Simulate KITTI-layout LiDAR sequences with exact poses and SemanticKITTI labels.
     Simulate(cmd::simulate::Args),
-    /// KITTI odometry metrics (devkit t_rel / r_rel, RPE, ATE): table, metrics.json and plots.
-    Eval(cmd::eval::Args),
     /// Train LodoNet's selection, rotation and translation networks on MKP datasets.
     Train(cmd::train::Args),
 }
@@ -35,9 +39,11 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Dataset(args) => cmd::dataset::run(args),
+        Command::Eval(args) => cmd::eval::run(args),
+        Command::Inspect(args) => cmd::inspect::run(args),
+        Command::Preprocess(args) => cmd::preprocess::run(args),
         Command::Odometry(args) => cmd::odometry::run(args),
         Command::Simulate(args) => cmd::simulate::run(args),
-        Command::Eval(args) => cmd::eval::run(args),
         Command::Train(args) => cmd::train::run(args),
     };
     match result {

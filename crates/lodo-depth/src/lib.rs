@@ -12,6 +12,8 @@
 //! OpenCV's `equalizeHist`, computed on a fine range histogram instead of on already-quantised 8-bit values).
 //!
 //! Architecture invariant: depends only on `lodo-range`; no OpenCV, no libtorch.
+// `!(x > y)` is deliberate throughout: it is also true for NaN, which must be rejected.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use lodo_range::{RangeImage, VOID};
 

@@ -16,6 +16,8 @@
 //! [`detect`] itself on first use).
 //!
 //! Architecture invariant: this is the only lodo crate that links OpenCV; it depends on no other lodo crate.
+// `!(x > y)` is deliberate throughout: it is also true for NaN, which must be rejected.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use std::sync::Once;
 
@@ -371,7 +373,11 @@ pub fn match_features(a: &Features, b: &Features, config: &MatchConfig) -> Resul
         // The window's columns as at most two contiguous ranges (it may straddle the seam).
         let (c0, c1) = (ca as i64 - wc, ca as i64 + wc);
         let mut ranges = [(0usize, 0usize); 2];
-        let n_ranges = if c0 < 0 {
+        let n_ranges = if 2 * wc + 1 >= w as i64 {
+            // The window spans the whole row: visit every column exactly once.
+            ranges[0] = (0, w - 1);
+            1
+        } else if c0 < 0 {
             ranges[0] = (0, c1 as usize);
             ranges[1] = ((c0 + w as i64) as usize, w - 1);
             2
@@ -425,6 +431,7 @@ pub fn match_features(a: &Features, b: &Features, config: &MatchConfig) -> Resul
 
 /// Brute-force matching (every pair of descriptors) with the same ratio and mutual rules: the reference for tests
 /// and benchmarks. O(|a|·|b|).
+#[allow(clippy::needless_range_loop)] // i and j index both frames' keypoints and best-lists
 pub fn match_brute_force(a: &Features, b: &Features, config: &MatchConfig) -> Vec<Match> {
     let mut best_a = vec![Best::NONE; a.len()];
     let mut best_b = vec![Best::NONE; b.len()];

@@ -36,6 +36,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut t_proj, mut t_comp, mut t_eq, mut t_sift, mut t_match, mut n_frames, mut kps) =
         (0.0, 0.0, 0.0, 0.0, 0.0, 0usize, 0usize);
     let t_all = Instant::now();
+    let cpu0 = cpu_s();
     for id in ["00", "04"] {
         let seq = Sequence::open(&root, id)?;
         let gt = next_from_prev(&seq.lidar_poses().ok_or("no poses")?);
@@ -95,6 +96,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     let nf = n_frames as f64;
+    let cpu = cpu_s() - cpu0;
     println!(
         "\npairs {n_pairs}: mean real {:.0} (min {min_real}), mean good {:.0} (min {min_good}), good share {:.0}%",
         tot_real as f64 / n_pairs as f64,
@@ -102,14 +104,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         100.0 * tot_good as f64 / tot_real.max(1) as f64
     );
     println!(
-        "per frame (1 core): keypoints {:.0}; project {:.2} ms, complete {:.2} ms, equalize {:.2} ms, SIFT {:.1} ms, match {:.2} ms/pair; total incl. I/O {:.1} ms/frame",
+        "per frame (1 core): keypoints {:.0}; project {:.2} ms, complete {:.2} ms, equalize {:.2} ms, SIFT {:.1} ms, match {:.2} ms/pair; total incl. I/O {:.1} ms/frame wall, {:.1} ms/frame CPU => {:.1} frames/s on 2 cores",
         kps as f64 / nf,
         1e3 * t_proj / nf,
         1e3 * t_comp / nf,
         1e3 * t_eq / nf,
         1e3 * t_sift / nf,
         1e3 * t_match / n_pairs as f64,
-        1e3 * t_all.elapsed().as_secs_f64() / nf
+        1e3 * t_all.elapsed().as_secs_f64() / nf,
+        1e3 * cpu / nf,
+        2.0 * nf / cpu
     );
     Ok(())
+}
+
+/// Process CPU time (user + system) from /proc/self/stat, seconds: robust to other load on the machine.
+fn cpu_s() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let after = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
 }

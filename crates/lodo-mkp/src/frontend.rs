@@ -83,9 +83,10 @@ impl FrontEndConfig {
         };
         match preset {
             Preset::Default => base,
-            Preset::Light => {
-                Self { sift: SiftConfig { contrast_threshold: 0.003, ..SiftConfig::default() }, ..base }
-            }
+            Preset::Light => Self {
+                sift: SiftConfig { contrast_threshold: 0.002, n_octave_layers: 2, ..SiftConfig::default() },
+                ..base
+            },
         }
     }
 }

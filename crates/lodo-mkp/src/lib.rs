@@ -16,6 +16,8 @@
 //!   [`dataset`].
 //!
 //! Architecture invariant: no OpenCV here (it stays behind `lodo-keypoints`), no libtorch, no `lodo-kitti`.
+// `!(x > y)` is deliberate throughout: it is also true for NaN, which must be rejected.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod dataset;
 mod error;

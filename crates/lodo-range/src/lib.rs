@@ -14,6 +14,8 @@
 //!
 //! Architecture invariant: no OpenCV, no libtorch, no other lodo crate (not even `lodo-kitti`): downstream crates
 //! reuse the projection alone.
+// `!(x > y)` is deliberate throughout: it is also true for NaN, which must be rejected.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use std::f32::consts::PI;
 

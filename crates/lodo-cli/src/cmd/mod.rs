@@ -1,7 +1,9 @@
 //! One module per subcommand.
 
 pub mod dataset;
-pub mod odometry;
 pub mod eval;
-pub mod train;
+pub mod inspect;
+pub mod odometry;
+pub mod preprocess;
 pub mod simulate;
+pub mod train;

@@ -1,0 +1,136 @@
+//! `lodo preprocess --kitti DIR --sequences 00,04 --out CACHE_DIR [--preset default|light] [--force]`: run the
+//! front end over whole sequences (rayon across frames) and write one MKP dataset file per sequence
+//! (`CACHE_DIR/XX.safetensors`, see `lodo_mkp::dataset`).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use lodo_kitti::{Sequence, list_sequences, next_from_prev};
+use lodo_mkp::{
+    DEFAULT_RESIDUAL_THRESHOLD_M, FrameFeatures, FrameProcessor, FrontEndConfig, PairResult, Preset,
+    SequenceDataset, match_frames,
+};
+use rayon::prelude::*;
+
+/// Arguments of `lodo preprocess`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Dataset root (holds `sequences/` and optionally `poses/`).
+    #[arg(long)]
+    kitti: PathBuf,
+    /// Comma-separated sequence ids; default: every sequence found.
+    #[arg(long, value_delimiter = ',')]
+    sequences: Vec<String>,
+    /// Output folder for `XX.safetensors`.
+    #[arg(long)]
+    out: PathBuf,
+    /// Front-end parameter preset: default or light.
+    #[arg(long, default_value = "default")]
+    preset: String,
+    /// Recompute sequences whose file already exists.
+    #[arg(long)]
+    force: bool,
+}
+
+/// Frames processed together (bounded memory: features of one chunk are held at once).
+const CHUNK: usize = 64;
+
+/// Run `lodo preprocess`.
+pub fn run(args: Args) -> Result<()> {
+    let preset: Preset = args.preset.parse()?;
+    let config = FrontEndConfig::preset(preset);
+    let ids = if args.sequences.is_empty() {
+        list_sequences(&args.kitti)
+            .with_context(|| format!("listing sequences of {}", args.kitti.display()))?
+    } else {
+        args.sequences.clone()
+    };
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    lodo_mkp::opencv_single_threaded();
+    for id in ids {
+        let path = args.out.join(format!("{id}.safetensors"));
+        if path.exists() && !args.force {
+            println!("{id}: {} exists, skipped (use --force to recompute)", path.display());
+            continue;
+        }
+        let seq = Sequence::open(&args.kitti, &id)?;
+        let gt = seq.lidar_poses().map(|p| next_from_prev(&p));
+        let n = seq.len();
+        let bar = ProgressBar::new(n as u64);
+        bar.set_style(
+            ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} frames {per_sec} eta {eta}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        bar.set_prefix(format!("seq {id}"));
+        let start = Instant::now();
+        let mut dataset = SequenceDataset::new(config.rows_per_pair, gt.is_some());
+        dataset.metadata.insert("sequence".into(), id.clone());
+        dataset.metadata.insert("preset".into(), preset.to_string());
+        dataset.metadata.insert("config".into(), format!("{config:?}"));
+        let mut prev: Option<FrameFeatures> = None;
+        let (mut real, mut good, mut with_mkps) = (0usize, 0usize, 0usize);
+        for chunk_start in (0..n).step_by(CHUNK) {
+            let chunk_end = (chunk_start + CHUNK).min(n);
+            let frames: Vec<FrameFeatures> = (chunk_start..chunk_end)
+                .into_par_iter()
+                .map_init(
+                    || FrameProcessor::new(config),
+                    |proc, i| -> Result<FrameFeatures> {
+                        let proc = proc.as_mut().map_err(|e| anyhow::anyhow!("{e}"))?;
+                        let scan = seq.scan(i)?;
+                        let f = proc.process(&scan.points).with_context(|| format!("seq {id} frame {i}"))?;
+                        bar.inc(1);
+                        Ok(f)
+                    },
+                )
+                .collect::<Result<_>>()?;
+            let mut all: Vec<&FrameFeatures> = Vec::with_capacity(frames.len() + 1);
+            all.extend(prev.as_ref());
+            all.extend(frames.iter());
+            let pairs: Vec<PairResult> = all
+                .par_windows(2)
+                .map(|w| match_frames(w[0], w[1], &config))
+                .collect::<lodo_mkp::Result<_>>()?;
+            let first_pair = if prev.is_some() { chunk_start - 1 } else { chunk_start };
+            for (k, pair) in pairs.iter().enumerate() {
+                let t = gt.as_ref().map(|g| g[first_pair + k]);
+                dataset.push(pair, t.as_ref())?;
+                if let Some(m) = pair.mkps() {
+                    with_mkps += 1;
+                    real += m.len().min(config.rows_per_pair);
+                    if let Some(t) = &t {
+                        good += m
+                            .rows
+                            .iter()
+                            .take(config.rows_per_pair)
+                            .filter(|r| f64::from(lodo_mkp::residual_m(r, t)) < DEFAULT_RESIDUAL_THRESHOLD_M)
+                            .count();
+                    }
+                }
+            }
+            prev = frames.into_iter().last();
+        }
+        dataset.write(&path)?;
+        bar.finish_and_clear();
+        let secs = start.elapsed().as_secs_f64();
+        let n_pairs = dataset.n_pairs();
+        print!(
+            "{id}: {n} frames in {secs:.1} s = {:.1} frames/s; {n_pairs} pairs, {with_mkps} with MKPs, mean {:.0} real MKPs/pair",
+            n as f64 / secs,
+            real as f64 / with_mkps.max(1) as f64
+        );
+        if gt.is_some() {
+            print!(
+                ", mean {:.0} good (< {DEFAULT_RESIDUAL_THRESHOLD_M} m) = {:.0}%",
+                good as f64 / with_mkps.max(1) as f64,
+                100.0 * good as f64 / real.max(1) as f64
+            );
+        } else {
+            print!(" (no poses: no residuals)");
+        }
+        println!(" -> {}", path.display());
+    }
+    Ok(())
+}

@@ -51,7 +51,7 @@ pub fn run(args: Args) -> Result<()> {
     if args.frames == 0 {
         bail!("--frames must be at least 1");
     }
-    let last = args.first_sequence_id.checked_add(args.sequences - 1).unwrap_or(u32::MAX);
+    let last = args.first_sequence_id.saturating_add(args.sequences - 1);
     if last > 99 {
         bail!("sequence ids {}..={last} do not fit two digits (at most 99)", args.first_sequence_id);
     }

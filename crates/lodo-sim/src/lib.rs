@@ -40,7 +40,7 @@ use nalgebra::{Isometry3, Matrix3x4, Translation3, UnitQuaternion};
 
 pub use error::SimError;
 pub use lidar::{RenderBuffers, RenderedScan, SweepOptions, render_scan};
-pub use sensor::SensorModel;
+pub use sensor::{BlockedSector, SensorModel, ZeroReflectance};
 pub use world::{World, build_world};
 
 /// Result alias for this crate.

@@ -132,6 +132,13 @@ pub fn render_scan(
                     continue;
                 }
             }
+            if !sensor.ego_blocked.is_empty() {
+                let az = dl.y.atan2(dl.x).to_degrees().rem_euclid(360.0);
+                let el = sensor.elevations_deg[b];
+                if sensor.ego_blocked.iter().any(|s| s.blocks(az, el)) {
+                    continue;
+                }
+            }
             let dw = pose.rotation * dl;
             let key = hash(&[opts.noise_seed, opts.frame, b as u64, k as u64]);
             let ray = Ray { origin: [origin.x, origin.y, origin.z], dir: [dw.x, dw.y, dw.z], key };
@@ -220,6 +227,10 @@ fn shade(
         * speckle;
     let refl = (refl.clamp(0.0, 1.0) * 100.0).round() / 100.0;
     let refl = if refl < 0.03 { 0.0 } else { refl };
+    let refl = match &sensor.zero_reflectance {
+        Some(z) if u(9) < z.probability(r) => 0.0,
+        _ => refl,
+    };
     let p = dl * range;
     Some(Return { p: [p.x as f32, p.y as f32, p.z as f32, refl as f32], label })
 }

@@ -19,6 +19,51 @@ pub struct EgoHood {
     pub z_m: f64,
 }
 
+/// An azimuth sector in which the car body or the sensor mount hides every beam below an elevation (KITTI's
+/// HDL-64E loses its lower beams towards the rear of the car).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BlockedSector {
+    /// Start azimuth in the LiDAR frame, degrees in [0, 360) counter-clockwise from forward (x).
+    pub from_deg: f64,
+    /// End azimuth, degrees in [0, 360); the sector runs counter-clockwise from `from_deg` to `to_deg`.
+    pub to_deg: f64,
+    /// Beams with an elevation below this are blocked, degrees.
+    pub below_deg: f64,
+}
+
+impl BlockedSector {
+    /// Whether a ray at azimuth `az_deg` (in [0, 360)) and elevation `elev_deg` is blocked.
+    pub fn blocks(&self, az_deg: f64, elev_deg: f64) -> bool {
+        if elev_deg >= self.below_deg {
+            return false;
+        }
+        if self.from_deg <= self.to_deg {
+            (self.from_deg..self.to_deg).contains(&az_deg)
+        } else {
+            az_deg >= self.from_deg || az_deg < self.to_deg
+        }
+    }
+}
+
+/// Returns whose reflectance the sensor reports as exactly 0 (KITTI: ~10 % of points; a few percent near the car,
+/// half of those beyond 40 m). The probability is `base + (1 − base) · logistic((range − range_m) / width_m)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ZeroReflectance {
+    /// Probability at short range.
+    pub base: f64,
+    /// Range at which half of the returns report 0, metres.
+    pub range_m: f64,
+    /// Width of the logistic rise, metres.
+    pub width_m: f64,
+}
+
+impl ZeroReflectance {
+    /// Probability that a return at `range_m` reports reflectance 0.
+    pub fn probability(&self, range_m: f64) -> f64 {
+        self.base + (1.0 - self.base) / (1.0 + (-(range_m - self.range_m) / self.width_m).exp())
+    }
+}
+
 /// A spinning multi-beam LiDAR.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SensorModel {
@@ -60,6 +105,12 @@ pub struct SensorModel {
     /// Per-beam probability of a return where one is possible (weaker lasers); empty = all 1.
     #[serde(default)]
     pub beam_return_rate: Vec<f64>,
+    /// Azimuth sectors hidden by the car body or mount for the lower beams; empty = none.
+    #[serde(default)]
+    pub ego_blocked: Vec<BlockedSector>,
+    /// Returns reported with reflectance 0, if modelled.
+    #[serde(default)]
+    pub zero_reflectance: Option<ZeroReflectance>,
     /// Pitch of the sensor against the car body, degrees (the LiDAR frame, and so the poses, include it).
     #[serde(default)]
     pub mount_pitch_deg: f64,
@@ -116,6 +167,8 @@ impl SensorModel {
             random_dropout: 0.0,
             ego_hood: None,
             beam_return_rate: Vec::new(),
+            ego_blocked: Vec::new(),
+            zero_reflectance: None,
             reflectance_gain: 1.0,
             mount_pitch_deg: 0.0,
             mount_roll_deg: 0.0,
@@ -192,6 +245,20 @@ impl SensorModel {
         if self.beam_return_rate.iter().any(|r| !(0.0..=1.0).contains(r)) {
             return Err("beam return rates must lie in [0, 1]".into());
         }
+        for b in &self.ego_blocked {
+            let ok = |a: f64| a.is_finite() && (0.0..360.0).contains(&a);
+            if !(ok(b.from_deg) && ok(b.to_deg) && b.below_deg.is_finite()) {
+                return Err(format!("blocked sector {b:?}: azimuths must lie in [0, 360)"));
+            }
+        }
+        if let Some(z) = &self.zero_reflectance
+            && !((0.0..=1.0).contains(&z.base)
+                && z.range_m.is_finite()
+                && z.width_m.is_finite()
+                && z.width_m > 0.0)
+        {
+            return Err(format!("zero_reflectance {z:?}: base must lie in [0, 1] and width_m be positive"));
+        }
         if !(self.reflectance_gain.is_finite() && self.reflectance_gain > 0.0) {
             return Err(format!("reflectance_gain must be positive, got {}", self.reflectance_gain));
         }
@@ -231,6 +298,31 @@ impl SensorModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn blocked_sectors_wrap_and_respect_elevation() {
+        let rear = BlockedSector { from_deg: 150.0, to_deg: 210.0, below_deg: -19.0 };
+        assert!(rear.blocks(180.0, -20.0));
+        assert!(!rear.blocks(180.0, -18.0), "beams above the limit pass");
+        assert!(!rear.blocks(100.0, -20.0));
+        let front = BlockedSector { from_deg: 350.0, to_deg: 10.0, below_deg: 0.0 };
+        assert!(front.blocks(355.0, -5.0) && front.blocks(5.0, -5.0));
+        assert!(!front.blocks(20.0, -5.0) && !front.blocks(340.0, -5.0));
+        let mut s = SensorModel::built_in("hdl64e").expect("valid");
+        s.ego_blocked.push(BlockedSector { from_deg: 10.0, to_deg: 400.0, below_deg: 0.0 });
+        assert!(s.validate().is_err(), "azimuth outside [0, 360) is rejected");
+    }
+
+    #[test]
+    fn zero_reflectance_rises_with_range() {
+        let z = ZeroReflectance { base: 0.05, range_m: 48.0, width_m: 9.0 };
+        assert!((z.probability(0.0) - 0.05).abs() < 0.01);
+        assert!((z.probability(48.0) - 0.525).abs() < 1e-9);
+        assert!(z.probability(100.0) > 0.99);
+        let mut s = SensorModel::built_in("hdl64e").expect("valid");
+        s.zero_reflectance = Some(ZeroReflectance { base: 0.05, range_m: 48.0, width_m: 0.0 });
+        assert!(s.validate().is_err(), "zero width is rejected");
+    }
 
     #[test]
     fn built_in_hdl64e_is_valid() {

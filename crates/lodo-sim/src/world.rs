@@ -222,7 +222,7 @@ fn params(style: Style) -> StyleParams {
                 max_mps: 15.0,
             },
             stop_prob: 0.0,
-            cars_per_km: 25.0,
+            cars_per_km: 40.0,
             parked_occupancy: 0.0,
             peds_per_km: 0.0,
             cyclists_per_km: 1.0,
@@ -718,6 +718,10 @@ fn build_highway(
     s = s.min(s_pre);
     let road = label(class::ROAD, 0);
     let terrain_lab = label(class::TERRAIN, 0);
+    let mut stretch_end = [f64::NEG_INFINITY; 2];
+    let mut stretch_kind = [Roadside::Open; 2];
+    let mut wall_h = [0.0f64; 2];
+    let mut wall_off = [0.0f64; 2];
     while s <= s_end {
         let q = sample(s);
         let row: Vec<V3> = profile.iter().map(|(o, dz)| cross(&q, *o, *dz)).collect();
@@ -754,6 +758,80 @@ fn build_highway(
                 let b0 = cross(&qp, off, 0.0);
                 let c = [(base[0] + b0[0]) / 2.0, (base[1] + b0[1]) / 2.0, (base[2] + b0[2]) / 2.0 + 0.6];
                 prims.boxed(c, [step / 2.0 + 0.05, 0.05, 0.17], q[2], mat::METAL, label(class::FENCE, 0));
+            }
+        }
+        // Roadside stretches of 60-200 m per side: open, a wooded belt, a noise wall or an embankment wall.
+        for (si, side) in [-1.0, 1.0].into_iter().enumerate() {
+            if s >= stretch_end[si] {
+                stretch_end[si] = s + rng.range(60.0, 200.0);
+                let u = rng.f64();
+                stretch_kind[si] = if u < 0.25 {
+                    Roadside::Open
+                } else if u < 0.7 {
+                    Roadside::Wooded
+                } else if u < 0.85 {
+                    Roadside::NoiseWall
+                } else {
+                    Roadside::Buildings
+                };
+                wall_h[si] = rng.range(2.5, 5.0);
+                wall_off[si] = rng.range(3.0, 9.0);
+            }
+            let q_prev = sample(s - step);
+            match stretch_kind[si] {
+                Roadside::Open => {}
+                Roadside::Wooded => {
+                    // A porous belt of shrubs and young trees 6-14 m from the rail, 2-7 m high.
+                    let off = side * (half + shoulder + rng.range(6.0, 14.0));
+                    let b = cross(&q, off, 0.0);
+                    let z = terrain.h(b[0], b[1]) + profile_height(&profile, off);
+                    let (hw, hh) = (rng.range(1.5, 4.0), rng.range(1.0, 3.5));
+                    prims.porous_box(
+                        [b[0], b[1], z + hh],
+                        [step / 2.0 + 0.5, hw, hh],
+                        q[2],
+                        mat::LEAVES,
+                        label(class::VEGETATION, 0),
+                        rng.range(0.3, 0.8) as f32,
+                    );
+                    if rng.chance(0.35) {
+                        let off = side * (half + shoulder + rng.range(4.0, 14.0));
+                        let b = cross(&q, off, 0.0);
+                        let b = [b[0], b[1], terrain.h(b[0], b[1]) + profile_height(&profile, off)];
+                        builder::tree(rng, b, [1.0, 1.6], 0, prims);
+                    }
+                }
+                Roadside::NoiseWall => {
+                    // A concrete noise wall (or retaining wall of a cutting) 3-9 m behind the edge line.
+                    let off = side * (half + shoulder + wall_off[si]);
+                    let a = cross(&q_prev, off, 0.0);
+                    let b = cross(&q, off, 0.0);
+                    let h = wall_h[si];
+                    let c = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0, (a[2] + b[2]) / 2.0 + h / 2.0 - 0.3];
+                    prims.boxed(
+                        c,
+                        [step / 2.0 + 0.05, 0.15, h / 2.0 + 0.3],
+                        q[2],
+                        mat::CONCRETE,
+                        label(class::BUILDING, 0),
+                    );
+                }
+                Roadside::Buildings => {
+                    // Sheds, halls and houses 6-20 m from the road, close enough to shadow the far field.
+                    if ((s / step) as i64) % 5 == 0 && rng.chance(0.7) {
+                        let off = side * (half + shoulder + rng.range(8.0, 20.0));
+                        let b = cross(&q, off, 0.0);
+                        let z = terrain.h(b[0], b[1]) + profile_height(&profile, off);
+                        let (w, d, h) = (rng.range(6.0, 16.0), rng.range(5.0, 10.0), rng.range(3.0, 8.0));
+                        prims.boxed(
+                            [b[0], b[1], z + h / 2.0 - 0.5],
+                            [w / 2.0, d / 2.0, h / 2.0 + 0.5],
+                            q[2],
+                            mat::FACADE,
+                            label(class::BUILDING, 0),
+                        );
+                    }
+                }
             }
         }
         // Roadside: vegetation belts, trees, bushes, poles, signs, the odd building or wall.
@@ -808,6 +886,15 @@ fn build_highway(
         s_pre = s;
     }
     let _ = s_pre;
+}
+
+/// What lines one side of the open road over a stretch.
+#[derive(Debug, Clone, Copy)]
+enum Roadside {
+    Open,
+    Wooded,
+    NoiseWall,
+    Buildings,
 }
 
 fn profile_height(profile: &[(f64, f64)], off: f64) -> f64 {

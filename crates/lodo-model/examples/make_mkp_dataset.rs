@@ -20,7 +20,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let poses = seq.lidar_poses().ok_or("sequence has no ground-truth poses")?;
     let gt = next_from_prev(&poses[..frames]);
     let config = FrontEndConfig::default();
-    let mut fe = FrontEnd::new(config.clone())?;
+    let mut fe = FrontEnd::new(config)?;
     let mut ds = SequenceDataset::new(config.rows_per_pair, true);
     let mut scan = Scan::default();
     let t0 = Instant::now();

@@ -20,6 +20,21 @@ pub struct PointNetWidths {
     pub head: Vec<i64>,
     /// Dropout before the head's last layer (PointNet classification: 0.3). Only active while training.
     pub dropout: f64,
+    /// Symmetric pooling of the last encoder layer into the global feature.
+    #[serde(default)]
+    pub pooling: Pooling,
+}
+
+/// How per-MKP features become the global feature.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Pooling {
+    /// Max over real rows (PointNet, the paper).
+    #[default]
+    Max,
+    /// Max and mean over real rows, concatenated (global feature twice as wide). Averages — which a motion
+    /// estimate from many noisy correspondences is — are much easier to regress from a mean than from a max.
+    MaxMean,
 }
 
 /// The MKP selection module (PointNet segmentation without T-Net).
@@ -124,11 +139,21 @@ impl Default for LodoConfig {
 impl PointNetWidths {
     /// PointNet segmentation (Qi et al.), without T-Net.
     pub fn paper_segmentation() -> Self {
-        Self { encoder: vec![64, 64, 64, 128, 1024], head: vec![512, 256, 128], dropout: 0.0 }
+        Self {
+            encoder: vec![64, 64, 64, 128, 1024],
+            head: vec![512, 256, 128],
+            dropout: 0.0,
+            pooling: Pooling::Max,
+        }
     }
     /// PointNet classification (Qi et al.), without T-Net.
     pub fn paper_classification() -> Self {
-        Self { encoder: vec![64, 64, 64, 128, 1024], head: vec![512, 256], dropout: 0.3 }
+        Self {
+            encoder: vec![64, 64, 64, 128, 1024],
+            head: vec![512, 256],
+            dropout: 0.3,
+            pooling: Pooling::Max,
+        }
     }
 }
 
@@ -187,8 +212,18 @@ impl Default for ModelConfig {
 impl ModelConfig {
     /// Small widths that keep inference well under 5 ms per pair on one core and train in minutes.
     pub fn fast() -> Self {
-        let seg = PointNetWidths { encoder: vec![64, 64, 128, 256], head: vec![128, 64], dropout: 0.0 };
-        let reg = PointNetWidths { encoder: vec![64, 64, 128, 256], head: vec![128, 64], dropout: 0.0 };
+        let seg = PointNetWidths {
+            encoder: vec![64, 64, 128, 256],
+            head: vec![128, 64],
+            dropout: 0.0,
+            pooling: Pooling::Max,
+        };
+        let reg = PointNetWidths {
+            encoder: vec![64, 64, 128, 256],
+            head: vec![128, 64],
+            dropout: 0.0,
+            pooling: Pooling::MaxMean,
+        };
         let mut m = Self::default();
         m.selection.widths = seg;
         m.rotation.widths = reg.clone();
@@ -197,7 +232,12 @@ impl ModelConfig {
     }
     /// Tiny widths for unit tests.
     pub fn tiny() -> Self {
-        let w = PointNetWidths { encoder: vec![16, 16, 32], head: vec![16], dropout: 0.0 };
+        let w = PointNetWidths {
+            encoder: vec![16, 16, 32],
+            head: vec![16],
+            dropout: 0.0,
+            pooling: Pooling::MaxMean,
+        };
         let mut m = Self::default();
         m.selection.widths = w.clone();
         m.selection.top_k = 16;

@@ -6,7 +6,7 @@
 
 use tch::{Kind, Tensor, nn, nn::Module};
 
-use crate::config::{InputConfig, PointNetWidths, RegressorConfig, SelectionConfig};
+use crate::config::{InputConfig, PointNetWidths, Pooling, RegressorConfig, SelectionConfig};
 
 /// Turn raw rows `[B, N, 6]` (f32, metres) and a mask `[B, N]` (any numeric kind) into network input
 /// `[B, N, 7]` per [`InputConfig`].
@@ -21,6 +21,27 @@ pub fn encode_rows(rows: &Tensor, mask: &Tensor, input: &InputConfig) -> Tensor 
 
 fn split(xs: &Tensor) -> (Tensor, Tensor) {
     (xs.narrow(2, 0, 6), xs.narrow(2, 6, 1))
+}
+
+/// Global feature `[B, C]` (or `[B, 2C]` for max+mean) of the last encoder layer over real rows.
+fn pool(last: &Tensor, mask: &Tensor, pooling: Pooling) -> Tensor {
+    let max = last.amax([1i64].as_slice(), false);
+    match pooling {
+        Pooling::Max => max,
+        Pooling::MaxMean => {
+            let n = mask.sum_dim_intlist([1i64].as_slice(), false, Kind::Float).clamp_min(1.0);
+            let mean = last.sum_dim_intlist([1i64].as_slice(), false, Kind::Float) / n;
+            Tensor::cat(&[max, mean], 1)
+        }
+    }
+}
+
+fn pooled_width(w: &PointNetWidths) -> i64 {
+    let last = w.encoder[w.encoder.len() - 1];
+    match w.pooling {
+        Pooling::Max => last,
+        Pooling::MaxMean => 2 * last,
+    }
 }
 
 fn mlp(path: &nn::Path, name: &str, input: i64, widths: &[i64]) -> Vec<nn::Linear> {
@@ -67,6 +88,7 @@ pub struct SelectionNet {
     head: Vec<nn::Linear>,
     out: nn::Linear,
     dropout: f64,
+    pooling: Pooling,
 }
 
 impl SelectionNet {
@@ -74,7 +96,7 @@ impl SelectionNet {
     pub fn new(path: &nn::Path, cfg: &SelectionConfig) -> Self {
         let w = &cfg.widths;
         let local_w = w.encoder[cfg.local_layer];
-        let global_w = w.encoder[w.encoder.len() - 1];
+        let global_w = pooled_width(w);
         let h0 = w.head.first().copied().unwrap_or(1);
         let head_local = nn::linear(path / "head_local", local_w, h0, Default::default());
         let head_global = nn::linear(
@@ -93,6 +115,7 @@ impl SelectionNet {
             head,
             out: nn::linear(path / "out", last, 1, Default::default()),
             dropout: w.dropout,
+            pooling: w.pooling,
         }
     }
 }
@@ -102,7 +125,7 @@ impl nn::ModuleT for SelectionNet {
         let (x, mask) = split(xs);
         let feats = self.encoder.forward(&x, &mask);
         let local = &feats[self.local_layer];
-        let global = feats[feats.len() - 1].amax([1i64].as_slice(), false);
+        let global = pool(&feats[feats.len() - 1], &mask, self.pooling);
         let mut z = (self.head_local.forward(local) + self.head_global.forward(&global).unsqueeze(1)).relu();
         for l in &self.head {
             z = l.forward(&z).relu();
@@ -119,6 +142,7 @@ pub struct RegressorNet {
     head: Vec<nn::Linear>,
     out: nn::Linear,
     dropout: f64,
+    pooling: Pooling,
 }
 
 impl RegressorNet {
@@ -127,7 +151,7 @@ impl RegressorNet {
         Self::with_widths(path, &cfg.widths)
     }
     fn with_widths(path: &nn::Path, w: &PointNetWidths) -> Self {
-        let global_w = w.encoder[w.encoder.len() - 1];
+        let global_w = pooled_width(w);
         let head = mlp(path, "head", global_w, &w.head);
         let last = w.head.last().copied().unwrap_or(global_w);
         Self {
@@ -135,6 +159,7 @@ impl RegressorNet {
             head,
             out: nn::linear(path / "out", last, 3, Default::default()),
             dropout: w.dropout,
+            pooling: w.pooling,
         }
     }
 }
@@ -143,7 +168,7 @@ impl nn::ModuleT for RegressorNet {
     fn forward_t(&self, xs: &Tensor, train: bool) -> Tensor {
         let (x, mask) = split(xs);
         let feats = self.encoder.forward(&x, &mask);
-        let mut z = feats[feats.len() - 1].amax([1i64].as_slice(), false);
+        let mut z = pool(&feats[feats.len() - 1], &mask, self.pooling);
         for l in &self.head {
             z = l.forward(&z).relu();
         }

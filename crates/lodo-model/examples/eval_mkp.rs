@@ -1,0 +1,109 @@
+//! Evaluate a trained LodoNet on an MKP dataset with ground truth, against constant-velocity baselines:
+//! KITTI t_rel / r_rel (LiDAR frame) and frame-to-frame errors. Prints a markdown table for docs/model.md.
+//!
+//! `cargo run --release -p lodo-model --example eval_mkp -- RUN_DIR DATA_DIR TEST_SEQ [TRAIN_SEQ,...]`
+//!
+//! Baselines: `cv-oracle` repeats the previous pair's *ground-truth* motion (an upper bound no real constant-velocity
+//! model reaches: it needs the true previous motion); `cv-prior` applies the mean training motion to every pair
+//! (what constant velocity without any sensor is). LodoNet falls back to its own previous estimate (constant
+//! velocity) on pairs without enough MKPs, counted.
+
+use std::time::Instant;
+
+use lodo_kitti::metrics::evaluate_sequence;
+use lodo_model::LodoNet;
+use lodo_model::data::load_sequences;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+fn compose(motions: &[Isometry3<f64>]) -> Vec<Isometry3<f64>> {
+    let mut poses = vec![Isometry3::identity()];
+    for m in motions {
+        let last = poses[poses.len() - 1];
+        poses.push(last * m.inverse());
+    }
+    poses
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.len() < 3 {
+        return Err("usage: eval_mkp RUN_DIR DATA_DIR TEST_SEQ [TRAIN_SEQ,...]".into());
+    }
+    tch::set_num_threads(1);
+    let model = LodoNet::load(std::path::Path::new(&args[0]))?;
+    let data = std::path::Path::new(&args[1]);
+    let test = load_sequences(data, &[args[2].clone()])?.remove(0);
+    let gt = test.next_from_prev.clone();
+    let n = gt.len();
+
+    let (mut est, mut fallbacks, mut infer_s) = (Vec::with_capacity(n), 0usize, 0.0f64);
+    let mut last = Isometry3::identity();
+    for p in 0..n {
+        let rows: Vec<[f32; 6]> =
+            test.pair_mkps(p).chunks_exact(6).map(|r| std::array::from_fn(|j| r[j])).collect();
+        let mask: Vec<bool> = test.pair_mask(p).iter().map(|&m| m != 0).collect();
+        let t0 = Instant::now();
+        let m = match model.predict(&rows, Some(&mask)) {
+            Ok(m) => m,
+            Err(lodo_model::ModelError::TooFewMkps { .. }) => {
+                fallbacks += 1;
+                last
+            }
+            Err(e) => return Err(e.into()),
+        };
+        infer_s += t0.elapsed().as_secs_f64();
+        last = m;
+        est.push(m);
+    }
+    let mut cv_oracle = vec![Isometry3::identity()];
+    cv_oracle.extend_from_slice(&gt[..n.saturating_sub(1)]);
+    let prior = match args.get(3) {
+        Some(list) => {
+            let names: Vec<String> = list.split(',').map(String::from).collect();
+            let train = load_sequences(data, &names)?;
+            let all: Vec<&Isometry3<f64>> = train.iter().flat_map(|s| &s.next_from_prev).collect();
+            let k = all.len().max(1) as f64;
+            let t: Vector3<f64> = all.iter().map(|m| m.translation.vector).sum::<Vector3<f64>>() / k;
+            let r: Vector3<f64> = all.iter().map(|m| m.rotation.scaled_axis()).sum::<Vector3<f64>>() / k;
+            Isometry3::from_parts(Translation3::from(t), UnitQuaternion::from_scaled_axis(r))
+        }
+        None => Isometry3::identity(),
+    };
+    let cv_prior = vec![prior; n];
+
+    let gt_poses = compose(&gt);
+    println!(
+        "test sequence {} ({} pairs, {:.0} real MKPs/pair); LodoNet fell back to constant velocity on {fallbacks} pairs; \
+         inference {:.2} ms/pair (1 thread)",
+        test.name,
+        n,
+        test.mean_real_rows(),
+        infer_s / n.max(1) as f64 * 1e3
+    );
+    println!(
+        "| method | t_rel (%) | r_rel (°/100 m) | segments | mean t_err (cm) | median t_err (cm) | mean r_err (°) |"
+    );
+    println!("|---|---|---|---|---|---|---|");
+    for (name, motions) in [
+        ("lodonet", &est),
+        ("cv-oracle (previous GT motion)", &cv_oracle),
+        ("cv-prior (mean training motion)", &cv_prior),
+    ] {
+        let poses = compose(motions);
+        let m = evaluate_sequence(&gt_poses, &poses)?;
+        let mut t: Vec<f64> = m.pair_errors.iter().map(|e| e.t_err_m).collect();
+        t.sort_by(f64::total_cmp);
+        let k = t.len().max(1) as f64;
+        let fmt = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{v:.2}"));
+        println!(
+            "| {name} | {} | {} | {} | {:.1} | {:.1} | {:.3} |",
+            fmt(m.drift.t_rel_pct),
+            fmt(m.drift.r_rel_deg_per_100m),
+            m.drift.segments,
+            t.iter().sum::<f64>() / k * 100.0,
+            t.get(t.len() / 2).copied().unwrap_or(0.0) * 100.0,
+            m.pair_errors.iter().map(|e| e.r_err_rad.to_degrees()).sum::<f64>() / k
+        );
+    }
+    Ok(())
+}

@@ -1,16 +1,21 @@
 //! Measure the front end on the kitti-mini pairs: per pair keypoints, matches, real MKPs, good MKPs (GT residual
 //! < 0.3 m) and per-stage times. Parameters can be overridden for tuning:
 //! `cargo run --release -p lodo-mkp --example measure -- [preset] [key=value ...]`
-//! keys: sigma, ct (contrast threshold), edge, layers, nfeat, ratio, wc, wr, mutual (0/1), mask (0/1).
+//! keys: sigma, ct (contrast threshold), edge, layers, nfeat, ratio, wc, wr, mutual (0/1), mask (0/1),
+//! ground (off|det|static), slope (deg), base (min baseline m), shift (columns, for ground=static).
 use std::time::Instant;
 
 use lodo_kitti::{Sequence, next_from_prev};
-use lodo_mkp::{DEFAULT_RESIDUAL_THRESHOLD_M, FrameProcessor, FrontEndConfig, Preset, match_frames};
+use lodo_mkp::{
+    DEFAULT_RESIDUAL_THRESHOLD_M, FrameProcessor, FrontEndConfig, GroundConfig, GroundExclusion, Preset,
+    match_frames,
+};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let preset: Preset = args.next().unwrap_or_else(|| "default".into()).parse()?;
     let mut cfg = FrontEndConfig::preset(preset);
+    let (mut ground_mode, mut seg, mut shift) = (None::<String>, GroundConfig::default(), 1.0f32);
     for kv in args {
         let (k, v) = kv.split_once('=').ok_or("key=value")?;
         match k {
@@ -24,9 +29,32 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "wr" => cfg.matching.window_rows = v.parse()?,
             "mutual" => cfg.matching.mutual = v == "1",
             "mask" => cfg.sift_on_real_pixels_only = v == "1",
+            "ground" => ground_mode = Some(v.to_string()),
+            "slope" => seg.max_slope_deg = v.parse()?,
+            "shift" => shift = v.parse()?,
+            "base" => seg.min_baseline_m = v.parse()?,
             _ => return Err(format!("unknown key {k}").into()),
         }
     }
+    if let Some(g) = cfg.exclude_ground.segmentation()
+        && seg == GroundConfig::default()
+    {
+        seg = *g;
+    }
+    cfg.exclude_ground = match ground_mode.as_deref() {
+        None => match cfg.exclude_ground {
+            GroundExclusion::Off => GroundExclusion::Off,
+            GroundExclusion::Detection(_) => GroundExclusion::Detection(seg),
+            GroundExclusion::StaticMatches { .. } => {
+                GroundExclusion::StaticMatches { segmentation: seg, min_col_shift_px: shift }
+            }
+        },
+        Some("off") => GroundExclusion::Off,
+        Some("det") => GroundExclusion::Detection(seg),
+        Some("static") => GroundExclusion::StaticMatches { segmentation: seg, min_col_shift_px: shift },
+        Some(o) => return Err(format!("ground={o}: off|det|static").into()),
+    };
+    println!("ground: {:?}\n", cfg.exclude_ground);
     let root = lodo_kitti::testdata::kitti_mini_dir().ok_or("kitti-mini not found")?;
     let mut proc = FrameProcessor::new(cfg)?;
     println!("| seq | pair | kp i | kp i+1 | matches | real MKPs | good | good % |");
@@ -35,6 +63,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         (0, 0, 0, usize::MAX, usize::MAX);
     let (mut t_proj, mut t_comp, mut t_eq, mut t_sift, mut t_match, mut n_frames, mut kps) =
         (0.0, 0.0, 0.0, 0.0, 0.0, 0usize, 0usize);
+    let (mut t_ground, mut ground_px, mut valid_px) = (0.0, 0usize, 0usize);
     let t_all = Instant::now();
     let cpu0 = cpu_s();
     for id in ["00", "04"] {
@@ -48,6 +77,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             t_comp += f.timing.complete_s;
             t_eq += f.timing.equalize_s;
             t_sift += f.timing.sift_s;
+            t_ground += f.timing.ground_s;
+            ground_px += f.n_ground_pixels;
+            valid_px += f.project.n_valid_pixels;
             n_frames += 1;
             kps += f.features.len();
             if let Some(p) = &prev {
@@ -102,6 +134,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         tot_real as f64 / n_pairs as f64,
         tot_good as f64 / n_pairs as f64,
         100.0 * tot_good as f64 / tot_real.max(1) as f64
+    );
+    println!(
+        "ground: {:.0} % of valid pixels, segmentation {:.2} ms/frame",
+        100.0 * ground_px as f64 / valid_px.max(1) as f64,
+        1e3 * t_ground / nf
     );
     println!(
         "per frame (1 core): keypoints {:.0}; project {:.2} ms, complete {:.2} ms, equalize {:.2} ms, SIFT {:.1} ms, match {:.2} ms/pair; total incl. I/O {:.1} ms/frame wall, {:.1} ms/frame CPU => {:.1} frames/s on 2 cores",

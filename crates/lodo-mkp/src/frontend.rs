@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use lodo_depth::{Completed, DepthCompleter, DepthConfig, equalize_8bit};
 use lodo_keypoints::{Features, MatchConfig, SiftConfig, detect, match_features};
-use lodo_range::{ProjectStats, RangeConfig, RangeImage, VOID};
+use lodo_range::{GroundConfig, ProjectStats, RangeConfig, RangeImage, VOID, segment_ground};
 
 use crate::mkps::{MkpInfo, Mkps, ROWS_PER_PAIR};
 use crate::{MkpError, Result};
@@ -41,6 +41,36 @@ impl std::fmt::Display for Preset {
     }
 }
 
+/// What to do with keypoints on the ground (see `docs/frontend.md`, "Ground keypoints").
+///
+/// Each laser ring meets flat ground at a fixed range, so the road looks the same in every frame: its keypoints
+/// match *in place* and their MKPs say "zero motion" whatever the real motion was.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GroundExclusion {
+    /// Keep ground keypoints (the behaviour before ground segmentation).
+    Off,
+    /// Segment the ground ([`segment_ground`]) and detect no keypoints on ground pixels (the SIFT mask is 0 there).
+    Detection(GroundConfig),
+    /// Detect everywhere, but drop MKPs whose both ends are ground and whose pixels moved by less than
+    /// `min_col_shift_px` columns (circular): the in-place ground matches only.
+    StaticMatches {
+        /// Ground segmentation.
+        segmentation: GroundConfig,
+        /// Ground MKPs moving fewer columns than this are dropped.
+        min_col_shift_px: f32,
+    },
+}
+
+impl GroundExclusion {
+    /// The segmentation parameters, `None` when off.
+    pub fn segmentation(&self) -> Option<&GroundConfig> {
+        match self {
+            Self::Off => None,
+            Self::Detection(g) | Self::StaticMatches { segmentation: g, .. } => Some(g),
+        }
+    }
+}
+
 /// Every parameter of the front end. See `docs/frontend.md` for how the defaults were chosen.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrontEndConfig {
@@ -54,6 +84,8 @@ pub struct FrontEndConfig {
     pub sift: SiftConfig,
     /// Detect keypoints only on pixels with a real measurement (keypoints on filled pixels could never become MKPs).
     pub sift_on_real_pixels_only: bool,
+    /// Ground keypoints: default [`GroundExclusion::Detection`] with [`GroundConfig::default`] (10° slope).
+    pub exclude_ground: GroundExclusion,
     /// Matching parameters.
     pub matching: MatchConfig,
     /// Fewer MKPs than this in a pair → [`NoEstimate::TooFewMkps`]. Default 3 (a rigid motion needs 3 points).
@@ -77,12 +109,15 @@ impl FrontEndConfig {
             hist_bins: 4096,
             sift: SiftConfig::default(),
             sift_on_real_pixels_only: true,
+            exclude_ground: GroundExclusion::Detection(GroundConfig::default()),
             matching: MatchConfig::default(),
             min_mkps: 3,
             rows_per_pair: ROWS_PER_PAIR,
         };
         match preset {
-            Preset::Default => base,
+            // Sigma 0.7 rather than lodo-keypoints' 0.8: with the ground masked out (about half the valid pixels)
+            // the finer scale brings the keypoint count back to ~3600 per frame (docs/frontend.md).
+            Preset::Default => Self { sift: SiftConfig { sigma: 0.7, ..SiftConfig::default() }, ..base },
             Preset::Light => Self {
                 sift: SiftConfig { contrast_threshold: 0.002, n_octave_layers: 2, ..SiftConfig::default() },
                 ..base
@@ -167,6 +202,8 @@ pub struct FrameTiming {
     pub complete_s: f64,
     /// Histogram equalization (and mask).
     pub equalize_s: f64,
+    /// Ground segmentation (0 when off).
+    pub ground_s: f64,
     /// SIFT detection + descriptors.
     pub sift_s: f64,
 }
@@ -186,6 +223,10 @@ pub struct FrameFeatures {
     pub keypoint_point: Vec<u32>,
     /// Per keypoint, the xyz of that source point (zeros where filled).
     pub keypoint_xyz: Vec<[f32; 3]>,
+    /// Per keypoint, whether its pixel is ground (all false when ground segmentation is off).
+    pub keypoint_ground: Vec<bool>,
+    /// Ground pixels of the frame (0 when ground segmentation is off).
+    pub n_ground_pixels: usize,
     /// Stage timings.
     pub timing: FrameTiming,
 }
@@ -206,6 +247,7 @@ pub struct FrameProcessor {
     completed: Completed,
     equalized: Vec<u8>,
     mask: Vec<u8>,
+    ground: Vec<u8>,
 }
 
 impl FrameProcessor {
@@ -214,6 +256,9 @@ impl FrameProcessor {
         if config.rows_per_pair == 0 {
             return Err(MkpError::InvalidConfig("rows_per_pair = 0".into()));
         }
+        if let Some(g) = config.exclude_ground.segmentation() {
+            g.validate()?;
+        }
         Ok(Self {
             config,
             image: RangeImage::new(config.range)?,
@@ -221,6 +266,7 @@ impl FrameProcessor {
             completed: Completed::default(),
             equalized: Vec::new(),
             mask: Vec::new(),
+            ground: Vec::new(),
         })
     }
 
@@ -237,6 +283,11 @@ impl FrameProcessor {
     /// The completed image of the last processed frame (stale if that frame was empty).
     pub fn completed(&self) -> &Completed {
         &self.completed
+    }
+
+    /// The ground labels (1 = ground) of the last processed frame (empty if off or that frame was empty).
+    pub fn ground(&self) -> &[u8] {
+        &self.ground
     }
 
     /// The equalized 8-bit image of the last processed frame (empty if that frame was empty).
@@ -258,9 +309,12 @@ impl FrameProcessor {
             features: Features { height: h, width: w, ..Default::default() },
             keypoint_point: Vec::new(),
             keypoint_xyz: Vec::new(),
+            keypoint_ground: Vec::new(),
+            n_ground_pixels: 0,
             timing,
         };
         self.equalized.clear();
+        self.ground.clear();
         if points.is_empty() {
             return Ok(empty(FrameStatus::EmptyScan));
         }
@@ -275,14 +329,39 @@ impl FrameProcessor {
         self.mask.clear();
         self.mask.extend(self.completed.filled.iter().map(|&f| if f == 0 { 255 } else { 0 }));
         timing.equalize_s = t.elapsed().as_secs_f64();
+        let mut n_ground_pixels = 0;
+        if let Some(g) = self.config.exclude_ground.segmentation() {
+            let t = Instant::now();
+            n_ground_pixels = segment_ground(&self.image, points, g, &mut self.ground)?;
+            if matches!(self.config.exclude_ground, GroundExclusion::Detection(_)) {
+                for (m, &gr) in self.mask.iter_mut().zip(&self.ground) {
+                    if gr != 0 {
+                        *m = 0;
+                    }
+                }
+            }
+            timing.ground_s = t.elapsed().as_secs_f64();
+        }
         let t = Instant::now();
-        let mask = self.config.sift_on_real_pixels_only.then_some(self.mask.as_slice());
+        let use_mask = self.config.sift_on_real_pixels_only
+            || matches!(self.config.exclude_ground, GroundExclusion::Detection(_));
+        if !self.config.sift_on_real_pixels_only {
+            // Ground exclusion alone: filled pixels stay detectable, only ground pixels are masked.
+            for (m, &gr) in self.mask.iter_mut().zip(&self.ground) {
+                *m = if gr != 0 { 0 } else { 255 };
+            }
+        }
+        let mask = use_mask.then_some(self.mask.as_slice());
         let features = detect(&self.equalized, h, w, mask, &self.config.sift)?;
         timing.sift_s = t.elapsed().as_secs_f64();
         let mut keypoint_point = Vec::with_capacity(features.len());
         let mut keypoint_xyz = Vec::with_capacity(features.len());
+        let mut keypoint_ground = Vec::with_capacity(features.len());
         for kp in &features.keypoints {
-            let idx = kp.pixel(h, w).and_then(|(r, c)| self.image.index_at(r, c));
+            let px = kp.pixel(h, w);
+            keypoint_ground
+                .push(px.is_some_and(|(r, c)| self.ground.get(r * w + c).is_some_and(|&g| g != 0)));
+            let idx = px.and_then(|(r, c)| self.image.index_at(r, c));
             match idx {
                 Some(i) => {
                     let p = points[i as usize];
@@ -302,6 +381,8 @@ impl FrameProcessor {
             features,
             keypoint_point,
             keypoint_xyz,
+            keypoint_ground,
+            n_ground_pixels,
             timing,
         })
     }
@@ -318,6 +399,8 @@ pub struct PairStats {
     pub matches: usize,
     /// Matches whose both pixels hold real points (duplicates of the same point pair removed): the MKPs.
     pub real_mkps: usize,
+    /// MKPs dropped as in-place ground matches ([`GroundExclusion::StaticMatches`]; 0 otherwise).
+    pub dropped_ground: usize,
     /// Seconds spent matching.
     pub match_s: f64,
 }
@@ -396,6 +479,16 @@ pub fn match_frames(
         }
         let (xa, xb) = (prev.keypoint_xyz[a], next.keypoint_xyz[b]);
         let (ka, kb) = (prev.features.keypoints[a], next.features.keypoints[b]);
+        if let GroundExclusion::StaticMatches { min_col_shift_px, .. } = config.exclude_ground {
+            let both_ground = prev.keypoint_ground.get(a).copied().unwrap_or(false)
+                && next.keypoint_ground.get(b).copied().unwrap_or(false);
+            let w = prev.features.width as f32;
+            let dc = (ka.x - kb.x).abs() % w;
+            if both_ground && dc.min(w - dc) < min_col_shift_px {
+                stats.dropped_ground += 1;
+                continue;
+            }
+        }
         mkps.rows.push([xa[0], xa[1], xa[2], xb[0], xb[1], xb[2]]);
         mkps.info.push(MkpInfo {
             pixel_prev: [ka.x, ka.y],

@@ -27,10 +27,11 @@ mod mkps;
 pub use dataset::{PairStatus, SequenceDataset};
 pub use error::MkpError;
 pub use frontend::{
-    FrameFeatures, FrameProcessor, FrameStatus, FrameTiming, FrontEnd, FrontEndConfig, NoEstimate, PairFrame,
-    PairOutcome, PairResult, PairStats, Preset, match_frames,
+    FrameFeatures, FrameProcessor, FrameStatus, FrameTiming, FrontEnd, FrontEndConfig, GroundExclusion,
+    NoEstimate, PairFrame, PairOutcome, PairResult, PairStats, Preset, match_frames,
 };
 pub use lodo_keypoints::opencv_single_threaded;
+pub use lodo_range::GroundConfig;
 pub use mkps::{DEFAULT_RESIDUAL_THRESHOLD_M, MkpInfo, Mkps, ROWS_PER_PAIR, residual_m};
 
 /// Result alias for this crate.

@@ -4,7 +4,10 @@
 
 use std::path::PathBuf;
 
-use lodo_mkp::{DEFAULT_RESIDUAL_THRESHOLD_M, FrontEnd, FrontEndConfig, NoEstimate, PairFrame, PairResult};
+use lodo_mkp::{
+    DEFAULT_RESIDUAL_THRESHOLD_M, FrontEnd, FrontEndConfig, GroundExclusion, NoEstimate, PairFrame,
+    PairResult,
+};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde_json::{Value, json};
 
@@ -126,6 +129,33 @@ fn synthetic_pair_golden() {
         assert_eq!([row[0], row[1], row[2]], [p[0], p[1], p[2]]);
     }
     check_golden("synthetic.json", &got);
+}
+
+/// Ground exclusion (the default) must raise the good share over the same front end without it, and leave no
+/// keypoint on a ground pixel.
+#[test]
+fn ground_exclusion_raises_good_share() {
+    let world_from_1 = Isometry3::from_parts(
+        Translation3::new(0.8, 0.05, 0.0),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 1.5f64.to_radians()),
+    );
+    let next_from_prev = world_from_1.inverse();
+    let (s0, s1) = (simulate(&Isometry3::identity()), simulate(&world_from_1));
+    let share = |cfg: FrontEndConfig| {
+        let mut fe = FrontEnd::new(cfg).expect("front end");
+        assert!(fe.push(&s0).expect("push").is_none());
+        let pair = fe.push(&s1).expect("push").expect("pair");
+        let last = fe.last_frame().expect("frame");
+        if matches!(cfg.exclude_ground, GroundExclusion::Detection(_)) {
+            assert!(last.n_ground_pixels > 10_000, "{} ground pixels", last.n_ground_pixels);
+            assert!(!last.keypoint_ground.iter().any(|&g| g), "a keypoint on a ground pixel");
+        }
+        let m = pair.mkps().expect("mkps");
+        m.count_good(&next_from_prev, DEFAULT_RESIDUAL_THRESHOLD_M) as f64 / m.len() as f64
+    };
+    let on = share(FrontEndConfig::default());
+    let off = share(FrontEndConfig { exclude_ground: GroundExclusion::Off, ..FrontEndConfig::default() });
+    assert!(on > off + 0.03, "good share with ground exclusion {on:.3}, without {off:.3}");
 }
 
 #[test]

@@ -11,6 +11,7 @@
 //!   The vertical field of view is a sensor parameter ([`RangeConfig`]), never the scan's own extremes; points outside
 //!   it are dropped and counted, not clamped onto the border rows.
 //! - [`RangeConfig::pixel_ray`] / [`RangeConfig::back_project`] invert this at the pixel centre.
+//! - [`segment_ground`] labels ground pixels (per-column slope propagation, O(H·W)).
 //!
 //! Architecture invariant: no OpenCV, no libtorch, no other lodo crate (not even `lodo-kitti`): downstream crates
 //! reuse the projection alone.
@@ -18,6 +19,9 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use std::f32::consts::PI;
+
+mod ground;
+pub use ground::{GroundConfig, segment_ground};
 
 /// Index value of a void pixel in [`RangeImage::index`].
 pub const VOID: u32 = u32::MAX;

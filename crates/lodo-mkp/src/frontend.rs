@@ -119,7 +119,12 @@ impl FrontEndConfig {
             // the finer scale brings the keypoint count back to ~3600 per frame (docs/frontend.md).
             Preset::Default => Self { sift: SiftConfig { sigma: 0.7, ..SiftConfig::default() }, ..base },
             Preset::Light => Self {
-                sift: SiftConfig { contrast_threshold: 0.002, n_octave_layers: 2, ..SiftConfig::default() },
+                sift: SiftConfig {
+                    contrast_threshold: 0.002,
+                    n_octave_layers: 2,
+                    sigma: 0.7,
+                    ..SiftConfig::default()
+                },
                 ..base
             },
         }

@@ -38,8 +38,11 @@ impl Env {
     fn ld_library_path(&self) -> OsString {
         let mut parts: Vec<PathBuf> = self.library_path.clone();
         if let Some(existing) = std::env::var_os("LD_LIBRARY_PATH") {
+            // `cargo run` prepends its own target and toolchain folders for xtask itself: not the user's setting.
+            let target = crate::workspace_root().join("target");
             for p in std::env::split_paths(&existing) {
-                if !parts.contains(&p) {
+                let cargo_added = p.starts_with(&target) || p.to_string_lossy().contains("/.rustup/toolchains/");
+                if !cargo_added && !parts.contains(&p) {
                     parts.push(p);
                 }
             }

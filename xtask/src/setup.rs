@@ -41,7 +41,8 @@ impl Env {
             // `cargo run` prepends its own target and toolchain folders for xtask itself: not the user's setting.
             let target = crate::workspace_root().join("target");
             for p in std::env::split_paths(&existing) {
-                let cargo_added = p.starts_with(&target) || p.to_string_lossy().contains("/.rustup/toolchains/");
+                let cargo_added =
+                    p.starts_with(&target) || p.to_string_lossy().contains("/.rustup/toolchains/");
                 if !cargo_added && !parts.contains(&p) {
                     parts.push(p);
                 }

@@ -1,4 +1,5 @@
 //! Every kind of bad input gets a typed error naming the file, never a panic.
+#![allow(clippy::unwrap_used)] // the helpers outside #[test] functions unwrap too
 
 use std::path::Path;
 

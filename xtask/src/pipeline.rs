@@ -92,7 +92,7 @@ impl DemoPlan {
 /// The methods the demo compares on the test sequence.
 pub const DEMO_METHODS: [&str; 4] = ["lodonet", "mkp-ransac", "icp-po2pl", "hybrid"];
 
-/// `cargo xtask demo [--quick] [--out DIR]`: the main job on built-in simulated data.
+/// `cargo xtask demo [--quick|--tiny] [--out DIR]`: the main job on built-in simulated data.
 pub fn demo(args: &[String]) -> Result<()> {
     let mut size = DemoSize::Full;
     let mut out = None;
@@ -111,6 +111,8 @@ pub fn demo(args: &[String]) -> Result<()> {
         DemoSize::Tiny => "demo-tiny",
     };
     let out = out.unwrap_or_else(|| crate::workspace_root().join("out").join(default_name));
+    // The stages run in the workspace root: make a relative --out mean what it meant where the user typed it.
+    let out = std::path::absolute(&out).with_context(|| format!("resolving {}", out.display()))?;
     let plan = DemoPlan::new(size, out);
     let env = setup::setup()?;
     let lodo = build_lodo(&env)?;

@@ -111,6 +111,9 @@ fn parse(args: &[String]) -> Result<Options> {
         }
     }
     o.kitti = kitti.with_context(|| format!("--kitti DIR is required\n{USAGE}"))?;
+    // The stages run in the workspace root: resolve relative paths against the folder the user typed them in.
+    o.kitti = std::path::absolute(&o.kitti).with_context(|| format!("resolving {}", o.kitti.display()))?;
+    o.out = std::path::absolute(&o.out).with_context(|| format!("resolving {}", o.out.display()))?;
     if o.train.is_empty() || o.val.is_empty() || o.test.is_empty() {
         bail!("--train, --val and --test each need at least one sequence");
     }

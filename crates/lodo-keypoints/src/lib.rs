@@ -407,26 +407,7 @@ pub fn match_features(a: &Features, b: &Features, config: &MatchConfig) -> Resul
             }
         }
     }
-    let ratio2 = f64::from(config.ratio) * f64::from(config.ratio);
-    let mut out = Vec::new();
-    for (i, ba) in best_a.iter().enumerate() {
-        if ba.idx == u32::MAX {
-            continue;
-        }
-        let passes =
-            if ba.d2 == u32::MAX { config.ratio >= 1.0 } else { (ba.d1 as f64) < ratio2 * ba.d2 as f64 };
-        if !passes {
-            continue;
-        }
-        if config.mutual && best_b[ba.idx as usize].idx != i as u32 {
-            continue;
-        }
-        let distance = (ba.d1 as f32).sqrt();
-        let ratio = if ba.d2 == u32::MAX || ba.d2 == 0 { 1.0 } else { distance / (ba.d2 as f32).sqrt() };
-        out.push(Match { a: i as u32, b: ba.idx, distance, ratio });
-    }
-    out.sort_by(|x, y| x.ratio.total_cmp(&y.ratio).then(x.a.cmp(&y.a)));
-    Ok(out)
+    Ok(collect_matches(&best_a, &best_b, config))
 }
 
 /// Brute-force matching (every pair of descriptors) with the same ratio and mutual rules: the reference for tests
@@ -447,6 +428,12 @@ pub fn match_brute_force(a: &Features, b: &Features, config: &MatchConfig) -> Ve
             best_b[j].offer(d, i as u32);
         }
     }
+    collect_matches(&best_a, &best_b, config)
+}
+
+/// The matches kept from both frames' best-two lists: Lowe's ratio test, the mutual check when configured,
+/// sorted best ratio first (ties by keypoint index). Shared by the windowed and the brute-force matcher.
+fn collect_matches(best_a: &[Best], best_b: &[Best], config: &MatchConfig) -> Vec<Match> {
     let ratio2 = f64::from(config.ratio) * f64::from(config.ratio);
     let mut out = Vec::new();
     for (i, ba) in best_a.iter().enumerate() {

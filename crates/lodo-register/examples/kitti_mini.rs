@@ -38,7 +38,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         cfg.min_correspondence_m = v.parse()?;
     }
     cfg.deskew = std::env::var("DESKEW").is_ok();
+    if let Ok(v) = std::env::var("MINR") {
+        cfg.prepare.min_range_m = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("MAPVOX") {
+        cfg.local_map_voxel_m = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("MAP") {
+        cfg.local_map_scans = v.parse()?;
+    }
+    let vcorr_deg: Option<f64> = std::env::var("VCORR").ok().and_then(|v| v.parse().ok());
     let (mut st, mut sr, mut n, mut pairs_time) = (0.0, 0.0, 0, 0.0);
+    // Signed yaw error (estimate − truth, about the LiDAR z axis): a systematic bias shows here, not in |r|.
+    let mut yaw_bias_deg = 0.0;
     for id in lodo_kitti::list_sequences(&dir)? {
         let seq = lodo_kitti::Sequence::open(&dir, &id)?;
         let gt = lodo_kitti::next_from_prev(&seq.lidar_poses().ok_or("no poses")?);
@@ -46,13 +58,37 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for i in 0..seq.len() {
             let scan = seq.scan(i)?;
             let t0 = Instant::now();
-            let step = odo.push(scan.xyz())?;
+            let step = if let Some(deg) = vcorr_deg {
+                // KISS-ICP's KITTI correction: rotate every point about (its direction × z) by `deg`.
+                let pts: Vec<[f32; 3]> = scan
+                    .xyz()
+                    .map(|p| {
+                        let v = nalgebra::Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+                        let axis = v.cross(&nalgebra::Vector3::z());
+                        if axis.norm() < 1e-9 {
+                            return p;
+                        }
+                        let r = nalgebra::UnitQuaternion::from_axis_angle(
+                            &nalgebra::Unit::new_normalize(axis),
+                            deg.to_radians(),
+                        );
+                        let q = r * v;
+                        [q.x as f32, q.y as f32, q.z as f32]
+                    })
+                    .collect();
+                odo.push(pts)?
+            } else {
+                odo.push(scan.xyz())?
+            };
             let dt = t0.elapsed().as_secs_f64();
             if let Some(step) = step {
                 pairs_time += dt;
                 let (t, r) = relative_error(&step.next_from_prev, &gt[i - 1]);
                 st += t;
                 sr += r.to_degrees();
+                let d = step.next_from_prev.rotation * gt[i - 1].rotation.inverse();
+                let (_, _, dyaw) = d.euler_angles();
+                yaw_bias_deg += dyaw.to_degrees();
                 n += 1;
                 let info = match &step.estimate {
                     Ok(reg) => format!(
@@ -76,9 +112,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     println!(
-        "mean t {:.2} cm  mean r {:.3} deg  over {n} pairs, {:.1} pairs/s",
+        "mean t {:.2} cm  mean r {:.3} deg  mean signed yaw error {:+.4} deg  over {n} pairs, {:.1} pairs/s",
         st / n as f64 * 100.0,
         sr / n as f64,
+        yaw_bias_deg / n as f64,
         n as f64 / pairs_time
     );
     Ok(())

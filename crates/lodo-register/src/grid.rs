@@ -71,7 +71,7 @@ pub(crate) fn pack(x: i32, y: i32, z: i32) -> u64 {
 }
 
 #[inline]
-fn cell_of(p: &Vector3<f32>, inv: f32) -> [i32; 3] {
+pub(crate) fn cell_of(p: &Vector3<f32>, inv: f32) -> [i32; 3] {
     [(p.x * inv).floor() as i32, (p.y * inv).floor() as i32, (p.z * inv).floor() as i32]
 }
 

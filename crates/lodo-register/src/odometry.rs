@@ -1,5 +1,6 @@
-//! Streaming scan-to-scan odometry around [`register`]: each scan is prepared once and serves as the target of
-//! the next pair; the initial guess is constant velocity (or a caller's estimate, for the hybrid); the search
+//! Streaming odometry around [`register`]: each scan is prepared once as the source of its pair; the target is
+//! a small local map, the last [`IcpOdometryConfig::local_map_scans`] scans (thinned, carried into the previous
+//! scan's frame with the estimated motions), or just the previous scan when that is 1 (scan-to-scan); the initial guess is constant velocity (or a caller's estimate, for the hybrid); the search
 //! distance and kernel adapt to how well the motion model has predicted so far (as in KISS-ICP, Vizzo et al.).
 
 use nalgebra::Isometry3;
@@ -65,6 +66,12 @@ pub struct IcpOdometryConfig {
     /// Undo the motion during a sweep of a spinning LiDAR with constant velocity, taking each point's time from
     /// its azimuth (the sweep starting and ending behind the sensor, as on KITTI's HDL-64E); off by default.
     pub deskew: bool,
+    /// Register each scan against the union of this many previous scans, carried into the latest scan's frame
+    /// with the estimated motion (a small local map, as KISS-ICP keeps); 1 = plain scan-to-scan.
+    pub local_map_scans: usize,
+    /// Each scan enters the local map thinned to one point per voxel of this edge, metres (bounds the cost of
+    /// rebuilding the map's target grid every scan).
+    pub local_map_voxel_m: f32,
 }
 
 impl Default for IcpOdometryConfig {
@@ -79,6 +86,8 @@ impl Default for IcpOdometryConfig {
             min_correspondence_m: 0.5,
             max_correspondence_m: 1.0,
             deskew: false,
+            local_map_scans: 5,
+            local_map_voxel_m: 0.3,
         }
     }
 }
@@ -95,13 +104,15 @@ pub struct OdometryStep {
     pub predicted: Isometry3<f64>,
 }
 
-/// Scan-to-scan ICP odometry over a stream of scans.
+/// ICP odometry (scan-to-local-map, or scan-to-scan) over a stream of scans.
 #[derive(Debug, Clone)]
 pub struct IcpOdometry {
     config: IcpOdometryConfig,
     prev: Option<PreparedScan>,
     last_motion: Isometry3<f64>,
     threshold: AdaptiveThreshold,
+    /// Range-filtered points of the last `local_map_scans` scans, each in the latest scan's frame (newest last).
+    map: std::collections::VecDeque<Vec<[f32; 3]>>,
 }
 
 impl IcpOdometry {
@@ -109,7 +120,13 @@ impl IcpOdometry {
     pub fn new(config: IcpOdometryConfig) -> Self {
         let threshold =
             AdaptiveThreshold::new(config.initial_sigma_m, config.min_motion_m, config.model_range_m);
-        Self { config, prev: None, last_motion: Isometry3::identity(), threshold }
+        Self {
+            config,
+            prev: None,
+            last_motion: Isometry3::identity(),
+            threshold,
+            map: std::collections::VecDeque::new(),
+        }
     }
 
     /// The settings.
@@ -136,27 +153,52 @@ impl IcpOdometry {
         points: impl IntoIterator<Item = [f32; 3]>,
         guess: Option<(Isometry3<f64>, f64)>,
     ) -> Result<Option<OdometryStep>> {
-        let scan = if self.config.deskew && self.prev.is_some() {
+        let deskew = if self.config.deskew && self.prev.is_some() {
             // Time s ∈ [0, 1] from azimuth; the point moves to the mid-sweep frame: exp((s − ½)·log(prev_from_next)).
             let prev_from_next = self.last_motion.inverse();
-            let omega = prev_from_next.rotation.scaled_axis();
-            let t = prev_from_next.translation.vector;
-            let pts = points.into_iter().map(move |p| {
-                let s = 0.5 * (-(f64::from(p[1])).atan2(f64::from(p[0])) / std::f64::consts::PI + 1.0);
-                let f = s - 0.5;
-                let pose = Isometry3::from_parts(
-                    nalgebra::Translation3::from(t * f),
-                    nalgebra::UnitQuaternion::from_scaled_axis(omega * f),
-                );
-                let q = pose * nalgebra::Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
-                [q.x as f32, q.y as f32, q.z as f32]
-            });
-            PreparedScan::new(pts, &self.config.prepare)?
+            Some((prev_from_next.rotation.scaled_axis(), prev_from_next.translation.vector))
         } else {
-            PreparedScan::new(points, &self.config.prepare)?
+            None
         };
-        let Some(prev) = self.prev.replace(scan) else { return Ok(None) };
+        let points = points.into_iter().map(move |p| {
+            let Some((omega, t)) = deskew else { return p };
+            let s = 0.5 * (-(f64::from(p[1])).atan2(f64::from(p[0])) / std::f64::consts::PI + 1.0);
+            let f = s - 0.5;
+            let pose = Isometry3::from_parts(
+                nalgebra::Translation3::from(t * f),
+                nalgebra::UnitQuaternion::from_scaled_axis(omega * f),
+            );
+            let q = pose * nalgebra::Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+            [q.x as f32, q.y as f32, q.z as f32]
+        });
+        let use_map = self.config.local_map_scans > 1;
+        let (scan, kept) = if use_map {
+            let prep = &self.config.prepare;
+            let (min2, max2) = (prep.min_range_m.powi(2), prep.max_range_m.powi(2));
+            let kept: Vec<[f32; 3]> = points
+                .filter(|p| {
+                    let r2 = p[0] * p[0] + p[1] * p[1] + p[2] * p[2];
+                    r2.is_finite() && r2 >= min2 && r2 <= max2
+                })
+                .collect();
+            let scan = PreparedScan::new(kept.iter().copied(), prep)?;
+            (scan, Some(thin(&kept, self.config.local_map_voxel_m)?))
+        } else {
+            (PreparedScan::new(points, &self.config.prepare)?, None)
+        };
+        let Some(prev_scan) = self.prev.replace(scan) else {
+            if let Some(kept) = kept {
+                self.map.push_back(kept);
+            }
+            return Ok(None);
+        };
         let Some(next) = self.prev.as_ref() else { return Ok(None) };
+        // The target: the previous scan, or the local map of the last scans in the previous scan's frame.
+        let prev = if use_map && self.map.len() > 1 {
+            PreparedScan::new(self.map.iter().flatten().copied(), &self.config.prepare)?
+        } else {
+            prev_scan
+        };
         let predicted = self.last_motion;
         let cv_sigma = self.threshold.sigma_m();
         let config = &self.config;
@@ -206,6 +248,19 @@ impl IcpOdometry {
             Err(_) => predicted,
         };
         self.last_motion = motion;
+        if let Some(kept) = kept {
+            let m = motion.cast::<f32>();
+            for pts in &mut self.map {
+                for p in pts.iter_mut() {
+                    let q = m * nalgebra::Point3::new(p[0], p[1], p[2]);
+                    *p = [q.x, q.y, q.z];
+                }
+            }
+            self.map.push_back(kept);
+            while self.map.len() > self.config.local_map_scans {
+                self.map.pop_front();
+            }
+        }
         Ok(Some(OdometryStep { estimate, next_from_prev: motion, predicted }))
     }
 
@@ -213,6 +268,24 @@ impl IcpOdometry {
     pub fn push(&mut self, points: impl IntoIterator<Item = [f32; 3]>) -> Result<Option<OdometryStep>> {
         self.push_with_guess(points, None)
     }
+}
+
+/// One point (the first) per voxel of edge `voxel_m`.
+fn thin(points: &[[f32; 3]], voxel_m: f32) -> Result<Vec<[f32; 3]>> {
+    if !(voxel_m.is_finite() && voxel_m > 0.0) {
+        return Err(RegisterError::InvalidInput(format!("local map voxel must be > 0 m, got {voxel_m}")));
+    }
+    let inv = 1.0 / voxel_m;
+    let mut seen: crate::grid::KeyMap<()> = crate::grid::KeyMap::default();
+    seen.reserve(points.len() / 2);
+    Ok(points
+        .iter()
+        .filter(|p| {
+            let c = crate::grid::cell_of(&nalgebra::Vector3::new(p[0], p[1], p[2]), inv);
+            seen.insert(crate::grid::pack(c[0], c[1], c[2]), ()).is_none()
+        })
+        .copied()
+        .collect())
 }
 
 impl RegisterError {

@@ -311,3 +311,38 @@ fn empty_scans_give_no_estimate() {
     let e = register(&full, &full, &far, &IcpConfig::default()).unwrap_err();
     assert!(matches!(e, RegisterError::TooFewMatches { .. }), "{e}");
 }
+
+/// Streaming odometry along the synthetic street (a gentle left curve at 1 m per scan) with and without the
+/// local map: both track the motion; the local map composes to a pose closer to the truth.
+#[test]
+fn streaming_odometry_with_local_map_tracks_a_curve() {
+    use lodo_register::{IcpOdometry, IcpOdometryConfig};
+    let world = street(21, false);
+    let step = motion(0.8, 0.0, [1.0, 0.02, 0.0]); // prev_from_next
+    let poses: Vec<Isometry3<f64>> = (0..8)
+        .scan(Isometry3::translation(-4.0, 0.0, 0.0), |p, _| {
+            let cur = *p;
+            *p *= step;
+            Some(cur)
+        })
+        .collect();
+    let drift = |local_map_scans: usize| {
+        let cfg = IcpOdometryConfig { local_map_scans, ..IcpOdometryConfig::default() };
+        let mut odo = IcpOdometry::new(cfg);
+        let mut world_from_est = poses[0];
+        for (i, p) in poses.iter().enumerate() {
+            if let Some(s) = odo.push(view(&world, p, 0.01, 100 + i as u64)).unwrap() {
+                assert!(s.estimate.is_ok(), "scan {i}: {:?}", s.estimate);
+                world_from_est *= s.next_from_prev.inverse();
+            }
+        }
+        err(&world_from_est, &poses[poses.len() - 1])
+    };
+    let (t1, r1) = drift(1);
+    let (t5, r5) = drift(5);
+    eprintln!("t1 {t1} r1 {} t5 {t5} r5 {}", r1.to_degrees(), r5.to_degrees());
+    assert!(t1 < 0.2 && r1 < 0.3f64.to_radians(), "scan-to-scan: t {t1} r {}", r1.to_degrees());
+    // Measured: 10 cm / 0.07° scan-to-scan, 0.4 cm / 0.03° with the map over these 7 m.
+    assert!(t5 < 0.03 && r5 < 0.1f64.to_radians(), "local map: t {t5} r {}", r5.to_degrees());
+    assert!(t5 < t1, "local map drifts more: {t5} vs {t1}");
+}

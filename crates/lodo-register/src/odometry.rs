@@ -1,7 +1,8 @@
 //! Streaming odometry around [`register`]: each scan is prepared once as the source of its pair; the target is
 //! a small local map, the last [`IcpOdometryConfig::local_map_scans`] scans (thinned, carried into the previous
-//! scan's frame with the estimated motions), or just the previous scan when that is 1 (scan-to-scan); the initial guess is constant velocity (or a caller's estimate, for the hybrid); the search
-//! distance and kernel adapt to how well the motion model has predicted so far (as in KISS-ICP, Vizzo et al.).
+//! scan's frame with the estimated motions), or just the previous scan when that is 1 (scan-to-scan); the
+//! initial guess is constant velocity (or a caller's estimate, for the hybrid); the search distance and kernel
+//! adapt to how well the motion model has predicted so far (as in KISS-ICP, Vizzo et al.).
 
 use nalgebra::Isometry3;
 

@@ -1,13 +1,80 @@
 //! A bounding volume hierarchy over [`Primitive`]s: binned-SAH build, flat node array, nearest-hit traversal.
+//!
+//! Nodes hold their bounds in f32, rounded outwards and padded ([`PAD_M`], plus a relative margin) so that the
+//! f32 slab test never culls a box the exact (f64) ray enters; primitives are intersected in f64 from a
+//! precomputed form ([`Prepared`]). The culling is conservative, so the nearest hit is the same as a brute-force
+//! search (tested).
 
-use crate::geom::{Aabb, Hit, Primitive, Ray};
+use crate::geom::{Aabb, Hit, Prepared, Primitive, Ray};
 
 const LEAF_MAX: usize = 4;
 const BINS: usize = 12;
 
+/// Absolute padding of the f32 node bounds, metres: far above the f32 rounding of coordinates within ±10 km
+/// (~0.5 mm) and far below any primitive size.
+const PAD_M: f32 = 2e-3;
+
+/// f32 box (node bounds).
+#[derive(Debug, Clone, Copy)]
+struct Box32 {
+    min: [f32; 3],
+    max: [f32; 3],
+}
+
+impl Box32 {
+    /// Outward-rounded, padded copy of `b`.
+    fn of(b: &Aabb) -> Self {
+        let lo = |x: f64| {
+            let x = x - (PAD_M as f64 + 1e-6 * x.abs());
+            (x as f32).next_down()
+        };
+        let hi = |x: f64| {
+            let x = x + (PAD_M as f64 + 1e-6 * x.abs());
+            (x as f32).next_up()
+        };
+        Self {
+            min: [lo(b.min[0]), lo(b.min[1]), lo(b.min[2])],
+            max: [hi(b.max[0]), hi(b.max[1]), hi(b.max[2])],
+        }
+    }
+
+    /// f32 slab test: entry distance when the ray meets the box within `[0, t_max]`.
+    #[inline(always)]
+    fn hit(&self, o: &[f32; 3], inv: &[f32; 3], t_max: f32) -> Option<f32> {
+        // `inv` is finite (see `finite_inv`), so no NaN can arise and plain compares (minss/maxss) suffice.
+        let tx0 = (self.min[0] - o[0]) * inv[0];
+        let tx1 = (self.max[0] - o[0]) * inv[0];
+        let ty0 = (self.min[1] - o[1]) * inv[1];
+        let ty1 = (self.max[1] - o[1]) * inv[1];
+        let tz0 = (self.min[2] - o[2]) * inv[2];
+        let tz1 = (self.max[2] - o[2]) * inv[2];
+        let t0 = fmax(fmax(fmin(tx0, tx1), fmin(ty0, ty1)), fmax(fmin(tz0, tz1), 0.0));
+        let t1 = fmin(fmin(fmax(tx0, tx1), fmax(ty0, ty1)), fmin(fmax(tz0, tz1), t_max));
+        (t0 <= t1).then_some(t0)
+    }
+}
+
+#[inline(always)]
+fn fmin(a: f32, b: f32) -> f32 {
+    if a < b { a } else { b }
+}
+
+#[inline(always)]
+fn fmax(a: f32, b: f32) -> f32 {
+    if a > b { a } else { b }
+}
+
+/// 1/d in f32, with ±1e30 instead of ±inf for a zero component (so `0 · inv` is 0, never NaN; 1e30 · 1e4 m is
+/// still finite in f32).
+#[inline(always)]
+fn finite_inv(d: f64) -> f32 {
+    let inv = 1.0 / d as f32;
+    if inv.is_finite() { inv } else { 1e30f32.copysign(inv) }
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Node {
-    bounds: Aabb,
+    bounds: Box32,
     /// Leaf: first primitive index; inner: index of the right child (the left child follows the node).
     offset: u32,
     /// Leaf: primitive count (> 0); inner: 0.
@@ -21,6 +88,8 @@ struct Node {
 pub struct Bvh {
     nodes: Vec<Node>,
     prims: Vec<Primitive>,
+    prepared: Vec<Prepared>,
+    bounds: Aabb,
 }
 
 /// The nearest hit of a ray: the hit and the primitive it hit.
@@ -41,11 +110,13 @@ impl Bvh {
         let centers: Vec<[f64; 3]> = boxes.iter().map(Aabb::center).collect();
         let mut idx: Vec<u32> = (0..prims.len() as u32).collect();
         let mut nodes = Vec::with_capacity(prims.len() / 2 + 1);
+        let bounds = boxes.iter().fold(Aabb::EMPTY, |b, x| b.union(x));
         if !prims.is_empty() {
             build_rec(&boxes, &centers, &mut idx, 0, &mut nodes);
         }
         let ordered: Vec<Primitive> = idx.iter().map(|&i| prims[i as usize]).collect();
-        Self { nodes, prims: ordered }
+        let prepared = ordered.iter().map(Prepared::of).collect();
+        Self { nodes, prims: ordered, prepared, bounds }
     }
 
     /// Number of primitives.
@@ -60,17 +131,21 @@ impl Bvh {
 
     /// The bounds of everything (empty box when empty).
     pub fn bounds(&self) -> Aabb {
-        self.nodes.first().map_or(Aabb::EMPTY, |n| n.bounds)
+        self.bounds
     }
 
     /// The nearest hit closer than `t_max`.
     pub fn nearest(&self, ray: &Ray, t_max: f64) -> Option<NearestHit<'_>> {
         let root = self.nodes.first()?;
-        let inv = [1.0 / ray.dir[0], 1.0 / ray.dir[1], 1.0 / ray.dir[2]];
+        let o = [ray.origin[0] as f32, ray.origin[1] as f32, ray.origin[2] as f32];
+        let inv = [finite_inv(ray.dir[0]), finite_inv(ray.dir[1]), finite_inv(ray.dir[2])];
+        // f32 culling bound for an f64 distance: a little beyond it, never below.
+        let cull = |t: f64| (t as f32) * (1.0 + 1e-5) + PAD_M;
         let mut best_t = t_max;
+        let mut best_cull = cull(t_max);
         let mut best: Option<(Hit, u32)> = None;
-        root.bounds.hit(ray.origin, inv, best_t)?;
-        let mut stack = [(0u32, 0.0f64); 64];
+        root.bounds.hit(&o, &inv, best_cull)?;
+        let mut stack = [(0u32, 0.0f32); 64];
         let mut sp = 0usize;
         let mut node_i = 0u32;
         'walk: loop {
@@ -78,15 +153,16 @@ impl Bvh {
             if node.count > 0 {
                 let first = node.offset as usize;
                 for k in first..first + node.count as usize {
-                    if let Some(h) = self.prims[k].intersect(ray, best_t, k as u32) {
+                    if let Some(h) = self.prepared[k].intersect(ray, best_t, k as u32) {
                         best_t = h.t;
+                        best_cull = cull(best_t);
                         best = Some((h, k as u32));
                     }
                 }
             } else {
                 let (l, r) = (node_i + 1, node.offset);
-                let tl = self.nodes[l as usize].bounds.hit(ray.origin, inv, best_t);
-                let tr = self.nodes[r as usize].bounds.hit(ray.origin, inv, best_t);
+                let tl = self.nodes[l as usize].bounds.hit(&o, &inv, best_cull);
+                let tr = self.nodes[r as usize].bounds.hit(&o, &inv, best_cull);
                 match (tl, tr) {
                     (Some(a), Some(b)) => {
                         let (near, far, t_far) = if a <= b { (l, r, b) } else { (r, l, a) };
@@ -111,7 +187,7 @@ impl Bvh {
             while sp > 0 {
                 sp -= 1;
                 let (n, t) = stack[sp];
-                if t < best_t {
+                if t <= best_cull {
                     node_i = n;
                     continue 'walk;
                 }
@@ -132,7 +208,7 @@ fn build_rec(
 ) -> u32 {
     let node_i = nodes.len() as u32;
     let bounds = idx.iter().fold(Aabb::EMPTY, |b, &i| b.union(&boxes[i as usize]));
-    nodes.push(Node { bounds, offset: first as u32, count: idx.len() as u16, axis: 0 });
+    nodes.push(Node { bounds: Box32::of(&bounds), offset: first as u32, count: idx.len() as u16, axis: 0 });
     if idx.len() <= LEAF_MAX {
         return node_i;
     }

@@ -190,11 +190,56 @@ impl Primitive {
     /// Intersect with a ray within `(t_min, t_max)`. `prim_id` seeds the porous free path.
     #[inline]
     pub fn intersect(&self, ray: &Ray, t_max: f64, prim_id: u32) -> Option<Hit> {
+        Prepared::of(self).intersect(ray, t_max, prim_id)
+    }
+}
+
+/// A primitive in the form the hot loop wants: triangle edges and normal, box yaw sine/cosine precomputed
+/// (bit-identical results to computing them per ray).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Prepared {
+    shape: PreparedShape,
+    free_path_m: f32,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum PreparedShape {
+    Tri { a: V3, e1: V3, e2: V3, n: V3 },
+    Box { center: V3, half: V3, s: f64, c: f64 },
+    Cyl { base: V3, r: f64, h: f64 },
+    Ell { center: V3, radii: V3 },
+}
+
+impl Prepared {
+    /// Precompute what every ray would otherwise recompute.
+    #[inline]
+    pub(crate) fn of(p: &Primitive) -> Self {
+        let shape = match p.shape {
+            Shape::Triangle { a, b, c } => {
+                let e1 = sub(b, a);
+                let e2 = sub(c, a);
+                PreparedShape::Tri { a, e1, e2, n: normalize(cross(e1, e2)) }
+            }
+            Shape::Box { center, half, yaw_rad } => {
+                let (s, c) = yaw_rad.sin_cos();
+                PreparedShape::Box { center, half, s, c }
+            }
+            Shape::Cylinder { base, radius_m, height_m } => {
+                PreparedShape::Cyl { base, r: radius_m, h: height_m }
+            }
+            Shape::Ellipsoid { center, radii } => PreparedShape::Ell { center, radii },
+        };
+        Self { shape, free_path_m: p.free_path_m }
+    }
+
+    /// As [`Primitive::intersect`].
+    #[inline]
+    pub(crate) fn intersect(&self, ray: &Ray, t_max: f64, prim_id: u32) -> Option<Hit> {
         let hit = match self.shape {
-            Shape::Triangle { a, b, c } => tri_hit(ray, a, b, c),
-            Shape::Box { center, half, yaw_rad } => box_hit(ray, center, half, yaw_rad),
-            Shape::Cylinder { base, radius_m, height_m } => cyl_hit(ray, base, radius_m, height_m),
-            Shape::Ellipsoid { center, radii } => ell_hit(ray, center, radii),
+            PreparedShape::Tri { a, e1, e2, n } => tri_hit(ray, a, e1, e2, n),
+            PreparedShape::Box { center, half, s, c } => box_hit(ray, center, half, s, c),
+            PreparedShape::Cyl { base, r, h } => cyl_hit(ray, base, r, h),
+            PreparedShape::Ell { center, radii } => ell_hit(ray, center, radii),
         }?;
         let (t_in, t_out, normal) = hit;
         let t = if self.free_path_m > 0.0 {
@@ -226,9 +271,7 @@ fn add(a: V3, b: V3) -> V3 {
 
 /// Möller–Trumbore; returns (t, t, normal).
 #[inline]
-fn tri_hit(ray: &Ray, a: V3, b: V3, c: V3) -> Option<(f64, f64, V3)> {
-    let e1 = sub(b, a);
-    let e2 = sub(c, a);
+fn tri_hit(ray: &Ray, a: V3, e1: V3, e2: V3, n: V3) -> Option<(f64, f64, V3)> {
     let p = cross(ray.dir, e2);
     let det = dot(e1, p);
     if det.abs() < 1e-12 {
@@ -249,13 +292,12 @@ fn tri_hit(ray: &Ray, a: V3, b: V3, c: V3) -> Option<(f64, f64, V3)> {
     if t <= 0.0 {
         return None;
     }
-    Some((t, t, normalize(cross(e1, e2))))
+    Some((t, t, n))
 }
 
 /// Slab test in the box frame; returns (t_in, t_out, normal at entry, or at exit when the origin is inside).
 #[inline]
-fn box_hit(ray: &Ray, center: V3, half: V3, yaw_rad: f64) -> Option<(f64, f64, V3)> {
-    let (s, c) = yaw_rad.sin_cos();
+fn box_hit(ray: &Ray, center: V3, half: V3, s: f64, c: f64) -> Option<(f64, f64, V3)> {
     let d = sub(ray.origin, center);
     // world -> box: rotate by -yaw
     let o = [c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]];

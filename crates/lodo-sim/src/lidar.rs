@@ -107,6 +107,10 @@ pub fn render_scan(
                 )
         })
         .collect();
+    // Beams low enough for some body-shadow sector (the azimuth test is only needed for those).
+    let low_beam: Vec<bool> =
+        sensor.elevations_deg.iter().map(|&el| sensor.ego_blocked.iter().any(|s| el < s.below_deg)).collect();
+    let low_beam = &low_beam;
     buf.slots.clear();
     buf.slots.resize(n * beams, None);
     let candidates = &buf.candidates;
@@ -132,7 +136,7 @@ pub fn render_scan(
                     continue;
                 }
             }
-            if !sensor.ego_blocked.is_empty() {
+            if low_beam[b] {
                 let az = dl.y.atan2(dl.x).to_degrees().rem_euclid(360.0);
                 let el = sensor.elevations_deg[b];
                 if sensor.ego_blocked.iter().any(|s| s.blocks(az, el)) {

@@ -7,9 +7,9 @@
 //!   hedges, fences, parked cars, and moving cars, cyclists and pedestrians; the ego drives a vehicle-like
 //!   trajectory (0–15 m/s, turns at crossings, stops, pitch and roll).
 //! - [`sensor`]: the LiDAR as data (beam table, firings per turn, range limits, noise, return model).
-//! - [`lidar`]: one sweep cast through a BVH ([`bvh`]) in parallel (rayon), with the rolling sweep of a real
-//!   spinning sensor (each column fired from the pose of its own instant; KITTI's raw scans are not
-//!   motion-compensated), deterministic per-ray noise, and KITTI's point order.
+//! - [`lidar`]: one sweep cast through a BVH ([`bvh`]) in parallel (rayon), motion-compensated as KITTI's
+//!   odometry scans are, or optionally with the rolling sweep of a real spinning sensor (each column fired from
+//!   the pose of its own instant), deterministic per-ray noise, and KITTI's point order.
 //! - [`simulate_sequence`]: writes one sequence (`velodyne/*.bin`, `labels/*.label`, `calib.txt`, `times.txt`,
 //!   `poses/XX.txt`) through `lodo-kitti`, streaming: one scan in memory at a time.
 //! - [`stats`]: the realism figures (points, range histogram, ground share, fill ratio, reflectance) computed the
@@ -113,7 +113,10 @@ pub struct SimConfig {
     pub seed: u64,
     /// World style per sequence.
     pub style: StyleChoice,
-    /// Rolling sweep (each column fired from its own pose), as in KITTI's raw scans. Default: on.
+    /// Rolling sweep: each column fired from its own pose, as a spinning LiDAR's raw scans are. Default: off, as
+    /// in the KITTI odometry benchmark, whose scans were motion-compensated with the GPS/IMU ("this effect has
+    /// been eliminated from this postprocessed data by compensating for the egomotion", KITTI devkit); KISS-ICP
+    /// does not deskew them either, and deskewing them makes lodo's ICP worse.
     pub motion_skew: bool,
     /// Time between scans, seconds (KITTI: 0.1).
     pub frame_period_s: f64,
@@ -188,14 +191,14 @@ pub fn kitti_00_calibration() -> Calibration {
 }
 
 impl SimConfig {
-    /// KITTI-like defaults: HDL-64E, mixed styles, rolling sweep on, 10 Hz, labels, KITTI 00 calibration.
+    /// KITTI-like defaults: HDL-64E, mixed styles, motion-compensated scans, 10 Hz, labels, KITTI 00 calibration.
     pub fn new(frames: usize, seed: u64) -> Self {
         Self {
             sensor: SensorModel::hdl64e(),
             frames,
             seed,
             style: StyleChoice::Mixed,
-            motion_skew: true,
+            motion_skew: false,
             frame_period_s: 0.1,
             write_labels: true,
             calibration: kitti_00_calibration(),

@@ -32,9 +32,10 @@ pub struct Args {
     /// Number of the first sequence ("00" by default).
     #[arg(long, default_value_t = 0)]
     first_sequence_id: u32,
-    /// Motion-compensated scans (every column fired from the reference pose) instead of KITTI's rolling sweep.
+    /// Raw rolling-sweep scans (each column fired from its own pose, as a spinning LiDAR records them) instead of
+    /// motion-compensated ones (the default, as in KITTI's odometry benchmark).
     #[arg(long)]
-    no_motion_skew: bool,
+    motion_skew: bool,
     /// Do not write SemanticKITTI labels.
     #[arg(long)]
     no_labels: bool,
@@ -73,7 +74,7 @@ pub fn run(args: Args) -> Result<()> {
     let mut config = SimConfig::new(args.frames, args.seed);
     config.sensor = sensor;
     config.style = style;
-    config.motion_skew = !args.no_motion_skew;
+    config.motion_skew = args.motion_skew;
     config.write_labels = !args.no_labels;
     config.overwrite = args.force;
     let total = args.frames as u64 * u64::from(args.sequences);

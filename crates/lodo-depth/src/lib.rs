@@ -98,9 +98,8 @@ pub struct DepthCompleter {
     config: DepthConfig,
     col_d2: Vec<f64>,
     col_row: Vec<u32>,
-    env_site: Vec<i64>,
-    env_z: Vec<f64>,
-    row_f: Vec<f64>,
+    last_row: Vec<u32>,
+    env: Vec<EnvSite>,
 }
 
 impl DepthCompleter {
@@ -143,130 +142,214 @@ impl DepthCompleter {
         if out.filled.iter().all(|&f| f != 0) {
             return Err(DepthError::NoValidPixel);
         }
-        // Pass 1: down each column, the nearest valid row (1D, exact by two sweeps).
+        // Pass 1: down each column, the nearest valid row (1D, exact by two sweeps). Swept row by row over all
+        // columns at once (`last_row` per column), so memory is read in order.
         self.col_d2.clear();
         self.col_d2.resize(n, f64::INFINITY);
         self.col_row.clear();
         self.col_row.resize(n, u32::MAX);
+        self.last_row.clear();
+        self.last_row.resize(w, u32::MAX);
         let sy = self.config.row_scale;
-        for c in 0..w {
-            let mut last: Option<usize> = None;
-            for r in 0..h {
-                if out.filled[r * w + c] == 0 {
-                    last = Some(r);
+        for r in 0..h {
+            let (filled, d2, src) = (
+                &out.filled[r * w..(r + 1) * w],
+                &mut self.col_d2[r * w..(r + 1) * w],
+                &mut self.col_row[r * w..(r + 1) * w],
+            );
+            for c in 0..w {
+                if filled[c] == 0 {
+                    self.last_row[c] = r as u32;
                 }
-                if let Some(lr) = last {
-                    let d = sy * (r - lr) as f64;
-                    self.col_d2[r * w + c] = d * d;
-                    self.col_row[r * w + c] = lr as u32;
+                let lr = self.last_row[c];
+                if lr != u32::MAX {
+                    let d = sy * (r - lr as usize) as f64;
+                    d2[c] = d * d;
+                    src[c] = lr;
                 }
             }
-            let mut last: Option<usize> = None;
-            for r in (0..h).rev() {
-                if out.filled[r * w + c] == 0 {
-                    last = Some(r);
+        }
+        self.last_row.fill(u32::MAX);
+        for r in (0..h).rev() {
+            let (filled, d2, src) = (
+                &out.filled[r * w..(r + 1) * w],
+                &mut self.col_d2[r * w..(r + 1) * w],
+                &mut self.col_row[r * w..(r + 1) * w],
+            );
+            for c in 0..w {
+                if filled[c] == 0 {
+                    self.last_row[c] = r as u32;
                 }
-                if let Some(lr) = last {
-                    let d = sy * (lr - r) as f64;
-                    if d * d < self.col_d2[r * w + c] {
-                        self.col_d2[r * w + c] = d * d;
-                        self.col_row[r * w + c] = lr as u32;
+                let lr = self.last_row[c];
+                if lr != u32::MAX {
+                    let d = sy * (lr as usize - r) as f64;
+                    if d * d < d2[c] {
+                        d2[c] = d * d;
+                        src[c] = lr;
                     }
                 }
             }
         }
-        // Pass 2: along each row, lower envelope of parabolas (Felzenszwalb & Huttenlocher 2012).
+        // Pass 2: along each row, lower envelope of parabolas (Felzenszwalb & Huttenlocher 2012). Sites q run over
+        // [lo, hi); each envelope entry keeps q, `f(q) + q²` and q's column, so no modulo is needed.
+        // With wrap the sites are the row's columns shifted by multiples of W, restricted to [−⌊W/2⌋, W + ⌊W/2⌋):
+        // for a query column x in [0, W) the copy of column c nearest to x lies within W/2 of x, hence in that
+        // range, and any copy outside it is strictly farther from every x in [0, W) than a copy inside. So the
+        // minimum — and FH's choice among equal minima, the leftmost one, which is never further left than
+        // x − W/2 — is the same as over all copies: exactly the nearest pixel under the circular column distance.
         out.source_pixel.clear();
         out.source_pixel.resize(n, 0);
         let wrap = self.config.wrap_azimuth;
-        let (lo, hi) = if wrap { (-(w as i64), 2 * w as i64) } else { (0, w as i64) };
+        let (lo, hi) = if wrap { (-((w / 2) as i64), (w + w / 2) as i64) } else { (0, w as i64) };
         for r in 0..h {
-            self.row_f.clear();
-            self.row_f.extend_from_slice(&self.col_d2[r * w..(r + 1) * w]);
-            let f = &self.row_f;
-            let site_f = |q: i64| f[q.rem_euclid(w as i64) as usize];
-            self.env_site.clear();
-            self.env_z.clear();
+            let f = &self.col_d2[r * w..(r + 1) * w];
+            self.env.clear();
+            let mut qm = (lo.rem_euclid(w as i64)) as usize;
             for q in lo..hi {
-                let fq = site_f(q);
+                let fq = f[qm];
+                let col = qm as u32;
+                qm += 1;
+                if qm == w {
+                    qm = 0;
+                }
                 if !fq.is_finite() {
                     continue;
                 }
+                let gq = fq + (q * q) as f64;
                 loop {
-                    let Some(&p) = self.env_site.last() else {
-                        self.env_site.push(q);
-                        self.env_z.push(f64::NEG_INFINITY);
+                    let Some(last) = self.env.last() else {
+                        self.env.push(EnvSite { q, g: gq, z: f64::NEG_INFINITY, col });
                         break;
                     };
-                    let fp = site_f(p);
-                    let s = ((fq + (q * q) as f64) - (fp + (p * p) as f64)) / (2.0 * (q - p) as f64);
-                    if s <= *self.env_z.last().unwrap_or(&f64::NEG_INFINITY) && self.env_site.len() > 1 {
-                        self.env_site.pop();
-                        self.env_z.pop();
+                    let s = (gq - last.g) / (2.0 * (q - last.q) as f64);
+                    if s <= last.z && self.env.len() > 1 {
+                        self.env.pop();
                         continue;
                     }
-                    self.env_site.push(q);
-                    self.env_z.push(s);
+                    self.env.push(EnvSite { q, g: gq, z: s, col });
                     break;
                 }
             }
             // Every column has some finite site (the image has a valid pixel, and pass 1 spreads it down its column).
             let mut k = 0usize;
-            for x in 0..w {
+            let src_rows = &self.col_row[r * w..(r + 1) * w];
+            let out_row = &mut out.source_pixel[r * w..(r + 1) * w];
+            for (x, o) in out_row.iter_mut().enumerate() {
                 let xf = x as f64;
-                while k + 1 < self.env_site.len() && self.env_z[k + 1] < xf {
+                while k + 1 < self.env.len() && self.env[k + 1].z < xf {
                     k += 1;
                 }
-                let q = self.env_site[k].rem_euclid(w as i64) as usize;
-                let src_row = self.col_row[r * w + q] as usize;
-                out.source_pixel[r * w + x] = (src_row * w + q) as u32;
+                let q = self.env[k].col as usize;
+                *o = (src_rows[q] as usize * w + q) as u32;
             }
         }
         Ok(())
     }
 }
 
+/// One parabola of the lower envelope in [`DepthCompleter::nearest`]'s row pass.
+#[derive(Debug, Clone, Copy, Default)]
+struct EnvSite {
+    /// Site position (may lie outside `[0, W)` with wrap).
+    q: i64,
+    /// `f(q) + q²`.
+    g: f64,
+    /// Left end of the site's interval on the envelope.
+    z: f64,
+    /// The site's column, `q mod W`.
+    col: u32,
+}
+
+/// Most bins [`equalize_8bit`] accepts (2^22: bin numbers stay exact in the float arithmetic below).
+pub const MAX_BINS: usize = 1 << 22;
+
+/// 2^23: adding it to a float in [0, 2^23) rounds that float to an integer.
+const TWO_POW_23: f32 = 8_388_608.0;
+
 /// Histogram equalization of ranges to 8 bits.
 ///
 /// `range_m` (e.g. [`Completed::range_m`]) is quantised into `bins` equal bins between its minimum and maximum,
 /// and each value is mapped to `round(255 · (cdf(bin) − cdf_min) / (n − cdf_min))` — OpenCV's `equalizeHist`
-/// formula on a finer histogram. Near is dark, far is bright. A constant image maps to all zeros.
+/// formula on a finer histogram. Near is dark, far is bright. A constant image maps to all zeros. Non-finite values
+/// go to the top bin. `bins` must be in `2..=MAX_BINS`.
+///
+/// Allocates its histogram per call; [`Equalizer`] keeps it (and is what the front end uses per frame).
 pub fn equalize_8bit(range_m: &[f32], bins: usize, out: &mut Vec<u8>) -> Result<(), DepthError> {
-    if bins < 2 {
-        return Err(DepthError::InvalidConfig(format!("histogram bins {bins} (need >= 2)")));
-    }
-    out.clear();
-    if range_m.is_empty() {
-        return Ok(());
-    }
-    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-    for &x in range_m {
-        if x.is_finite() {
-            lo = lo.min(x);
-            hi = hi.max(x);
-        }
-    }
-    if !(hi > lo) {
-        out.resize(range_m.len(), 0);
-        return Ok(());
-    }
-    let scale = (bins as f32 - 1.0) / (hi - lo);
-    let bin_of = |x: f32| if x.is_finite() { (((x - lo) * scale) as usize).min(bins - 1) } else { bins - 1 };
-    let mut hist = vec![0u32; bins];
-    for &x in range_m {
-        hist[bin_of(x)] += 1;
-    }
-    let mut lut = vec![0u8; bins];
-    let n = range_m.len() as f64;
-    let cdf_min = f64::from(*hist.iter().find(|&&c| c > 0).unwrap_or(&0));
-    let mut cdf = 0u64;
-    for (b, &c) in hist.iter().enumerate() {
-        cdf += u64::from(c);
-        let v = if n > cdf_min { ((cdf as f64 - cdf_min) / (n - cdf_min) * 255.0).round() } else { 0.0 };
-        lut[b] = v.clamp(0.0, 255.0) as u8;
-    }
-    out.extend(range_m.iter().map(|&x| lut[bin_of(x)]));
+    Equalizer::new(bins)?.equalize(range_m, out);
     Ok(())
+}
+
+/// [`equalize_8bit`] with its buffers (per-pixel bins, histogram, lookup table) kept from call to call.
+#[derive(Debug, Clone, Default)]
+pub struct Equalizer {
+    bins: usize,
+    pixel_bin: Vec<u32>,
+    hist: Vec<u32>,
+    lut: Vec<u8>,
+}
+
+impl Equalizer {
+    /// An equalizer with `bins` histogram bins (`2..=MAX_BINS`).
+    pub fn new(bins: usize) -> Result<Self, DepthError> {
+        if !(2..=MAX_BINS).contains(&bins) {
+            return Err(DepthError::InvalidConfig(format!("histogram bins {bins} (need 2..={MAX_BINS})")));
+        }
+        Ok(Self { bins, ..Default::default() })
+    }
+
+    /// Histogram bins.
+    pub fn bins(&self) -> usize {
+        self.bins
+    }
+
+    /// Equalize `range_m` into `out` (resized to its length), as [`equalize_8bit`].
+    pub fn equalize(&mut self, range_m: &[f32], out: &mut Vec<u8>) {
+        let bins = self.bins;
+        out.clear();
+        if range_m.is_empty() {
+            return;
+        }
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for &x in range_m {
+            // NaN and ±inf fail `is_finite`; selects rather than branches, so this vectorizes.
+            let fin = x.is_finite();
+            lo = if fin { lo.min(x) } else { lo };
+            hi = if fin { hi.max(x) } else { hi };
+        }
+        if !(hi > lo) {
+            out.resize(range_m.len(), 0);
+            return;
+        }
+        let scale = (bins as f32 - 1.0) / (hi - lo);
+        let top = (bins - 1) as f32;
+        // Bin of every pixel, branch-free: `((x − lo) · scale) as usize` capped at the top bin (x ≥ lo here, so the
+        // cast is the floor, computed by the 2^23 rounding), non-finite values in the top bin. Exact because
+        // bins ≤ 2^22 (every bin number and `top` are exact floats).
+        self.pixel_bin.clear();
+        self.pixel_bin.extend(range_m.iter().map(|&x| {
+            let v = (x - lo) * scale;
+            let v = if x.is_finite() && v < top { v } else { top };
+            let r = (v + TWO_POW_23) - TWO_POW_23;
+            let f = if r > v { r - 1.0 } else { r };
+            (f + TWO_POW_23).to_bits().wrapping_sub(TWO_POW_23.to_bits())
+        }));
+        self.hist.clear();
+        self.hist.resize(bins, 0);
+        for &b in &self.pixel_bin {
+            self.hist[b as usize] += 1;
+        }
+        self.lut.clear();
+        self.lut.resize(bins, 0);
+        let n = range_m.len() as f64;
+        let cdf_min = f64::from(*self.hist.iter().find(|&&c| c > 0).unwrap_or(&0));
+        let mut cdf = 0u64;
+        for (l, &c) in self.lut.iter_mut().zip(&self.hist) {
+            cdf += u64::from(c);
+            let v = if n > cdf_min { ((cdf as f64 - cdf_min) / (n - cdf_min) * 255.0).round() } else { 0.0 };
+            *l = v.clamp(0.0, 255.0) as u8;
+        }
+        out.extend(self.pixel_bin.iter().map(|&b| self.lut[b as usize]));
+    }
 }
 
 #[cfg(test)]

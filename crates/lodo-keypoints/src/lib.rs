@@ -292,17 +292,22 @@ pub struct Match {
     pub ratio: f32,
 }
 
-#[inline]
+/// Squared Euclidean distance of two descriptors (exact, integer). Written as 8 independent i16 lanes over 16
+/// chunks so that the compiler emits 8-wide i16 subtract + multiply-add (`pmaddwd`) on plain SSE2: ~3× fewer
+/// instructions than a per-byte i32 loop. The largest sum, 128 · 255², fits in an i32.
+#[inline(never)]
 fn dist2(a: &[u8], b: &[u8]) -> u32 {
     let (Ok(a), Ok(b)) = (<&[u8; DESCRIPTOR_LEN]>::try_from(a), <&[u8; DESCRIPTOR_LEN]>::try_from(b)) else {
         return u32::MAX;
     };
-    let mut s = 0i32;
-    for k in 0..DESCRIPTOR_LEN {
-        let d = i32::from(i16::from(a[k]) - i16::from(b[k]));
-        s += d * d;
+    let mut acc = [0i32; 8];
+    for c in 0..DESCRIPTOR_LEN / 8 {
+        for (l, acc_l) in acc.iter_mut().enumerate() {
+            let d = i16::from(a[c * 8 + l]) - i16::from(b[c * 8 + l]);
+            *acc_l += i32::from(d) * i32::from(d);
+        }
     }
-    s as u32
+    acc.iter().sum::<i32>() as u32
 }
 
 #[derive(Clone, Copy)]
@@ -326,6 +331,27 @@ impl Best {
     }
 }
 
+/// Per-thread buffers of [`match_features`], reused from call to call (no per-frame allocation once warm).
+#[derive(Default)]
+struct MatchScratch {
+    /// Per pixel of the image (+1), the first position of its keypoints of `b` in `cells`.
+    cell_start: Vec<u32>,
+    /// Fill cursor per pixel while bucketing.
+    fill: Vec<u32>,
+    /// `b`'s keypoint indices in pixel order (row-major), ascending within a pixel.
+    cells: Vec<u32>,
+    /// `b`'s SIFT sizes in the order of `cells`.
+    cell_size: Vec<f32>,
+    /// `b`'s descriptors in the order of `cells` (the window scan then reads memory nearly sequentially).
+    cell_desc: Vec<u8>,
+    best_a: Vec<Best>,
+    best_b: Vec<Best>,
+}
+
+thread_local! {
+    static MATCH_SCRATCH: std::cell::RefCell<MatchScratch> = std::cell::RefCell::new(MatchScratch::default());
+}
+
 /// Match `a` to `b` (same image size) within the image window, with the ratio test and the mutual check. Matches
 /// come out sorted by ratio, most distinctive first. A keypoint with a single candidate in its window passes the
 /// ratio test only if `ratio` ≥ 1 (no second candidate to compare against means no evidence of distinctiveness).
@@ -339,28 +365,49 @@ pub fn match_features(a: &Features, b: &Features, config: &MatchConfig) -> Resul
     if a.is_empty() || b.is_empty() {
         return Ok(Vec::new());
     }
+    MATCH_SCRATCH.with(|s| match s.try_borrow_mut() {
+        Ok(mut scratch) => Ok(match_window(a, b, config, &mut scratch)),
+        // Only reachable by re-entrance, which nothing here does; fresh buffers keep it correct anyway.
+        Err(_) => Ok(match_window(a, b, config, &mut MatchScratch::default())),
+    })
+}
+
+fn match_window(a: &Features, b: &Features, config: &MatchConfig, s: &mut MatchScratch) -> Vec<Match> {
     let (h, w) = (a.height.max(1), a.width.max(1));
     // Bucket b's keypoints by pixel (row-major cells of one pixel: exact windows without sorting).
-    let mut cell_start = vec![0u32; h * w + 1];
+    s.cell_start.clear();
+    s.cell_start.resize(h * w + 1, 0);
     let pix = |k: &Keypoint| k.pixel(h, w).map(|(r, c)| r * w + c);
     for k in &b.keypoints {
         if let Some(p) = pix(k) {
-            cell_start[p + 1] += 1;
+            s.cell_start[p + 1] += 1;
         }
     }
     for i in 0..h * w {
-        cell_start[i + 1] += cell_start[i];
+        s.cell_start[i + 1] += s.cell_start[i];
     }
-    let mut fill = cell_start.clone();
-    let mut cells = vec![0u32; cell_start[h * w] as usize];
+    s.fill.clear();
+    s.fill.extend_from_slice(&s.cell_start);
+    let n_cells = s.cell_start[h * w] as usize;
+    s.cells.clear();
+    s.cells.resize(n_cells, 0);
+    s.cell_size.clear();
+    s.cell_size.resize(n_cells, 0.0);
+    s.cell_desc.clear();
+    s.cell_desc.resize(n_cells * DESCRIPTOR_LEN, 0);
     for (j, k) in b.keypoints.iter().enumerate() {
         if let Some(p) = pix(k) {
-            cells[fill[p] as usize] = j as u32;
-            fill[p] += 1;
+            let pos = s.fill[p] as usize;
+            s.cells[pos] = j as u32;
+            s.cell_size[pos] = k.size;
+            s.cell_desc[pos * DESCRIPTOR_LEN..(pos + 1) * DESCRIPTOR_LEN].copy_from_slice(b.descriptor(j));
+            s.fill[p] += 1;
         }
     }
-    let mut best_a = vec![Best::NONE; a.len()];
-    let mut best_b = vec![Best::NONE; b.len()];
+    s.best_a.clear();
+    s.best_a.resize(a.len(), Best::NONE);
+    s.best_b.clear();
+    s.best_b.resize(b.len(), Best::NONE);
     let wc = config.window_cols.min(w / 2) as i64;
     let wr = config.window_rows as i64;
     let max_sr = config.max_scale_ratio;
@@ -389,25 +436,28 @@ pub fn match_features(a: &Features, b: &Features, config: &MatchConfig) -> Resul
             ranges[0] = (c0 as usize, c1 as usize);
             1
         };
+        let mut best = s.best_a[i];
         for r in r0..=r1 {
             for &(lo, hi) in &ranges[..n_ranges] {
                 // Cells are row-major, so a column range of one row is one contiguous run of b's keypoints.
-                let (s0, s1) = (cell_start[r * w + lo] as usize, cell_start[r * w + hi + 1] as usize);
-                for &j in &cells[s0..s1] {
+                let (s0, s1) = (s.cell_start[r * w + lo] as usize, s.cell_start[r * w + hi + 1] as usize);
+                for pos in s0..s1 {
                     if check_scale {
-                        let sb = b.keypoints[j as usize].size;
+                        let sb = s.cell_size[pos];
                         if sb > ka.size * max_sr || ka.size > sb * max_sr {
                             continue;
                         }
                     }
-                    let d = dist2(da, b.descriptor(j as usize));
-                    best_a[i].offer(d, j);
-                    best_b[j as usize].offer(d, i as u32);
+                    let j = s.cells[pos];
+                    let d = dist2(da, &s.cell_desc[pos * DESCRIPTOR_LEN..(pos + 1) * DESCRIPTOR_LEN]);
+                    best.offer(d, j);
+                    s.best_b[j as usize].offer(d, i as u32);
                 }
             }
         }
+        s.best_a[i] = best;
     }
-    Ok(collect_matches(&best_a, &best_b, config))
+    collect_matches(&s.best_a, &s.best_b, config)
 }
 
 /// Brute-force matching (every pair of descriptors) with the same ratio and mutual rules: the reference for tests

@@ -4,7 +4,7 @@ use std::collections::HashSet;
 use std::str::FromStr;
 use std::time::Instant;
 
-use lodo_depth::{Completed, DepthCompleter, DepthConfig, equalize_8bit};
+use lodo_depth::{Completed, DepthCompleter, DepthConfig, Equalizer};
 use lodo_keypoints::{Features, MatchConfig, SiftConfig, detect, match_features};
 use lodo_range::{GroundConfig, ProjectStats, RangeConfig, RangeImage, VOID, segment_ground};
 
@@ -250,6 +250,7 @@ pub struct FrameProcessor {
     image: RangeImage,
     completer: DepthCompleter,
     completed: Completed,
+    equalizer: Equalizer,
     equalized: Vec<u8>,
     mask: Vec<u8>,
     ground: Vec<u8>,
@@ -269,6 +270,7 @@ impl FrameProcessor {
             image: RangeImage::new(config.range)?,
             completer: DepthCompleter::new(config.depth)?,
             completed: Completed::default(),
+            equalizer: Equalizer::new(config.hist_bins)?,
             equalized: Vec::new(),
             mask: Vec::new(),
             ground: Vec::new(),
@@ -330,7 +332,7 @@ impl FrameProcessor {
         self.completer.complete(&self.image, &mut self.completed)?;
         timing.complete_s = t.elapsed().as_secs_f64();
         let t = Instant::now();
-        equalize_8bit(&self.completed.range_m, self.config.hist_bins, &mut self.equalized)?;
+        self.equalizer.equalize(&self.completed.range_m, &mut self.equalized);
         self.mask.clear();
         self.mask.extend(self.completed.filled.iter().map(|&f| if f == 0 { 255 } else { 0 }));
         timing.equalize_s = t.elapsed().as_secs_f64();

@@ -177,6 +177,116 @@ pub fn fast_atan2(y: f32, x: f32) -> f32 {
     if y < 0.0 { -a } else { a }
 }
 
+/// Points per block of the vectorized pixel computation in [`RangeImage::project`].
+const BLOCK: usize = 64;
+/// Pixel code of a point with a range outside the limits (or non-finite coordinates).
+const CODE_OUT_OF_RANGE: u32 = u32::MAX;
+/// Pixel code of a point outside the vertical field of view.
+const CODE_OUT_OF_FOV: u32 = u32::MAX - 1;
+
+/// The constants of the projection, and a branch-free, vectorizable version of [`RangeConfig::image_coords`] plus
+/// the range / field-of-view checks of [`RangeImage::project`] that produces bit-identical results.
+struct Geometry {
+    up: f32,
+    fov: f32,
+    w: f32,
+    h: f32,
+    wi: u32,
+    min_r: f32,
+    max_r: f32,
+}
+
+impl Geometry {
+    fn new(cfg: &RangeConfig) -> Self {
+        let (up, down) = cfg.fov_rad();
+        Self {
+            up,
+            fov: up - down,
+            w: cfg.width as f32,
+            h: cfg.height as f32,
+            wi: cfg.width as u32,
+            min_r: cfg.min_range_m,
+            max_r: cfg.max_range_m,
+        }
+    }
+
+    /// For each point of `block` (at most [`BLOCK`]), its row-major pixel number or a `CODE_*`, and its range.
+    #[inline(never)]
+    fn pixels(&self, block: &[[f32; 4]], code: &mut [u32; BLOCK], range: &mut [f32; BLOCK]) {
+        let n = block.len().min(BLOCK);
+        let (mut xs, mut ys, mut zs) = ([0f32; BLOCK], [0f32; BLOCK], [0f32; BLOCK]);
+        for (l, p) in block.iter().take(n).enumerate() {
+            xs[l] = p[0];
+            ys[l] = p[1];
+            zs[l] = p[2];
+        }
+        for l in 0..BLOCK {
+            let (x, y, z) = (xs[l], ys[l], zs[l]);
+            let rxy2 = x * x + y * y;
+            let r = (rxy2 + z * z).sqrt();
+            let yaw = atan2_branchless(y, x);
+            let pitch = atan2_branchless(z, rxy2.sqrt());
+            let mut u = 0.5 * (1.0 - yaw / PI) * self.w;
+            u = if u >= self.w { u - self.w } else { u };
+            u = if u < 0.0 { u + self.w } else { u };
+            let v = (self.up - pitch) / self.fov * self.h;
+            let in_range = r > 0.0 && r >= self.min_r && r <= self.max_r;
+            let in_fov = v >= 0.0 && v < self.h;
+            // Only used where the checks pass (u in [0, W), v in [0, H)), where this is `as usize` then `min`.
+            let col = floor_small(u).min(self.w - 1.0);
+            let row = floor_small(v).min(self.h - 1.0);
+            let k = small_to_u32(row).wrapping_mul(self.wi).wrapping_add(small_to_u32(col));
+            code[l] = if !in_range {
+                CODE_OUT_OF_RANGE
+            } else if !in_fov {
+                CODE_OUT_OF_FOV
+            } else {
+                k
+            };
+            range[l] = r;
+        }
+    }
+}
+
+/// 2^23: adding it to a float in [0, 2^23) rounds that float to an integer.
+const TWO_POW_23: f32 = 8_388_608.0;
+
+/// `x.floor()` for `x` in `[0, 2^23)` by the add-and-subtract-2^23 rounding (SSE2 has no vector floor, and Rust's
+/// saturating `as` casts do not vectorize there). Meaningless (but harmless) outside that domain.
+#[inline(always)]
+fn floor_small(x: f32) -> f32 {
+    let r = (x + TWO_POW_23) - TWO_POW_23;
+    if r > x { r - 1.0 } else { r }
+}
+
+/// The integer value of an integer-valued float in `[0, 2^23)`, by its bits (a wrapping garbage value outside).
+#[inline(always)]
+fn small_to_u32(x: f32) -> u32 {
+    (x + TWO_POW_23).to_bits().wrapping_sub(TWO_POW_23.to_bits())
+}
+
+/// [`fast_atan2`] without branches (same operations, same result bit for bit, selects instead of jumps), so loops
+/// over it vectorize.
+#[inline(always)]
+fn atan2_branchless(y: f32, x: f32) -> f32 {
+    let (ax, ay) = (x.abs(), y.abs());
+    let swap = ay > ax;
+    let num = if swap { ax } else { ay };
+    let den = if swap { ay } else { ax };
+    let t = num / den;
+    let t2 = t * t;
+    let mut a = t
+        * (0.999_977_26
+            + t2 * (-0.332_623_47
+                + t2 * (0.193_543_46 + t2 * (-0.116_432_87 + t2 * (0.052_653_32 + t2 * -0.011_721_2)))));
+    a = if swap { std::f32::consts::FRAC_PI_2 - a } else { a };
+    a = if x < 0.0 { PI - a } else { a };
+    a = if y < 0.0 { -a } else { a };
+    // den == 0 means x = y = 0 (t is NaN): the special values of fast_atan2.
+    let zero = (if x.is_sign_negative() { PI } else { 0.0 }).copysign(y);
+    if den == 0.0 { zero } else { a }
+}
+
 /// What happened to the points of one scan during [`RangeImage::project`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct ProjectStats {
@@ -242,42 +352,51 @@ impl RangeImage {
     /// Project `points` (x, y, z, reflectance) into this image, replacing its content and reusing its buffers.
     /// Each pixel keeps its nearest point. Ties keep the lower index, so the result does not depend on point order
     /// beyond that.
+    ///
+    /// The pixel of every point is exactly the one [`RangeConfig::image_coords`] gives (same floating-point
+    /// operations in the same order), computed branch-free over blocks of points so that the compiler vectorizes it,
+    /// then scattered into the image with a branch-free nearest-point update.
     pub fn project(&mut self, points: &[[f32; 4]]) -> Result<ProjectStats, RangeError> {
         if points.len() >= VOID as usize {
             return Err(RangeError::TooManyPoints(points.len()));
         }
-        self.clear();
         let cfg = self.config;
-        let (w, h) = (cfg.width, cfg.height);
+        // Void pixels hold +inf while projecting, so "nearer than the pixel's point" is one comparison.
+        self.range_m.fill(f32::INFINITY);
+        self.index.fill(VOID);
         let mut stats = ProjectStats { n_points: points.len(), ..Default::default() };
-        for (i, p) in points.iter().enumerate() {
-            let Some((u, v, range)) = cfg.image_coords(p[0], p[1], p[2]) else {
-                stats.n_out_of_range += 1;
-                continue;
-            };
-            if !(range >= cfg.min_range_m && range <= cfg.max_range_m) {
-                stats.n_out_of_range += 1;
-                continue;
-            }
-            if !(v >= 0.0 && v < h as f32) {
-                stats.n_out_of_fov += 1;
-                continue;
-            }
-            let col = (u as usize).min(w - 1);
-            let row = (v as usize).min(h - 1);
-            let k = row * w + col;
-            if self.index[k] == VOID {
-                self.range_m[k] = range;
-                self.index[k] = i as u32;
-            } else {
-                stats.n_occluded += 1;
-                if range < self.range_m[k] {
-                    self.range_m[k] = range;
-                    self.index[k] = i as u32;
+        let geo = Geometry::new(&cfg);
+        let mut n_in_image = 0usize;
+        let (mut code, mut range) = ([0u32; BLOCK], [0f32; BLOCK]);
+        for (b, block) in points.chunks(BLOCK).enumerate() {
+            geo.pixels(block, &mut code, &mut range);
+            let base = b * BLOCK;
+            for (l, (&k, &r)) in code.iter().zip(&range).take(block.len()).enumerate() {
+                if k >= CODE_OUT_OF_FOV {
+                    stats.n_out_of_range += usize::from(k == CODE_OUT_OF_RANGE);
+                    stats.n_out_of_fov += usize::from(k == CODE_OUT_OF_FOV);
+                    continue;
+                }
+                n_in_image += 1;
+                let k = k as usize;
+                // Strictly nearer replaces, so among equal ranges the lower point index stays.
+                if r < self.range_m[k] {
+                    self.range_m[k] = r;
+                    self.index[k] = (base + l) as u32;
                 }
             }
         }
-        stats.n_valid_pixels = self.index.iter().filter(|&&i| i != VOID).count();
+        let mut n_valid = 0usize;
+        for (r, &i) in self.range_m.iter_mut().zip(&self.index) {
+            if i == VOID {
+                *r = 0.0;
+            } else {
+                n_valid += 1;
+            }
+        }
+        stats.n_valid_pixels = n_valid;
+        // Every point that reached the image either opened a pixel or met one already holding a point.
+        stats.n_occluded = n_in_image - n_valid;
         Ok(stats)
     }
 

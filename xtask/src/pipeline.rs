@@ -89,8 +89,10 @@ impl DemoPlan {
     }
 }
 
-/// The methods the demo compares on the test sequence.
-pub const DEMO_METHODS: [&str; 4] = ["lodonet", "mkp-ransac", "icp-po2pl", "hybrid"];
+/// The methods the demo compares on the test sequence: every `lodo odometry` method, the sensorless
+/// constant-velocity baseline (`cv-prior`, the mean training motion) last.
+pub const DEMO_METHODS: [&str; 8] =
+    ["lodonet", "mkp-ransac", "linearized", "icp-po2po", "icp-po2pl", "gicp", "hybrid", "cv-prior"];
 
 /// `cargo xtask demo [--quick|--tiny] [--out DIR]`: the main job on built-in simulated data.
 pub fn demo(args: &[String]) -> Result<()> {
@@ -167,6 +169,9 @@ pub fn demo(args: &[String]) -> Result<()> {
             .arg(method_dir.join(format!("{}.txt", plan.test.name())));
         if method == "lodonet" {
             cmd.arg("--model").arg(&run_dir);
+        }
+        if method == "cv-prior" {
+            cmd.arg("--prior-sequences").arg(train_ids.join(","));
         }
         stages.run(&format!("odometry-{method}"), cmd)?;
     }

@@ -29,16 +29,19 @@ pub enum Method {
     MkpRansac,
     /// SIFT MKPs + RANSAC consensus + the paper's linearized system (§3.2), iterated.
     Linearized,
-    /// Scan-to-scan ICP, point to point.
+    /// ICP against a local map of the last scans, point to point.
     IcpPo2po,
-    /// Scan-to-scan ICP, point to plane.
+    /// ICP against a local map of the last scans, point to plane.
     IcpPo2pl,
-    /// Scan-to-scan generalized ICP.
+    /// Generalized ICP against a local map of the last scans.
     Gicp,
     /// MKP RANSAC estimate as the initial guess of a short point-to-plane ICP.
     Hybrid,
     /// LodoNet: SIFT MKPs + the trained selection / rotation / translation networks (needs --model RUN_DIR).
     Lodonet,
+    /// Baseline without any sensor: constant velocity at the mean ground-truth motion of `--prior-sequences`
+    /// (the training sequences), the same motion for every pair.
+    CvPrior,
 }
 
 /// Arguments of `lodo odometry`.
@@ -59,6 +62,10 @@ pub struct Args {
     /// A trained model run folder (for network methods only).
     #[arg(long)]
     model: Option<PathBuf>,
+    /// Sequences of the same dataset whose mean ground-truth motion `cv-prior` repeats (comma-separated, e.g.
+    /// the training sequences 00,01,02).
+    #[arg(long, value_delimiter = ',')]
+    prior_sequences: Vec<String>,
     /// Process at most this many frames.
     #[arg(long)]
     max_frames: Option<usize>,
@@ -170,7 +177,7 @@ impl Estimator for LodonetEstimator {
     }
 }
 
-/// Scan-to-scan ICP with a constant-velocity guess.
+/// ICP (against a local map of the last scans) with a constant-velocity guess.
 pub struct IcpEstimator {
     odometry: IcpOdometry,
 }
@@ -211,6 +218,60 @@ impl Estimator for HybridEstimator {
     }
 }
 
+/// `cv-prior`: the same motion for every pair, whatever the scans say.
+pub struct ConstantMotion {
+    next_from_prev: Isometry3<f64>,
+    seen_first: bool,
+}
+
+impl Estimator for ConstantMotion {
+    fn push(&mut self, _scan: &Scan) -> Result<Option<PairEstimate>> {
+        if !std::mem::replace(&mut self.seen_first, true) {
+            return Ok(None);
+        }
+        Ok(Some(PairEstimate::Motion(Registration {
+            next_from_prev: self.next_from_prev,
+            inliers: 0,
+            candidates: 0,
+            rmse_m: f64::NAN,
+            iterations: 0,
+            converged: true,
+            degeneracy: None,
+            eigenvalue_ratio: None,
+        })))
+    }
+}
+
+/// Mean LiDAR-frame motion `next_from_prev` over every pair of the given sequences' ground truth: the mean
+/// translation and the rotation whose axis-angle vector is the mean of theirs (motions are small, so this is
+/// the Karcher mean to first order).
+fn mean_motion(root: &std::path::Path, sequences: &[String]) -> Result<Isometry3<f64>> {
+    if sequences.is_empty() {
+        anyhow::bail!("--method cv-prior needs --prior-sequences (e.g. the training sequences 00,01,02)");
+    }
+    let (mut t, mut w, mut n) = (nalgebra::Vector3::zeros(), nalgebra::Vector3::zeros(), 0usize);
+    for id in sequences {
+        let seq = Sequence::open(root, id)
+            .with_context(|| format!("opening prior sequence {id} of {}", root.display()))?;
+        let poses = seq.lidar_poses().with_context(|| {
+            format!("prior sequence {id} of {} has no ground truth (poses/{id}.txt)", root.display())
+        })?;
+        for m in lodo_kitti::next_from_prev(&poses) {
+            t += m.translation.vector;
+            w += m.rotation.scaled_axis();
+            n += 1;
+        }
+    }
+    if n == 0 {
+        anyhow::bail!("the prior sequences {} have no frame pairs", sequences.join(","));
+    }
+    let k = 1.0 / n as f64;
+    Ok(Isometry3::from_parts(
+        nalgebra::Translation3::from(t * k),
+        nalgebra::UnitQuaternion::from_scaled_axis(w * k),
+    ))
+}
+
 fn icp_config(method: IcpMethod, args: &Args) -> IcpOdometryConfig {
     let mut cfg = IcpOdometryConfig::default();
     cfg.icp.method = method;
@@ -234,6 +295,13 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
     if args.model.is_some() {
         anyhow::bail!("--model is only used by network methods; {:?} does not take one", args.method);
     }
+    if args.method == Method::CvPrior {
+        let next_from_prev = mean_motion(&args.kitti, &args.prior_sequences)?;
+        return Ok(Box::new(ConstantMotion { next_from_prev, seen_first: false }));
+    }
+    if !args.prior_sequences.is_empty() {
+        anyhow::bail!("--prior-sequences is only used by cv-prior");
+    }
     let ransac = RansacConfig { threshold_m: args.ransac_threshold_m, ..RansacConfig::default() };
     let front_end = || FrontEnd::new(FrontEndConfig::default()).context("setting up the MKP front end");
     Ok(match args.method {
@@ -252,7 +320,7 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
         Method::Gicp => {
             Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::Gicp, args)) })
         }
-        Method::Lodonet => anyhow::bail!("lodonet is built above"),
+        Method::Lodonet | Method::CvPrior => anyhow::bail!("{:?} is built above", args.method),
         Method::Hybrid => {
             let mut cfg = icp_config(IcpMethod::PointToPlane, args);
             cfg.icp.max_iterations = 15;
@@ -336,6 +404,9 @@ pub fn run(args: Args) -> Result<()> {
     bar.finish_and_clear();
     let wall_s = started.elapsed().as_secs_f64();
     let cam = lodo_kitti::cam_poses_from_lidar(&world_from_lidar, &seq.calibration().cam_from_lidar);
+    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+    }
     lodo_kitti::write_poses(&args.out, &cam).with_context(|| format!("writing {}", args.out.display()))?;
 
     let pairs = frames.saturating_sub(1);

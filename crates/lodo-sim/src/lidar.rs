@@ -145,7 +145,11 @@ pub fn render_scan(
             }
             let dw = pose.rotation * dl;
             let key = hash(&[opts.noise_seed, opts.frame, b as u64, k as u64]);
-            let ray = Ray { origin: [origin.x, origin.y, origin.z], dir: [dw.x, dw.y, dw.z], key };
+            // Per-laser origin: offset perpendicular to the beam in its vertical plane.
+            let vo = sensor.vertical_offset_m(b);
+            let ol = Vector3::new(-vo * se * cp, -vo * se * sp, vo * ce);
+            let ow = if vo == 0.0 { origin } else { origin + pose.rotation * ol };
+            let ray = Ray { origin: [ow.x, ow.y, ow.z], dir: [dw.x, dw.y, dw.z], key };
             let mut best: Option<(Hit, u16, u32, u64)> = world
                 .bvh
                 .nearest(&ray, sensor.max_range_m)
@@ -171,7 +175,7 @@ pub fn render_scan(
             }
             let Some((hit, material, label, object)) = best else { continue };
             let rate = sensor.beam_return_rate.get(b).copied().unwrap_or(1.0);
-            *slot = shade(sensor, &ray, &hit, material, label, object, bias[b], rate, &dl);
+            *slot = shade(sensor, &ray, &hit, material, label, object, bias[b], rate, &dl, &ol);
         }
     });
     out.points.clear();
@@ -200,6 +204,7 @@ fn shade(
     bias: f64,
     beam_rate: f64,
     dl: &Vector3<f64>,
+    origin_l: &Vector3<f64>,
 ) -> Option<Return> {
     let m = MATERIALS.get(material as usize)?;
     let r = hit.t;
@@ -235,6 +240,6 @@ fn shade(
         Some(z) if u(9) < z.probability(r) => 0.0,
         _ => refl,
     };
-    let p = dl * range;
+    let p = origin_l + dl * range;
     Some(Return { p: [p.x as f32, p.y as f32, p.z as f32, refl as f32], label })
 }

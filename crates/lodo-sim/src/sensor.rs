@@ -105,6 +105,12 @@ pub struct SensorModel {
     /// Per-beam probability of a return where one is possible (weaker lasers); empty = all 1.
     #[serde(default)]
     pub beam_return_rate: Vec<f64>,
+    /// Per-beam origin offset in metres, perpendicular to the beam in its vertical plane (upwards for a positive
+    /// value; the HDL-64E calibration's `vertOffsetCorrection`): the laser fires from
+    /// `vo · (−sin v cos φ, −sin v sin φ, cos v)` instead of the sensor centre, so near points appear at a higher
+    /// elevation than far ones. Empty = all 0.
+    #[serde(default)]
+    pub vertical_offsets_m: Vec<f64>,
     /// Azimuth sectors hidden by the car body or mount for the lower beams; empty = none.
     #[serde(default)]
     pub ego_blocked: Vec<BlockedSector>,
@@ -167,6 +173,7 @@ impl SensorModel {
             random_dropout: 0.0,
             ego_hood: None,
             beam_return_rate: Vec::new(),
+            vertical_offsets_m: Vec::new(),
             ego_blocked: Vec::new(),
             zero_reflectance: None,
             reflectance_gain: 1.0,
@@ -242,6 +249,16 @@ impl SensorModel {
                 self.elevations_deg.len()
             ));
         }
+        if !self.vertical_offsets_m.is_empty() && self.vertical_offsets_m.len() != self.elevations_deg.len() {
+            return Err(format!(
+                "{} vertical offsets for {} beams",
+                self.vertical_offsets_m.len(),
+                self.elevations_deg.len()
+            ));
+        }
+        if self.vertical_offsets_m.iter().any(|o| !o.is_finite() || o.abs() > 1.0) {
+            return Err("vertical offsets must be finite and within ±1 m".into());
+        }
         if self.beam_return_rate.iter().any(|r| !(0.0..=1.0).contains(r)) {
             return Err("beam return rates must lie in [0, 1]".into());
         }
@@ -278,6 +295,11 @@ impl SensorModel {
         self.beams() * self.azimuth_steps as usize
     }
 
+    /// Origin offset of beam `b` (0 when not modelled).
+    pub fn vertical_offset_m(&self, b: usize) -> f64 {
+        self.vertical_offsets_m.get(b).copied().unwrap_or(0.0)
+    }
+
     /// Duration of one sweep in seconds.
     pub fn sweep_s(&self) -> f64 {
         1.0 / self.rotation_hz
@@ -289,6 +311,7 @@ impl SensorModel {
         let mut s = self.clone();
         s.elevations_deg = self.elevations_deg.iter().step_by(beam_stride.max(1)).copied().collect();
         s.beam_return_rate = self.beam_return_rate.iter().step_by(beam_stride.max(1)).copied().collect();
+        s.vertical_offsets_m = self.vertical_offsets_m.iter().step_by(beam_stride.max(1)).copied().collect();
         s.azimuth_steps = (self.azimuth_steps / az_divisor.max(1)).max(1);
         s.name = format!("{}-reduced", self.name);
         s
@@ -329,7 +352,20 @@ mod tests {
         let s = SensorModel::built_in("hdl64e").expect("valid");
         assert_eq!(s.beams(), 64);
         assert!(s.elevations_deg.windows(2).all(|w| w[0] > w[1]), "top to bottom");
-        assert!(s.elevations_deg[0] > 2.0 && s.elevations_deg[63] < -23.0);
+        // Laser elevations (cone fits of kitti-mini): +1.9° … −25.1°; seen from the frame origin the top ring
+        // appears above +2° because its laser sits 0.21 m higher.
+        assert!(s.elevations_deg[0] > 1.5 && s.elevations_deg[63] < -24.0);
+        assert_eq!(s.vertical_offsets_m.len(), 64);
+        assert!(s.vertical_offsets_m[..32].iter().all(|&o| (0.19..0.22).contains(&o)), "upper block");
+        assert!(s.vertical_offsets_m[32..].iter().all(|&o| (0.1..0.18).contains(&o)), "lower block");
+        let apparent_deg = |r: f64| {
+            let (v, vo) = (s.elevations_deg[0].to_radians(), s.vertical_offsets_m[0]);
+            (r * v.sin() + vo * v.cos()).atan2(r * v.cos() - vo * v.sin()).to_degrees()
+        };
+        assert!(apparent_deg(10.0) > 3.0 && apparent_deg(100.0) < 2.1, "near points appear higher");
+        let mut bad = s.clone();
+        bad.vertical_offsets_m.pop();
+        assert!(bad.validate().is_err(), "one offset per beam");
         assert!(matches!(SensorModel::built_in("vlp7"), Err(SimError::UnknownSensor { .. })));
     }
 

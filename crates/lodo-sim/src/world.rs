@@ -722,6 +722,9 @@ fn build_highway(
     let mut stretch_kind = [Roadside::Open; 2];
     let mut wall_h = [0.0f64; 2];
     let mut wall_off = [0.0f64; 2];
+    let mut barrier_end = [f64::NEG_INFINITY; 2];
+    let mut barrier = [Barrier::GuardRail; 2];
+    let mut next_gantry = rng.range(100.0, 900.0);
     while s <= s_end {
         let q = sample(s);
         let row: Vec<V3> = profile.iter().map(|(o, dz)| cross(&q, *o, *dz)).collect();
@@ -748,16 +751,104 @@ fn build_highway(
                 prims.quad(a0, a1, b1, b0, mat::MARKING, road);
             }
         }
-        // Guard rails on both sides: posts every 4 m, a rail box per segment.
-        for side in [-1.0, 1.0] {
+        // Barriers on both sides, per stretch: a steel guard rail (posts every 2 m, placed to ±0.15 m, a W-beam
+        // per segment), a concrete step barrier (0.8-1.1 m), or none (gaps at exits and maintenance bays).
+        for (si, side) in [-1.0, 1.0].into_iter().enumerate() {
+            if s >= barrier_end[si] {
+                barrier_end[si] = s + rng.range(40.0, 400.0);
+                let u = rng.f64();
+                barrier[si] = if u < 0.7 {
+                    Barrier::GuardRail
+                } else if u < 0.88 {
+                    Barrier::Concrete(rng.range(0.8, 1.1))
+                } else {
+                    Barrier::None
+                };
+            }
             let off = side * (half + shoulder + 0.6);
             let base = cross(&q, off, 0.0);
-            prims.cylinder(base, 0.06, 0.75, mat::METAL, label(class::FENCE, 0));
-            if prev.is_some() {
-                let qp = sample(s - step);
-                let b0 = cross(&qp, off, 0.0);
-                let c = [(base[0] + b0[0]) / 2.0, (base[1] + b0[1]) / 2.0, (base[2] + b0[2]) / 2.0 + 0.6];
-                prims.boxed(c, [step / 2.0 + 0.05, 0.05, 0.17], q[2], mat::METAL, label(class::FENCE, 0));
+            let qp = sample(s - step);
+            let b0 = cross(&qp, off, 0.0);
+            let mid = [(base[0] + b0[0]) / 2.0, (base[1] + b0[1]) / 2.0, (base[2] + b0[2]) / 2.0];
+            match barrier[si] {
+                Barrier::GuardRail => {
+                    for f in [0.0, 0.5] {
+                        let j = rng.range(-0.15, 0.15);
+                        let t = f + j / step;
+                        let pb = [
+                            base[0] + (b0[0] - base[0]) * t,
+                            base[1] + (b0[1] - base[1]) * t,
+                            base[2] + (b0[2] - base[2]) * t,
+                        ];
+                        prims.boxed(
+                            [pb[0], pb[1], pb[2] + 0.375],
+                            [0.05, 0.07, 0.375],
+                            q[2],
+                            mat::METAL,
+                            label(class::FENCE, 0),
+                        );
+                    }
+                    if prev.is_some() {
+                        let c = [mid[0], mid[1], mid[2] + 0.6];
+                        prims.boxed(
+                            c,
+                            [step / 2.0 + 0.05, 0.05, 0.17],
+                            q[2],
+                            mat::METAL,
+                            label(class::FENCE, 0),
+                        );
+                    }
+                }
+                Barrier::Concrete(h) => {
+                    if prev.is_some() {
+                        let c = [mid[0], mid[1], mid[2] + h / 2.0 - 0.1];
+                        let half_w = [step / 2.0 + 0.02, 0.25, h / 2.0 + 0.1];
+                        prims.boxed(c, half_w, q[2], mat::CONCRETE, label(class::FENCE, 0));
+                    }
+                }
+                Barrier::None => {}
+            }
+            // Delineator posts (white, 1 m) every 50 m, a little beyond the barrier.
+            if ((s / step) as i64) % 12 == si as i64 * 6 {
+                let b = cross(&q, side * (half + shoulder + 1.1 + rng.range(0.0, 0.3)), 0.0);
+                prims.boxed(
+                    [b[0], b[1], b[2] + 0.5],
+                    [0.06, 0.05, 0.5],
+                    q[2],
+                    mat::PAINT,
+                    label(class::POLE, 0),
+                );
+            }
+        }
+        // Sign gantries across the carriageway every ~0.5-1.5 km: two posts outside the barriers, a truss and
+        // sign panels over the lanes.
+        if s >= next_gantry {
+            next_gantry = s + rng.range(500.0, 1500.0);
+            let inst = ids.next();
+            let lab_pole = label(class::POLE, inst);
+            let lab_sign = label(class::TRAFFIC_SIGN, inst);
+            let w = half + shoulder + 1.5;
+            let z0 = cross(&q, 0.0, 0.0)[2];
+            let h = rng.range(5.8, 6.8);
+            for side in [-1.0, 1.0] {
+                let b = cross(&q, side * w, 0.0);
+                prims.cylinder(b, rng.range(0.2, 0.3), h + 0.6, mat::METAL, lab_pole);
+            }
+            let c = cross(&q, 0.0, 0.0);
+            let yaw_across = q[2] + std::f64::consts::FRAC_PI_2;
+            prims.boxed([c[0], c[1], z0 + h + 0.3], [w, 0.4, 0.3], yaw_across, mat::METAL, lab_pole);
+            let panels = 1 + (rng.f64() * 3.0) as usize;
+            for k in 0..panels {
+                let off = -half + (k as f64 + 0.5) * 2.0 * half / panels as f64 + rng.range(-0.5, 0.5);
+                let pc = cross(&q, off, 0.0);
+                let (pw, ph) = (rng.range(2.0, 4.0), rng.range(1.5, 2.6));
+                prims.boxed(
+                    [pc[0], pc[1], z0 + h - ph / 2.0 + 0.3],
+                    [pw / 2.0, 0.08, ph / 2.0],
+                    yaw_across,
+                    mat::SIGN,
+                    lab_sign,
+                );
             }
         }
         // Roadside stretches of 60-200 m per side: open, a wooded belt, a noise wall or an embankment wall.
@@ -886,6 +977,15 @@ fn build_highway(
         s_pre = s;
     }
     let _ = s_pre;
+}
+
+/// The barrier along one side of the open road over a stretch.
+#[derive(Debug, Clone, Copy)]
+enum Barrier {
+    GuardRail,
+    /// Height in metres.
+    Concrete(f64),
+    None,
 }
 
 /// What lines one side of the open road over a stretch.
@@ -1453,7 +1553,7 @@ fn furniture_side(
         u += spacing;
     }
     // Street trees (on some streets).
-    if rng.chance(if style == Style::Urban { 0.45 } else { 0.55 }) {
+    if rng.chance(if style == Style::Urban { 0.75 } else { 0.55 }) {
         let mut u = rng.range(4.0, 10.0);
         let spacing = rng.range(7.0, 13.0);
         while u < side.len - 4.0 {

@@ -163,8 +163,8 @@ pub struct PreparedScan {
     /// Search buckets: voxels of twice the target voxel edge, each a range of `bucket_items`.
     pub(crate) inv_bucket: f32,
     pub(crate) buckets: KeyMap<(u32, u32)>,
-    /// Target voxel indices grouped by bucket.
-    pub(crate) bucket_items: Vec<u32>,
+    /// Target voxels grouped by bucket: centroid (copied, so a query reads one contiguous run) and voxel index.
+    pub(crate) bucket_items: Vec<(Vector3<f32>, u32)>,
     /// Mean range of the source points, metres (scales rotation against translation).
     pub(crate) mean_range_m: f64,
     /// Raw points kept after range filtering.
@@ -296,7 +296,8 @@ impl PreparedScan {
             let key = keyed[start].0;
             let mut end = start;
             while end < keyed.len() && keyed[end].0 == key {
-                bucket_items.push(keyed[end].1);
+                let j = keyed[end].1;
+                bucket_items.push((centroids[j as usize], j));
                 end += 1;
             }
             buckets.insert(key, (start as u32, (end - start) as u32));
@@ -347,8 +348,9 @@ impl PreparedScan {
             for y in lo[1]..=hi[1] {
                 for z in lo[2]..=hi[2] {
                     if let Some(&(start, len)) = self.buckets.get(&pack(x, y, z)) {
-                        for &j in &self.bucket_items[start as usize..(start + len) as usize] {
-                            let d = (self.centroids[j as usize] - q).norm_squared();
+                        for (c, j) in &self.bucket_items[start as usize..(start + len) as usize] {
+                            let j = *j;
+                            let d = (c - q).norm_squared();
                             if d < best {
                                 best = d;
                                 best_idx = Some(j);

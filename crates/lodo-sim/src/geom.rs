@@ -143,7 +143,8 @@ pub enum Shape {
 }
 
 /// A primitive of the world: shape, material index, SemanticKITTI label (class | instance << 16) and, for porous
-/// media, the mean free path of a ray inside it.
+/// media, the mean free path of a ray inside it (negative: a see-through surface that lets that share of the rays
+/// pass).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Primitive {
     /// Geometry.
@@ -152,7 +153,8 @@ pub struct Primitive {
     pub material: u16,
     /// SemanticKITTI label: class id in the lower 16 bits, instance id in the upper 16.
     pub label: u32,
-    /// Mean free path inside the volume in metres; 0 for a solid surface.
+    /// Mean free path inside the volume in metres; 0 for a solid surface; negative for a see-through surface
+    /// (window pane) that lets the share `-free_path_m` of the rays through.
     pub free_path_m: f32,
 }
 
@@ -252,6 +254,12 @@ impl Prepared {
             t
         } else {
             if t_in < 0.0 {
+                return None;
+            }
+            // See-through surface (window panes): the ray passes with probability `-free_path_m`.
+            if self.free_path_m < 0.0
+                && unit_f64(hash(&[ray.key, u64::from(prim_id), 0x5EE_7123])) < f64::from(-self.free_path_m)
+            {
                 return None;
             }
             t_in
@@ -443,6 +451,21 @@ mod tests {
         let h = e.intersect(&ray([0.0, 0.0, 0.0], [0.0, 1.0, 0.0]), 100.0, 0).expect("ell");
         assert!((h.t - 8.0).abs() < 1e-9);
         assert!(e.intersect(&ray([0.0, 0.0, 0.0], [0.0, 1.0, 0.0]), 7.0, 0).is_none());
+    }
+
+    #[test]
+    fn see_through_pane_passes_its_share() {
+        let mut p = solid(Shape::Box { center: [5.0, 0.0, 0.0], half: [0.02, 2.0, 2.0], yaw_rad: 0.0 });
+        p.free_path_m = -0.5;
+        let through = (0..2000u64)
+            .filter(|&k| {
+                let r = Ray { origin: [0.0; 3], dir: [1.0, 0.0, 0.0], key: k };
+                p.intersect(&r, 100.0, 7).is_none()
+            })
+            .count();
+        assert!((900..1100).contains(&through), "{through}");
+        p.free_path_m = 0.0;
+        assert!(p.intersect(&Ray { origin: [0.0; 3], dir: [1.0, 0.0, 0.0], key: 1 }, 100.0, 7).is_some());
     }
 
     #[test]

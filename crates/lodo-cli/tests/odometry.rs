@@ -76,3 +76,45 @@ fn cv_prior_and_icp_on_a_simulated_pair_of_sequences() {
         assert!(err.contains(needle), "{args:?}: {err}");
     }
 }
+
+/// Every third frame of the real highway sequence 04 (≈ 3.9 m per pair, first pair from a standing start):
+/// ICP from constant velocity cannot reach such a motion within its search distance, the hybrid's MKP guess can.
+#[test]
+fn hybrid_recovers_large_motions_on_real_frames() {
+    let Some(mini) = lodo_kitti::testdata::kitti_mini_or_skip("hybrid_recovers_large_motions_on_real_frames")
+    else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let frames = [0usize, 3, 6, 9];
+    let seq = root.join("sequences/04");
+    std::fs::create_dir_all(seq.join("velodyne")).unwrap();
+    std::fs::create_dir_all(root.join("poses")).unwrap();
+    let src = mini.join("sequences/04");
+    std::fs::copy(src.join("calib.txt"), seq.join("calib.txt")).unwrap();
+    let times: Vec<String> =
+        std::fs::read_to_string(src.join("times.txt")).unwrap().lines().map(String::from).collect();
+    let poses: Vec<String> =
+        std::fs::read_to_string(mini.join("poses/04.txt")).unwrap().lines().map(String::from).collect();
+    let (mut t, mut p) = (String::new(), String::new());
+    for (k, f) in frames.iter().enumerate() {
+        std::fs::copy(src.join(format!("velodyne/{f:06}.bin")), seq.join(format!("velodyne/{k:06}.bin")))
+            .unwrap();
+        t += &format!("{}\n", times[*f]);
+        p += &format!("{}\n", poses[*f]);
+    }
+    std::fs::write(seq.join("times.txt"), t).unwrap();
+    std::fs::write(root.join("poses/04.txt"), p).unwrap();
+    let run = lodo()
+        .args(["odometry", "--method", "hybrid", "--sequence", "04", "--kitti"])
+        .arg(root)
+        .arg("--out")
+        .arg(root.join("hybrid.txt"))
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    // Measured 3.4 cm (icp-po2pl on the same frames: 335 cm, stuck near the standing-start guess).
+    let cm = mean_error_cm(&String::from_utf8_lossy(&run.stdout));
+    assert!(cm < 10.0, "hybrid {cm} cm on 3.9 m motions");
+}

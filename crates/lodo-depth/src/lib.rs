@@ -99,6 +99,7 @@ pub struct DepthCompleter {
     col_d2: Vec<f64>,
     col_row: Vec<u32>,
     last_row: Vec<u32>,
+    gap_d2: Vec<f64>,
     env: Vec<EnvSite>,
 }
 
@@ -119,7 +120,9 @@ impl DepthCompleter {
     /// Fill `image` into `out` (buffers reused). Errors only when the image has no valid pixel.
     pub fn complete(&mut self, image: &RangeImage, out: &mut Completed) -> Result<(), DepthError> {
         let (h, w) = (image.height(), image.width());
-        self.nearest(h, w, |k| image.index[k] != VOID, out)?;
+        out.filled.clear();
+        out.filled.extend(image.index.iter().map(|&i| u8::from(i == VOID)));
+        self.nearest_of_filled(h, w, out)?;
         out.range_m.clear();
         out.range_m.extend(out.source_pixel.iter().map(|&s| image.range_m[s as usize]));
         Ok(())
@@ -134,12 +137,24 @@ impl DepthCompleter {
         is_valid: impl Fn(usize) -> bool,
         out: &mut Completed,
     ) -> Result<(), DepthError> {
+        out.filled.clear();
+        out.filled.extend((0..h * w).map(|k| u8::from(!is_valid(k))));
+        self.nearest_of_filled(h, w, out)
+    }
+
+    /// [`Self::nearest`] with the validity already in `out.filled` (0 = valid).
+    fn nearest_of_filled(&mut self, h: usize, w: usize, out: &mut Completed) -> Result<(), DepthError> {
         let n = h * w;
         out.height = h;
         out.width = w;
-        out.filled.clear();
-        out.filled.extend((0..n).map(|k| u8::from(!is_valid(k))));
-        if out.filled.iter().all(|&f| f != 0) {
+        if out.filled.len() != n {
+            return Err(DepthError::SizeMismatch {
+                what: "validity mask",
+                got: out.filled.len(),
+                expected: n,
+            });
+        }
+        if !out.filled.contains(&0) {
             return Err(DepthError::NoValidPixel);
         }
         // Pass 1: down each column, the nearest valid row (1D, exact by two sweeps). Swept row by row over all
@@ -151,6 +166,12 @@ impl DepthCompleter {
         self.last_row.clear();
         self.last_row.resize(w, u32::MAX);
         let sy = self.config.row_scale;
+        // (row_scale · gap)² for every row gap, computed as the sweeps below always did (`d = sy · gap; d · d`).
+        self.gap_d2.clear();
+        self.gap_d2.extend((0..h).map(|g| {
+            let d = sy * g as f64;
+            d * d
+        }));
         for r in 0..h {
             let (filled, d2, src) = (
                 &out.filled[r * w..(r + 1) * w],
@@ -163,8 +184,7 @@ impl DepthCompleter {
                 }
                 let lr = self.last_row[c];
                 if lr != u32::MAX {
-                    let d = sy * (r - lr as usize) as f64;
-                    d2[c] = d * d;
+                    d2[c] = self.gap_d2[r - lr as usize];
                     src[c] = lr;
                 }
             }
@@ -182,9 +202,9 @@ impl DepthCompleter {
                 }
                 let lr = self.last_row[c];
                 if lr != u32::MAX {
-                    let d = sy * (lr as usize - r) as f64;
-                    if d * d < d2[c] {
-                        d2[c] = d * d;
+                    let dd = self.gap_d2[lr as usize - r];
+                    if dd < d2[c] {
+                        d2[c] = dd;
                         src[c] = lr;
                     }
                 }
@@ -203,6 +223,8 @@ impl DepthCompleter {
         let (lo, hi) = if wrap { (-((w / 2) as i64), (w + w / 2) as i64) } else { (0, w as i64) };
         for r in 0..h {
             let f = &self.col_d2[r * w..(r + 1) * w];
+            let src_rows = &self.col_row[r * w..(r + 1) * w];
+            let out_row = &mut out.source_pixel[r * w..(r + 1) * w];
             self.env.clear();
             let mut qm = (lo.rem_euclid(w as i64)) as usize;
             for q in lo..hi {
@@ -232,14 +254,14 @@ impl DepthCompleter {
             }
             // Every column has some finite site (the image has a valid pixel, and pass 1 spreads it down its column).
             let mut k = 0usize;
-            let src_rows = &self.col_row[r * w..(r + 1) * w];
-            let out_row = &mut out.source_pixel[r * w..(r + 1) * w];
+            let env = self.env.as_slice();
+            let last = env.len().saturating_sub(1);
             for (x, o) in out_row.iter_mut().enumerate() {
                 let xf = x as f64;
-                while k + 1 < self.env.len() && self.env[k + 1].z < xf {
+                while k < last && env[k + 1].z < xf {
                     k += 1;
                 }
-                let q = self.env[k].col as usize;
+                let q = env[k].col as usize;
                 *o = (src_rows[q] as usize * w + q) as u32;
             }
         }

@@ -250,11 +250,21 @@ pub fn detect(
             angle: kp.angle(),
             response: kp.response(),
         });
-        out.descriptors.extend(
-            desc_f32[i * DESCRIPTOR_LEN..(i + 1) * DESCRIPTOR_LEN].iter().map(|&v| v.clamp(0.0, 255.0) as u8),
-        );
+        push_descriptor_u8(&desc_f32[i * DESCRIPTOR_LEN..(i + 1) * DESCRIPTOR_LEN], &mut out.descriptors);
     }
     Ok(out)
+}
+
+/// Append `v.clamp(0.0, 255.0) as u8` of every value (NaN → 0), computed branch-free so that it vectorizes:
+/// the truncation by the add-and-subtract-2^23 rounding, the byte from the float's bits.
+fn push_descriptor_u8(src: &[f32], dst: &mut Vec<u8>) {
+    const TWO_POW_23: f32 = 8_388_608.0;
+    dst.extend(src.iter().map(|&v| {
+        let c = if v >= 0.0 { v.min(255.0) } else { 0.0 };
+        let r = (c + TWO_POW_23) - TWO_POW_23;
+        let t = if r > c { r - 1.0 } else { r };
+        (t + TWO_POW_23).to_bits() as u8
+    }));
 }
 
 /// Parameters of [`match_features`].
@@ -568,6 +578,18 @@ mod tests {
         let f = detect(&img, h, w, None, &SiftConfig::default()).expect("detect");
         assert!(f.keypoints.iter().all(|k| k.x.round() >= 0.0 && k.x.round() < w as f32));
         assert!(f.keypoints.iter().any(|k| k.x < 4.0 || k.x > w as f32 - 5.0), "no keypoint near the seam");
+    }
+
+    #[test]
+    fn descriptor_conversion_is_the_saturating_cast() {
+        let src: Vec<f32> = (0..2000)
+            .map(|k| k as f32 * 0.173 - 40.0)
+            .chain([f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -0.0, 255.0, 255.5, 254.999, 1e9])
+            .collect();
+        let mut got = Vec::new();
+        push_descriptor_u8(&src, &mut got);
+        let want: Vec<u8> = src.iter().map(|&v| v.clamp(0.0, 255.0) as u8).collect();
+        assert_eq!(got, want);
     }
 
     #[test]

@@ -177,6 +177,11 @@ pub fn fast_atan2(y: f32, x: f32) -> f32 {
     if y < 0.0 { -a } else { a }
 }
 
+thread_local! {
+    /// [`RangeImage::project`]'s per-pixel keys, reused from call to call (no per-frame allocation once warm).
+    static KEYS: std::cell::RefCell<Vec<u64>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
 /// Points per block of the vectorized pixel computation in [`RangeImage::project`].
 const BLOCK: usize = 64;
 /// Pixel code of a point with a range outside the limits (or non-finite coordinates).
@@ -361,42 +366,51 @@ impl RangeImage {
             return Err(RangeError::TooManyPoints(points.len()));
         }
         let cfg = self.config;
-        // Void pixels hold +inf while projecting, so "nearer than the pixel's point" is one comparison.
-        self.range_m.fill(f32::INFINITY);
-        self.index.fill(VOID);
         let mut stats = ProjectStats { n_points: points.len(), ..Default::default() };
         let geo = Geometry::new(&cfg);
-        let mut n_in_image = 0usize;
-        let (mut code, mut range) = ([0u32; BLOCK], [0f32; BLOCK]);
-        for (b, block) in points.chunks(BLOCK).enumerate() {
-            geo.pixels(block, &mut code, &mut range);
-            let base = b * BLOCK;
-            for (l, (&k, &r)) in code.iter().zip(&range).take(block.len()).enumerate() {
-                if k >= CODE_OUT_OF_FOV {
-                    stats.n_out_of_range += usize::from(k == CODE_OUT_OF_RANGE);
-                    stats.n_out_of_fov += usize::from(k == CODE_OUT_OF_FOV);
-                    continue;
-                }
-                n_in_image += 1;
-                let k = k as usize;
-                // Strictly nearer replaces, so among equal ranges the lower point index stays.
-                if r < self.range_m[k] {
-                    self.range_m[k] = r;
-                    self.index[k] = (base + l) as u32;
+        let n_pixels = self.range_m.len();
+        KEYS.with(|keys| {
+            let mut fresh = Vec::new();
+            let mut borrowed = keys.try_borrow_mut();
+            // Re-entrance is impossible here; a fresh buffer keeps it correct anyway.
+            let keys: &mut Vec<u64> = match borrowed.as_deref_mut() {
+                Ok(k) => k,
+                Err(_) => &mut fresh,
+            };
+            // Per pixel the key `range bits << 32 | point index`: ranges are positive, so their bits order like
+            // the ranges, and the smallest key is the nearest point, the lower index among equal ranges (as when
+            // a strictly nearer point replaces the pixel's point in index order). u64::MAX = void.
+            keys.clear();
+            keys.resize(n_pixels, u64::MAX);
+            let (mut code, mut range) = ([0u32; BLOCK], [0f32; BLOCK]);
+            for (b, block) in points.chunks(BLOCK).enumerate() {
+                geo.pixels(block, &mut code, &mut range);
+                let base = (b * BLOCK) as u64;
+                for l in 0..block.len() {
+                    let k = code[l];
+                    if k < CODE_OUT_OF_FOV {
+                        let key = (u64::from(range[l].to_bits()) << 32) | (base + l as u64);
+                        if let Some(slot) = keys.get_mut(k as usize) {
+                            *slot = (*slot).min(key);
+                        }
+                    } else if k == CODE_OUT_OF_RANGE {
+                        stats.n_out_of_range += 1;
+                    } else {
+                        stats.n_out_of_fov += 1;
+                    }
                 }
             }
-        }
-        let mut n_valid = 0usize;
-        for (r, &i) in self.range_m.iter_mut().zip(&self.index) {
-            if i == VOID {
-                *r = 0.0;
-            } else {
-                n_valid += 1;
+            let mut n_valid = 0usize;
+            for ((r, i), &key) in self.range_m.iter_mut().zip(self.index.iter_mut()).zip(keys.iter()) {
+                let void = key == u64::MAX;
+                n_valid += usize::from(!void);
+                *r = if void { 0.0 } else { f32::from_bits((key >> 32) as u32) };
+                *i = if void { VOID } else { key as u32 };
             }
-        }
-        stats.n_valid_pixels = n_valid;
+            stats.n_valid_pixels = n_valid;
+        });
         // Every point that reached the image either opened a pixel or met one already holding a point.
-        stats.n_occluded = n_in_image - n_valid;
+        stats.n_occluded = stats.n_points - stats.n_out_of_range - stats.n_out_of_fov - stats.n_valid_pixels;
         Ok(stats)
     }
 

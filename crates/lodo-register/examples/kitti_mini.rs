@@ -1,7 +1,9 @@
 //! Scan-to-scan ICP odometry on kitti-mini (or any KITTI-layout folder), printing the frame-to-frame error of
 //! every pair against ground truth. A tuning aid; `lodo odometry` is the real command.
 //!
-//! `cargo run --release -p lodo-register --example kitti_mini -- [DIR] [po2po|po2pl|gicp]`
+//! `cargo run --release -p lodo-register --example kitti_mini -- [DIR] [po2po|po2pl|gicp]`; settings from the
+//! environment: `VOX_T`, `VOX_S`, `MINR`, `RANGE`, `SIGMA0`, `MINCORR`, `MAP` (local-map scans), `MAPVOX`,
+//! `DESKEW=1`, `VCORR` (KISS-ICP's KITTI vertical-angle correction, degrees).
 
 use std::time::Instant;
 
@@ -22,31 +24,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let mut cfg = IcpOdometryConfig::default();
     cfg.icp.method = method;
-    if let Ok(v) = std::env::var("VOX_T") {
-        cfg.prepare.target_voxel_m = v.parse()?;
+    /// Overwrite `slot` with the value of environment variable `name` when it is set.
+    fn env<T: std::str::FromStr>(name: &str, slot: &mut T) -> Result<(), Box<dyn std::error::Error>>
+    where
+        T::Err: std::error::Error + 'static,
+    {
+        if let Ok(v) = std::env::var(name) {
+            *slot = v.parse()?;
+        }
+        Ok(())
     }
-    if let Ok(v) = std::env::var("VOX_S") {
-        cfg.prepare.source_voxel_m = v.parse()?;
-    }
-    if let Ok(v) = std::env::var("RANGE") {
-        cfg.model_range_m = v.parse()?;
-    }
-    if let Ok(v) = std::env::var("SIGMA0") {
-        cfg.initial_sigma_m = v.parse()?;
-    }
-    if let Ok(v) = std::env::var("MINCORR") {
-        cfg.min_correspondence_m = v.parse()?;
-    }
+    env("VOX_T", &mut cfg.prepare.target_voxel_m)?;
+    env("VOX_S", &mut cfg.prepare.source_voxel_m)?;
+    env("MINR", &mut cfg.prepare.min_range_m)?;
+    env("RANGE", &mut cfg.model_range_m)?;
+    env("SIGMA0", &mut cfg.initial_sigma_m)?;
+    env("MINCORR", &mut cfg.min_correspondence_m)?;
+    env("MAP", &mut cfg.local_map_scans)?;
+    env("MAPVOX", &mut cfg.local_map_voxel_m)?;
     cfg.deskew = std::env::var("DESKEW").is_ok();
-    if let Ok(v) = std::env::var("MINR") {
-        cfg.prepare.min_range_m = v.parse()?;
-    }
-    if let Ok(v) = std::env::var("MAPVOX") {
-        cfg.local_map_voxel_m = v.parse()?;
-    }
-    if let Ok(v) = std::env::var("MAP") {
-        cfg.local_map_scans = v.parse()?;
-    }
     let vcorr_deg: Option<f64> = std::env::var("VCORR").ok().and_then(|v| v.parse().ok());
     let (mut st, mut sr, mut n, mut pairs_time) = (0.0, 0.0, 0, 0.0);
     // Signed yaw error (estimate − truth, about the LiDAR z axis): a systematic bias shows here, not in |r|.

@@ -1,5 +1,5 @@
-//! Scan-to-scan ICP odometry on kitti-mini (or any KITTI-layout folder), printing the frame-to-frame error of
-//! every pair against ground truth. A tuning aid; `lodo odometry` is the real command.
+//! ICP odometry (local map or scan-to-scan) on kitti-mini (or any KITTI-layout folder), printing the
+//! frame-to-frame error of every pair against ground truth. A tuning aid; `lodo odometry` is the real command.
 //!
 //! `cargo run --release -p lodo-register --example kitti_mini -- [DIR] [po2po|po2pl|gicp]`; settings from the
 //! environment: `VOX_T`, `VOX_S`, `MINR`, `RANGE`, `SIGMA0`, `MINCORR`, `MAP` (local-map scans), `MAPVOX`,

@@ -29,7 +29,7 @@ pub enum Method {
     MkpRansac,
     /// SIFT MKPs + RANSAC consensus + the paper's linearized system (§3.2), iterated.
     Linearized,
-    /// ICP against a local map of the last scans, point to point.
+    /// Scan-to-scan ICP, point to point.
     IcpPo2po,
     /// ICP against a local map of the last scans, point to plane.
     IcpPo2pl,
@@ -75,6 +75,11 @@ pub struct Args {
     /// Target voxel edge of the ICP methods, metres.
     #[arg(long)]
     voxel_m: Option<f32>,
+    /// Scans in the ICP methods' local map (1 = scan-to-scan). Default: 5, but 1 for icp-po2po (point-to-point
+    /// against the centroids of a multi-scan map is biased by the map's sampling: 6.7 → 19.7 cm on a simulated
+    /// sequence).
+    #[arg(long)]
+    local_map_scans: Option<usize>,
     /// Print one line per pair.
     #[arg(long)]
     verbose: bool,
@@ -275,6 +280,12 @@ fn mean_motion(root: &std::path::Path, sequences: &[String]) -> Result<Isometry3
 fn icp_config(method: IcpMethod, args: &Args) -> IcpOdometryConfig {
     let mut cfg = IcpOdometryConfig::default();
     cfg.icp.method = method;
+    if method == IcpMethod::PointToPoint {
+        cfg.local_map_scans = 1;
+    }
+    if let Some(n) = args.local_map_scans {
+        cfg.local_map_scans = n.max(1);
+    }
     if let Some(v) = args.voxel_m {
         cfg.prepare.target_voxel_m = v;
         cfg.prepare.source_voxel_m = 2.0 * v;

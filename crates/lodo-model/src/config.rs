@@ -116,6 +116,60 @@ pub struct TrainConfig {
     pub selection_subsample: Option<usize>,
     /// Intra-op threads for libtorch (results are reproducible for a fixed thread count).
     pub threads: i32,
+    /// Exact motion augmentation of whole training pairs (all three modules). `None`: off (the paper preset).
+    /// Missing in `config.json` files written before it existed, which then mean "off".
+    #[serde(default)]
+    pub motion_aug: Option<MotionAugConfig>,
+}
+
+/// Exact motion augmentation (training only). A training pair is a set of rows `(p, q)` with `q ≈ T·p`,
+/// `T = next_from_prev`. For any rigid `ΔT`, the rows `(p, ΔT·q)` with the label `ΔT·T` are an exact new sample,
+/// and every selection label is unchanged (`|ΔT·T·p − ΔT·q| = |T·p − q|`). We draw a new sensor motion
+/// `M = prev_from_next'` uniformly from the ranges below (forward travel, lateral and vertical offset, yaw, pitch,
+/// roll, independently), set `next_from_prev' = M⁻¹` and `ΔT = M⁻¹·T⁻¹`. This extends the paper's yaw
+/// augmentation (Algorithm 2, which moves only the rotation) to the whole motion, so the regressors see
+/// translations and rotations outside those of the training sequences.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionAugConfig {
+    /// Probability that a training pair is replaced by an augmented copy at a step (fresh draw every step).
+    pub fraction: f64,
+    /// Range `[min, max]` of the sensor's forward travel per frame (LiDAR +x), metres.
+    pub forward_m: [f64; 2],
+    /// Bound of the lateral (LiDAR y) offset per frame, metres: uniform in `[−b, b]`.
+    pub lateral_m: f64,
+    /// Bound of the vertical (LiDAR z) offset per frame, metres.
+    pub vertical_m: f64,
+    /// Bound of the yaw change per frame (about LiDAR z), degrees.
+    pub yaw_deg: f64,
+    /// Bound of the pitch change per frame (about LiDAR y), degrees.
+    pub pitch_deg: f64,
+    /// Bound of the roll change per frame (about LiDAR x), degrees.
+    pub roll_deg: f64,
+    /// `false`: the new rotation is drawn within the yaw / pitch / roll bounds, independently of the pair's own.
+    /// `true`: the pair keeps its own rotation, turned further by a random yaw / pitch / roll within the bounds
+    /// (a perturbation: the rotations stay realistic and the bounds can be small); only the translation is drawn
+    /// anew.
+    #[serde(default)]
+    pub keep_rotation: bool,
+}
+
+impl Default for MotionAugConfig {
+    /// The fast preset's: half the pairs, 0–1.6 m forward (KITTI's fastest sequences move ~1.3 m per scan), ±0.1 m
+    /// lateral, ±0.05 m vertical; the pair's own rotation turned by up to ±1° yaw, ±0.2° pitch and roll (this beat
+    /// drawing the rotation anew within ±4° / ±1°, see docs/model.md).
+    fn default() -> Self {
+        Self {
+            fraction: 0.5,
+            forward_m: [0.0, 1.6],
+            lateral_m: 0.1,
+            vertical_m: 0.05,
+            yaw_deg: 1.0,
+            pitch_deg: 0.2,
+            roll_deg: 0.2,
+            keep_rotation: true,
+        }
+    }
 }
 
 /// A complete run configuration: what `config.json` in a run folder holds.
@@ -248,7 +302,8 @@ impl ModelConfig {
 }
 
 impl LodoConfig {
-    /// Default of `lodo train`: fast widths, batch 32, selection trained on 256 of the 1000 rows, 12 minutes.
+    /// Default of `lodo train`: fast widths, batch 32, selection trained on 256 of the 1000 rows, 12 minutes,
+    /// motion augmentation on.
     pub fn fast() -> Self {
         Self {
             seed: 1,
@@ -260,10 +315,12 @@ impl LodoConfig {
                 max_minutes: Some(12.0),
                 selection_subsample: Some(256),
                 threads: 2,
+                motion_aug: Some(MotionAugConfig::default()),
             },
         }
     }
-    /// The paper's settings: PointNet widths, Adam 1e-4, batch 128, all 1000 rows, no time limit.
+    /// The paper's settings: PointNet widths, Adam 1e-4, batch 128, all 1000 rows, no time limit, no motion
+    /// augmentation (only the paper's yaw augmentation).
     pub fn paper() -> Self {
         Self {
             seed: 1,
@@ -275,6 +332,7 @@ impl LodoConfig {
                 max_minutes: None,
                 selection_subsample: None,
                 threads: 2,
+                motion_aug: None,
             },
         }
     }
@@ -361,6 +419,23 @@ impl LodoConfig {
         }
         if self.train.batch_size == 0 || self.train.learning_rate <= 0.0 || self.train.threads <= 0 {
             return bad("train: batch_size, learning_rate and threads must be positive".into());
+        }
+        if let Some(a) = &self.train.motion_aug {
+            let finite = [a.fraction, a.forward_m[0], a.forward_m[1], a.lateral_m, a.vertical_m]
+                .into_iter()
+                .chain([a.yaw_deg, a.pitch_deg, a.roll_deg])
+                .all(f64::is_finite);
+            if !finite || !(0.0..=1.0).contains(&a.fraction) {
+                return bad("train.motion_aug: values must be finite, fraction in [0, 1]".into());
+            }
+            if a.forward_m[0] > a.forward_m[1] {
+                return bad("train.motion_aug.forward_m: [min, max] with min <= max".into());
+            }
+            if [a.lateral_m, a.vertical_m, a.yaw_deg, a.pitch_deg, a.roll_deg].iter().any(|&x| x < 0.0)
+                || [a.yaw_deg, a.pitch_deg, a.roll_deg].iter().any(|&x| x >= 90.0)
+            {
+                return bad("train.motion_aug: bounds must be >= 0 (angles below 90°)".into());
+            }
         }
         if m.input.point_scale_m <= 0.0 || m.input.diff_scale_m <= 0.0 {
             return bad("input scales must be positive".into());

@@ -15,14 +15,14 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use nalgebra::{Isometry3, UnitQuaternion};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rand::{RngExt, SeedableRng, seq::SliceRandom};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Reduction, Tensor, nn::ModuleT};
 
 use crate::adam::Adam;
-use crate::config::LodoConfig;
+use crate::config::{LodoConfig, MotionAugConfig};
 use crate::data::MkpSequence;
 use crate::model::{MODULES, Networks, read_tensors, write_tensors};
 use crate::quat::{vector_from_rotation, yaw};
@@ -272,6 +272,85 @@ fn augment(
     let p = sel.narrow(2, 0, 3);
     let q = sel.narrow(2, 3, 3).bmm(&yt);
     (Tensor::cat(&[p, q], 2), Tensor::from_slice(&tgt).view([b, 3]))
+}
+
+/// A new training motion for the pair whose ground truth is `original` (`next_from_prev`): a sensor motion
+/// `M = prev_from_next'` whose translation is drawn uniformly from the ranges of `cfg` and whose rotation is drawn
+/// within its bounds (or, with `keep_rotation`, is the original one turned by such a draw); returns `M⁻¹`.
+pub fn draw_motion<R: rand::Rng + ?Sized>(
+    original: &Isometry3<f64>,
+    cfg: &MotionAugConfig,
+    rng: &mut R,
+) -> Isometry3<f64> {
+    let mut sym = |b: f64| if b > 0.0 { rng.random_range(-b..=b) } else { 0.0 };
+    let (lat, vert) = (sym(cfg.lateral_m), sym(cfg.vertical_m));
+    let (roll, pitch, yaw) =
+        (sym(cfg.roll_deg.to_radians()), sym(cfg.pitch_deg.to_radians()), sym(cfg.yaw_deg.to_radians()));
+    let [lo, hi] = cfg.forward_m;
+    let fwd = if hi > lo { rng.random_range(lo..=hi) } else { lo };
+    let drawn = UnitQuaternion::from_euler_angles(roll, pitch, yaw);
+    let rotation = if cfg.keep_rotation { original.inverse().rotation * drawn } else { drawn };
+    Isometry3::from_parts(Translation3::new(fwd, lat, vert), rotation).inverse()
+}
+
+/// The rigid maps of exact motion augmentation (training only; see [`MotionAugConfig`]), one per pair: with
+/// probability `cfg.fraction` the pair gets a new motion `T'` ([`draw_motion`]) and its map is `ΔT = T'·T⁻¹`
+/// (`T` = its ground-truth `next_from_prev`), otherwise the identity.
+pub fn motion_deltas<R: rand::Rng + ?Sized>(
+    motions: &[Isometry3<f64>],
+    cfg: &MotionAugConfig,
+    rng: &mut R,
+) -> Vec<Isometry3<f64>> {
+    motions
+        .iter()
+        .map(|m| {
+            if cfg.fraction > 0.0 && rng.random_bool(cfg.fraction.min(1.0)) {
+                draw_motion(m, cfg, rng) * m.inverse()
+            } else {
+                Isometry3::identity()
+            }
+        })
+        .collect()
+}
+
+/// Apply per-pair maps `ΔT` to a batch: `rows` is `[B, N, 6]` (`p` in frame i, `q` in frame i+1); each pair's `q`
+/// become `ΔT·q`, its label `ΔT·T`, and `p` is unchanged. The selection labels (residuals) stay exact, since
+/// `|ΔT·T·p − ΔT·q| = |T·p − q|`. Filler rows are moved too; they are masked everywhere. Returns rows and labels.
+pub fn apply_motion_deltas(
+    rows: &Tensor,
+    motions: &[Isometry3<f64>],
+    deltas: &[Isometry3<f64>],
+) -> (Tensor, Vec<Isometry3<f64>>) {
+    let b = motions.len() as i64;
+    let mut rt = Vec::with_capacity(motions.len() * 9);
+    let mut tr = Vec::with_capacity(motions.len() * 3);
+    for d in deltas {
+        // Row vectors: q' = q · Rᵀ + t.
+        let r = d.rotation.to_rotation_matrix().matrix().transpose();
+        for i in 0..3 {
+            for j in 0..3 {
+                rt.push(r[(i, j)] as f32);
+            }
+        }
+        tr.extend(d.translation.vector.iter().map(|&x| x as f32));
+    }
+    let rt = Tensor::from_slice(&rt).view([b, 3, 3]);
+    let tr = Tensor::from_slice(&tr).view([b, 1, 3]);
+    let p = rows.narrow(2, 0, 3);
+    let q = rows.narrow(2, 3, 3).bmm(&rt) + tr;
+    let labels = deltas.iter().zip(motions).map(|(d, m)| d * m).collect();
+    (Tensor::cat(&[p, q], 2), labels)
+}
+
+/// Exact motion augmentation of a batch: [`motion_deltas`] then [`apply_motion_deltas`].
+pub fn augment_motion<R: rand::Rng + ?Sized>(
+    rows: &Tensor,
+    motions: &[Isometry3<f64>],
+    cfg: &MotionAugConfig,
+    rng: &mut R,
+) -> (Tensor, Vec<Isometry3<f64>>) {
+    let deltas = motion_deltas(motions, cfg, rng);
+    apply_motion_deltas(rows, motions, &deltas)
 }
 
 fn epoch_rng(seed: u64, epoch: usize, stream: u64) -> ChaCha8Rng {
@@ -565,8 +644,18 @@ fn train_step(
 ) -> (f64, f64, f64) {
     let mc = &config.model;
     let thr = mc.selection.label_threshold_m;
+    // (0) motion augmentation: one map per pair, the same for both steps of this batch.
+    let deltas = config.train.motion_aug.as_ref().filter(|a| a.fraction > 0.0).map(|a| {
+        let motions: Vec<Isometry3<f64>> = chunk.iter().map(|r| seqs[r.seq].next_from_prev[r.pair]).collect();
+        motion_deltas(&motions, a, rng)
+    });
+    let apply = |batch: Batch| -> Batch {
+        let Some(d) = &deltas else { return batch };
+        let (rows, motions) = apply_motion_deltas(&batch.rows, &batch.motions, d);
+        Batch { rows, motions, ..batch }
+    };
     // (1) selection
-    let sub = make_batch(seqs, chunk, config.train.selection_subsample, thr, rng);
+    let sub = apply(make_batch(seqs, chunk, config.train.selection_subsample, thr, rng));
     opts.selection.zero_grad();
     let logits = nets.selection.forward_t(&nets.encode(&sub.rows, &sub.mask), true);
     let sel_loss = selection_loss(&logits, &sub.labels, &sub.mask);
@@ -575,7 +664,7 @@ fn train_step(
 
     // (2) regressors on the top-k of all rows
     let full = if config.train.selection_subsample.is_some() {
-        make_batch(seqs, chunk, None, thr, rng)
+        apply(make_batch(seqs, chunk, None, thr, rng))
     } else {
         sub
     };

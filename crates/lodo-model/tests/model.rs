@@ -4,13 +4,15 @@
 use std::collections::HashMap;
 
 use approx::assert_relative_eq;
+use lodo_model::config::MotionAugConfig;
 use lodo_model::data::{SyntheticSpec, load_sequence, load_sequences, synthetic_sequence, write_sequence};
 use lodo_model::model::{Networks, read_tensors, write_tensors};
 use lodo_model::nets::encode_rows;
 use lodo_model::quat::{rotation_from_vector, vector_from_rotation};
-use lodo_model::train::{Silent, TrainData, l2_loss, selection_loss, train};
+use lodo_model::train::{Silent, TrainData, augment_motion, l2_loss, selection_loss, train};
 use lodo_model::{LodoConfig, LodoNet, MkpFrontEnd, ModelError, MotionSource, Odometry};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Point3, UnitQuaternion, Vector3};
+use rand::SeedableRng;
 use tch::{Kind, Tensor, nn::ModuleT};
 
 fn tiny() -> LodoConfig {
@@ -152,6 +154,7 @@ fn tiny_batch_can_be_overfit() {
     c.train.learning_rate = 3e-3;
     c.train.selection_subsample = None;
     c.model.rotation.aug_ratio = None;
+    c.train.motion_aug = None;
     let data = TrainData { train: std::slice::from_ref(&seq), val: std::slice::from_ref(&seq) };
     let s = train(dir.path(), &data, &c, &mut Silent).unwrap();
     let first = &s.history[0];
@@ -282,6 +285,74 @@ fn quaternion_sign_convention_round_trips() {
     // Too long vectors are clamped, not NaN.
     let q = rotation_from_vector([2.0, 0.0, 0.0]);
     assert!(q.w.is_finite());
+}
+
+#[test]
+fn motion_augmentation_labels_are_exact() {
+    // Noise-free, outlier-free pairs: q = T·p exactly for every real row.
+    let seq = synthetic_sequence(&SyntheticSpec {
+        pairs: 16,
+        rows: 50,
+        seed: 11,
+        outlier_fraction: 0.0,
+        filler_fraction: 0.1,
+        noise_m: 0.0,
+    });
+    let (b, n) = (seq.len() as i64, seq.rows as i64);
+    let rows = Tensor::from_slice(&seq.mkps).view([b, n, 6]);
+    let cfg = MotionAugConfig { fraction: 1.0, ..Default::default() };
+    let drawn =
+        MotionAugConfig { keep_rotation: false, yaw_deg: 4.0, pitch_deg: 1.0, roll_deg: 1.0, ..cfg.clone() };
+    let mut labels = Vec::new();
+    for c in [&drawn, &cfg] {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let (aug, new_labels) = augment_motion(&rows, &seq.next_from_prev, c, &mut rng);
+        labels = new_labels;
+        assert_eq!(aug.size(), [b, n, 6]);
+        let aug: Vec<f32> = Vec::try_from(aug.flatten(0, -1)).unwrap();
+        let mut worst = 0.0f64;
+        for (i, (label, old)) in labels.iter().zip(&seq.next_from_prev).enumerate() {
+            // A new motion in the configured ranges (sensor motion = label⁻¹), far from the original one.
+            let sensor = label.inverse();
+            assert!((0.0..=1.6).contains(&sensor.translation.x), "forward {}", sensor.translation.x);
+            assert!(sensor.translation.y.abs() <= 0.1 && sensor.translation.z.abs() <= 0.05);
+            // The rotation: drawn within the bounds, or the pair's own turned by at most the bounds (≤ their sum).
+            let turned =
+                if c.keep_rotation { label.rotation * old.rotation.inverse() } else { sensor.rotation };
+            let bound = (c.yaw_deg + c.pitch_deg + c.roll_deg).to_radians();
+            assert!(turned.angle() <= bound + 1e-9, "rotation {} > {bound}", turned.angle());
+            assert!((label.translation.vector - old.translation.vector).norm() > 1e-3, "pair {i} not moved");
+            for r in 0..seq.rows {
+                if seq.pair_mask(i)[r] == 0 {
+                    continue;
+                }
+                let row = &aug[(i * seq.rows + r) * 6..][..6];
+                let orig = &seq.pair_mkps(i)[r * 6..][..6];
+                assert_eq!(row[..3], orig[..3], "p must not change");
+                let p = Point3::new(f64::from(row[0]), f64::from(row[1]), f64::from(row[2]));
+                let q = Point3::new(f64::from(row[3]), f64::from(row[4]), f64::from(row[5]));
+                worst = worst.max((label * p - q).norm());
+            }
+        }
+        assert!(worst < 1e-4, "augmented label does not map p to q': worst residual {worst} m");
+    }
+    // Seeded: the same draw again; fraction 0 leaves everything as it was.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let (_, again) = augment_motion(&rows, &seq.next_from_prev, &cfg, &mut rng);
+    assert_eq!(again, labels);
+    let off = MotionAugConfig { fraction: 0.0, ..Default::default() };
+    let (same, same_labels) = augment_motion(&rows, &seq.next_from_prev, &off, &mut rng);
+    assert_eq!(same_labels, seq.next_from_prev);
+    assert!(same.allclose(&rows, 0.0, 1e-6, false));
+    // On by default in the fast preset, off in the paper preset, and switchable with --set.
+    assert!(LodoConfig::fast().train.motion_aug.is_some());
+    assert!(LodoConfig::paper().train.motion_aug.is_none());
+    let mut c = LodoConfig::fast();
+    c.set("motion_aug.fraction=0.25").unwrap();
+    assert_eq!(c.train.motion_aug.as_ref().map(|a| a.fraction), Some(0.25));
+    assert!(c.set("motion_aug.fraction=2").is_err());
+    c.set("motion_aug=null").unwrap();
+    assert!(c.train.motion_aug.is_none());
 }
 
 #[test]

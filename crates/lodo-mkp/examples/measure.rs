@@ -1,7 +1,7 @@
 //! Measure the front end on the kitti-mini pairs: per pair keypoints, matches, real MKPs, good MKPs (GT residual
 //! < 0.3 m) and per-stage times. Parameters can be overridden for tuning:
 //! `cargo run --release -p lodo-mkp --example measure -- [preset] [key=value ...]`
-//! keys: sigma, ct (contrast threshold), edge, layers, nfeat, ratio, wc, wr, mutual (0/1), mask (0/1),
+//! keys: sigma, ct (contrast threshold), edge, layers, nfeat, ratio, wc, wr, scale (max SIFT size ratio), mutual (0/1), mask (0/1),
 //! ground (off|det|static), slope (deg), base (min baseline m), shift (columns, for ground=static).
 use std::time::Instant;
 
@@ -27,6 +27,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "ratio" => cfg.matching.ratio = v.parse()?,
             "wc" => cfg.matching.window_cols = v.parse()?,
             "wr" => cfg.matching.window_rows = v.parse()?,
+            "scale" => cfg.matching.max_scale_ratio = v.parse()?,
             "mutual" => cfg.matching.mutual = v == "1",
             "mask" => cfg.sift_on_real_pixels_only = v == "1",
             "ground" => ground_mode = Some(v.to_string()),
@@ -99,11 +100,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         }
                         let dv = inf.pixel_next[1] - inf.pixel_prev[1];
                         eprintln!(
-                            "D {} {du:.1} {dv:.1} {:.3} {:.3} {:.1}",
+                            "D {id} {} {du:.1} {dv:.1} {:.3} {:.3} {:.1} {:.1} {:.2} {:.2} {:.2}",
                             u8::from(res[k] < 0.3),
                             res[k],
                             inf.ratio,
-                            inf.pixel_prev[1]
+                            inf.pixel_prev[1],
+                            inf.pixel_prev[0],
+                            m.rows[k][0],
+                            m.rows[k][1],
+                            m.rows[k][2]
                         );
                     }
                 }

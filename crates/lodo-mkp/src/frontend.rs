@@ -110,7 +110,10 @@ impl FrontEndConfig {
             sift: SiftConfig::default(),
             sift_on_real_pixels_only: true,
             exclude_ground: GroundExclusion::Detection(GroundConfig::default()),
-            matching: MatchConfig::default(),
+            // Lowe ratio 0.85 rather than 0.8: Lowe's 0.8 was chosen against a database of tens of thousands of
+            // descriptors; the window leaves ~30 candidates per keypoint, so a wrong second-best rarely comes close
+            // and a looser ratio keeps more correct matches (docs/frontend.md, "Session 2: seq 04").
+            matching: MatchConfig { ratio: 0.85, ..MatchConfig::default() },
             min_mkps: 3,
             rows_per_pair: ROWS_PER_PAIR,
         };

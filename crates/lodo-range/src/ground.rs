@@ -13,6 +13,11 @@
 //! [`GroundConfig::min_baseline_m`] away horizontally (the lowest one while none is), and the horizontal run is taken
 //! as at least that baseline. A wall still fails within a few rows: its points stack up with no horizontal run, so
 //! their height above the reference grows while the baseline does not.
+//!
+//! Near-ground band: the slope pass misses near-field road where a column's run never started or stopped early
+//! (the car body's shadow, a gap of void rows, a curb), and low structures (curbs, verges) that are as static from
+//! frame to frame as the road. Every valid point within [`GroundConfig::near_range_m`] horizontally and less than
+//! [`GroundConfig::near_band_m`] above the mean height of the slope-segmented ground is therefore ground too.
 
 use crate::{RangeError, RangeImage, VOID};
 
@@ -32,11 +37,26 @@ pub struct GroundConfig {
     /// Shortest horizontal run over which a slope is measured, metres. Default 0.5 m (≈ 4 ring spacings near the
     /// car; a 2 cm range error then tilts the segment by 2°, not 10°).
     pub min_baseline_m: f32,
+    /// Near-ground band, metres: after the slope pass, every valid point within [`Self::near_range_m`]
+    /// (horizontally) lying less than this above the mean height of the slope-segmented ground is ground too.
+    /// Default 0.2 m: road markings, curbs, verges and the road itself where the slope pass stopped early (body
+    /// shadow, a gap, a noisy ring) look the same in every frame, like the road, and match in place. 0 turns it off.
+    pub near_band_m: f32,
+    /// Horizontal range of the near-ground band, metres. Default 15 m: farther away a few centimetres of road
+    /// slope or sensor pitch already exceed the band.
+    pub near_range_m: f32,
 }
 
 impl Default for GroundConfig {
     fn default() -> Self {
-        Self { max_slope_deg: 10.0, start_below_z_m: -1.0, max_row_gap: 3, min_baseline_m: 0.5 }
+        Self {
+            max_slope_deg: 10.0,
+            start_below_z_m: -1.0,
+            max_row_gap: 3,
+            min_baseline_m: 0.5,
+            near_band_m: 0.2,
+            near_range_m: 15.0,
+        }
     }
 }
 
@@ -52,12 +72,20 @@ impl GroundConfig {
                 self.max_row_gap, self.start_below_z_m, self.min_baseline_m
             )));
         }
+        let finite_non_negative = |x: f32| x.is_finite() && x >= 0.0;
+        if !finite_non_negative(self.near_band_m) || !finite_non_negative(self.near_range_m) {
+            return Err(RangeError::InvalidConfig(format!(
+                "ground near_band_m {} / near_range_m {}",
+                self.near_band_m, self.near_range_m
+            )));
+        }
         Ok(())
     }
 }
 
 /// Label the ground pixels of `image` (projected from `points`): `out[k] = 1` on ground, `0` elsewhere (void pixels
-/// are never ground). `out` is resized to `height × width` and reused. Returns the number of ground pixels.
+/// are never ground). `out` is resized to `height × width` and reused. Returns the number of ground pixels (slope
+/// pass and near-ground band together).
 /// Cost O(H·W) plus the backward search for the reference point, which stops after a few ground points on real
 /// ground (the horizontal distance grows with every ring).
 /// Errors if `config` is invalid or `image` names a point index outside `points`.
@@ -73,6 +101,7 @@ pub fn segment_ground(
     out.resize(h * w, 0);
     let tan_max = config.max_slope_deg.to_radians().tan();
     let mut n_ground = 0usize;
+    let mut sum_z = 0f64;
     let b2 = config.min_baseline_m * config.min_baseline_m;
     // The ground points of the current column, bottom first.
     let mut run: Vec<[f32; 3]> = Vec::with_capacity(h);
@@ -110,8 +139,27 @@ pub fn segment_ground(
             }
             out[k] = 1;
             n_ground += 1;
+            sum_z += f64::from(p[2]);
             run.push(p);
             last = Some(row);
+        }
+    }
+    if config.near_band_m > 0.0 && n_ground > 0 {
+        // The near-ground band around the mean height of the slope-segmented ground (the road level).
+        let z_max = (sum_z / n_ground as f64) as f32 + config.near_band_m;
+        let r2_max = config.near_range_m * config.near_range_m;
+        for (g, &i) in out.iter_mut().zip(&image.index) {
+            if *g != 0 || i == VOID {
+                continue;
+            }
+            // Indices were checked against `points` in the slope pass; `get` keeps it panic-free regardless.
+            if let Some(p) = points.get(i as usize)
+                && p[2] < z_max
+                && p[0] * p[0] + p[1] * p[1] < r2_max
+            {
+                *g = 1;
+                n_ground += 1;
+            }
         }
     }
     Ok(n_ground)
@@ -176,6 +224,48 @@ mod tests {
         assert!(wall > 100 && road > 1000);
         assert_eq!(wall_ground, 0, "wall pixels labelled ground");
         assert!(road_ground as f64 > 0.95 * road as f64, "{road_ground} of {road} road pixels");
+    }
+
+    #[test]
+    fn near_ground_band_takes_a_low_curb() {
+        // The road scene plus a 12 cm high, 1 m deep kerb block 6–7 m to the left: the slope pass stops at its
+        // face (steep), the band takes it; without the band it is not ground.
+        let mut pts = scene();
+        for ring in 0..64 {
+            let pitch = (2.0 - 26.9 * ring as f32 / 63.0).to_radians();
+            for a in 0..2048 {
+                let yaw = (a as f32 / 2048.0) * std::f32::consts::TAU - std::f32::consts::PI;
+                let d = [pitch.cos() * yaw.cos(), pitch.cos() * yaw.sin(), pitch.sin()];
+                // Top face of the block: y in [6, 7], |x| < 3, z = −1.61.
+                if d[2] < 0.0 {
+                    let t = -1.61 / d[2];
+                    let (x, y) = (t * d[0], t * d[1]);
+                    if (6.0..7.0).contains(&y) && x.abs() < 3.0 {
+                        pts.push([x, y, -1.61, 0.0]);
+                    }
+                }
+            }
+        }
+        let mut img = RangeImage::new(RangeConfig::default()).unwrap();
+        img.project(&pts).unwrap();
+        let kerb_ground = |cfg: &GroundConfig| {
+            let mut g = Vec::new();
+            segment_ground(&img, &pts, cfg, &mut g).unwrap();
+            let (mut n, mut k) = (0, 0);
+            for (&gk, &i) in g.iter().zip(&img.index) {
+                if i != VOID && (pts[i as usize][2] + 1.61).abs() < 1e-3 {
+                    n += 1;
+                    k += usize::from(gk);
+                }
+            }
+            (k, n)
+        };
+        let (k_on, n) = kerb_ground(&GroundConfig::default());
+        assert!(n > 50, "{n} kerb pixels");
+        assert!(k_on as f64 > 0.9 * n as f64, "band: {k_on} of {n} kerb pixels ground");
+        let (k_off, _) = kerb_ground(&GroundConfig { near_band_m: 0.0, ..Default::default() });
+        assert!(k_off < k_on, "without the band {k_off}, with {k_on}");
+        assert!(GroundConfig { near_band_m: -1.0, ..Default::default() }.validate().is_err());
     }
 
     #[test]

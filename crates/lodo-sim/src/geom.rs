@@ -7,6 +7,9 @@
 
 use crate::rng::{hash, unit_f64};
 
+/// Cell size of the porous media's fixed structure, metres (a leaf clump).
+const POROUS_CELL_M: f64 = 0.15;
+
 /// A 3-vector of f64 (kept as plain arrays: the hot loop wants no abstraction cost).
 pub type V3 = [f64; 3];
 
@@ -245,9 +248,14 @@ impl Prepared {
         }?;
         let (t_in, t_out, normal) = hit;
         let t = if self.free_path_m > 0.0 {
-            // Porous: exponential free path from the entry point; pass through when it exceeds the exit.
-            let u = unit_f64(hash(&[ray.key, u64::from(prim_id)])).max(1e-12);
-            let t = t_in.max(0.0) + (-u.ln()) * f64::from(self.free_path_m);
+            // Porous: exponential free path from the entry point; pass through when it exceeds the exit. The
+            // random number belongs to the entry point's cell (POROUS_CELL_M), not to the ray, so foliage has a
+            // fixed clumpy structure that the next scan sees again, as real leaves are.
+            let t_entry = t_in.max(0.0);
+            let cell =
+                |a: usize| ((ray.origin[a] + t_entry * ray.dir[a]) / POROUS_CELL_M).floor() as i64 as u64;
+            let u = unit_f64(hash(&[u64::from(prim_id), cell(0), cell(1), cell(2)])).max(1e-12);
+            let t = t_entry + (-u.ln()) * f64::from(self.free_path_m);
             if t > t_out {
                 return None;
             }
@@ -470,22 +478,29 @@ mod tests {
 
     #[test]
     fn porous_ellipsoid_lets_some_rays_through() {
-        let mut p = solid(Shape::Ellipsoid { center: [10.0, 0.0, 0.0], radii: [2.0, 2.0, 2.0] });
-        p.free_path_m = 2.0;
+        // A large sphere (r 20 m, free path 20 m) and parallel rays 0.2 m apart (more than the 0.15 m cells of
+        // the fixed foliage structure, so every ray draws its own free path).
+        let mut p = solid(Shape::Ellipsoid { center: [100.0, 0.0, 0.0], radii: [20.0, 20.0, 20.0] });
+        p.free_path_m = 20.0;
         let mut through = 0;
         let mut depth = 0.0;
-        for k in 0..2000u64 {
-            let r = Ray { origin: [0.0; 3], dir: [1.0, 0.0, 0.0], key: k };
-            match p.intersect(&r, 100.0, 3) {
+        for k in 0..2025u64 {
+            let (y, z) = ((k % 45) as f64 * 0.2 - 4.5, (k / 45) as f64 * 0.2 - 4.5);
+            let r = Ray { origin: [0.0, y, z], dir: [1.0, 0.0, 0.0], key: k };
+            match p.intersect(&r, 1000.0, 3) {
                 Some(h) => {
-                    assert!(h.t >= 8.0 && h.t <= 12.0);
-                    depth += h.t - 8.0;
+                    assert!(h.t >= 80.0 && h.t <= 120.0);
+                    depth += h.t - 80.0;
                 }
                 None => through += 1,
             }
         }
-        // P(free path > 4 m) = exp(-2) ≈ 13.5 %
-        assert!((150..400).contains(&through), "{through}");
+        // P(free path > chord 38-40 m) = exp(-1.9..-2) ≈ 13.5-15 % of 2025 ≈ 270-300
+        assert!((200..380).contains(&through), "{through}");
         assert!(depth > 0.0);
+        // The structure is fixed: the same entry cell gives the same depth for another ray (another key).
+        let a = p.intersect(&Ray { origin: [0.0, 0.01, 0.01], dir: [1.0, 0.0, 0.0], key: 1 }, 1000.0, 3);
+        let b = p.intersect(&Ray { origin: [0.0, 0.02, 0.02], dir: [1.0, 0.0, 0.0], key: 2 }, 1000.0, 3);
+        assert_eq!(a.map(|h| (h.t * 10.0).round()), b.map(|h| (h.t * 10.0).round()));
     }
 }

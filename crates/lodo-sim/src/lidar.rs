@@ -11,6 +11,9 @@ use crate::rng::{fast_normal, hash, mix64, normal_from, unit_f64};
 use crate::sensor::SensorModel;
 use crate::world::World;
 
+/// Signal level above which detection is decided by a bound (see `shade`).
+const SURE_SIGNAL: f64 = 8.0;
+
 /// One return before output: point in the LiDAR frame, reflectance and label.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Return {
@@ -107,6 +110,12 @@ pub fn render_scan(
                 )
         })
         .collect();
+    // Detection probability at SURE_SIGNAL (see `shade`); the bound behind the shortcut needs γ ≤ 1.
+    let sure_p = if sensor.incidence_exponent <= 1.0 {
+        1.0 / (1.0 + SURE_SIGNAL.powf(-1.0 / sensor.detection_softness))
+    } else {
+        -1.0
+    };
     // Beams low enough for some body-shadow sector (the azimuth test is only needed for those).
     let low_beam: Vec<bool> =
         sensor.elevations_deg.iter().map(|&el| sensor.ego_blocked.iter().any(|s| el < s.below_deg)).collect();
@@ -175,7 +184,7 @@ pub fn render_scan(
             }
             let Some((hit, material, label, object)) = best else { continue };
             let rate = sensor.beam_return_rate.get(b).copied().unwrap_or(1.0);
-            *slot = shade(sensor, &ray, &hit, material, label, object, bias[b], rate, &dl, &ol);
+            *slot = shade(sensor, &ray, &hit, material, label, object, bias[b], rate, &dl, &ol, sure_p);
         }
     });
     out.points.clear();
@@ -205,6 +214,7 @@ fn shade(
     beam_rate: f64,
     dl: &Vector3<f64>,
     origin_l: &Vector3<f64>,
+    sure_p: f64,
 ) -> Option<Return> {
     let m = MATERIALS.get(material as usize)?;
     let r = hit.t;
@@ -218,10 +228,16 @@ fn shade(
         return None;
     }
     // signal = rho · cos^γ · (R/r)²; P(detect) = logistic(ln(signal) / softness) = 1 / (1 + signal^(-1/softness)).
-    let signal = rho * cos_i.powf(sensor.incidence_exponent) * (sensor.detection_range_m / r).powi(2);
-    let p_detect = 1.0 / (1.0 + signal.powf(-1.0 / sensor.detection_softness));
-    if u(3) >= p_detect {
-        return None;
+    // Shortcut without the two powers: for γ ≤ 1, cos^γ ≥ cos, so rho · cos · (R/r)² ≥ SURE_SIGNAL implies
+    // P(detect) ≥ `sure_p` (the logistic at SURE_SIGNAL); most near returns are decided by that bound alone.
+    let range_factor = (sensor.detection_range_m / r).powi(2);
+    let u3 = u(3);
+    if !(rho * cos_i * range_factor >= SURE_SIGNAL && u3 < sure_p) {
+        let signal = rho * cos_i.powf(sensor.incidence_exponent) * range_factor;
+        let p_detect = 1.0 / (1.0 + signal.powf(-1.0 / sensor.detection_softness));
+        if u3 >= p_detect {
+            return None;
+        }
     }
     let sigma = sensor.range_noise_m + sensor.range_noise_per_m * r;
     let range = r + bias + sigma * fast_normal(mix64(ray.key ^ 0x4A4A));

@@ -32,7 +32,7 @@ pub use grid::{GICP_EPSILON, PrepareConfig, PreparedScan};
 pub use icp::{IcpConfig, IcpMethod, register};
 pub use kabsch::{COINCIDENT_SPREAD_M, COLLINEAR_RATIO, kabsch};
 pub use linearized::{LinearizedConfig, linearized};
-pub use odometry::{AdaptiveThreshold, IcpOdometry, IcpOdometryConfig, OdometryStep};
+pub use odometry::{AdaptiveThreshold, IcpOdometry, IcpOdometryConfig, OdometryStep, PreparedInput};
 pub use ransac::{RansacConfig, RansacEstimate, ransac};
 pub use types::{Degeneracy, Mkp, Registration};
 

@@ -105,6 +105,16 @@ pub struct OdometryStep {
     pub predicted: Isometry3<f64>,
 }
 
+/// A scan made ready for [`IcpOdometry::push_prepared`] by [`IcpOdometry::prepare`].
+#[derive(Debug, Clone)]
+pub struct PreparedInput {
+    scan: PreparedScan,
+    /// Range-filtered points for the local map (thinned), when the map is on.
+    kept: Option<Vec<[f32; 3]>>,
+    /// The local map as the pair's target (built from the scans before this one), when the map is on.
+    map_target: Option<PreparedScan>,
+}
+
 /// ICP odometry (scan-to-local-map, or scan-to-scan) over a stream of scans.
 #[derive(Debug, Clone)]
 pub struct IcpOdometry {
@@ -154,6 +164,14 @@ impl IcpOdometry {
         points: impl IntoIterator<Item = [f32; 3]>,
         guess: Option<(Isometry3<f64>, f64)>,
     ) -> Result<Option<OdometryStep>> {
+        let input = self.prepare(points)?;
+        self.push_prepared(input, guess)
+    }
+
+    /// The part of [`Self::push_with_guess`] that does not need the guess: filtering, deskewing, voxel grid and
+    /// normals of the new scan, and the local map's target grid. It borrows the tracker immutably, so a caller can run it while it computes the
+    /// guess (the hybrid runs it beside the SIFT front end), then hand it to [`Self::push_prepared`].
+    pub fn prepare(&self, points: impl IntoIterator<Item = [f32; 3]>) -> Result<PreparedInput> {
         let deskew = if self.config.deskew && self.prev.is_some() {
             // Time s ∈ [0, 1] from azimuth; the point moves to the mid-sweep frame: exp((s − ½)·log(prev_from_next)).
             let prev_from_next = self.last_motion.inverse();
@@ -187,6 +205,21 @@ impl IcpOdometry {
         } else {
             (PreparedScan::new(points, &self.config.prepare)?, None)
         };
+        let map_target = if use_map && self.map.len() > 1 {
+            Some(PreparedScan::new(self.map.iter().flatten().copied(), &self.config.prepare)?)
+        } else {
+            None
+        };
+        Ok(PreparedInput { scan, kept, map_target })
+    }
+
+    /// Register a scan made ready by [`Self::prepare`] (see [`Self::push_with_guess`]).
+    pub fn push_prepared(
+        &mut self,
+        input: PreparedInput,
+        guess: Option<(Isometry3<f64>, f64)>,
+    ) -> Result<Option<OdometryStep>> {
+        let PreparedInput { scan, kept, map_target } = input;
         let Some(prev_scan) = self.prev.replace(scan) else {
             if let Some(kept) = kept {
                 self.map.push_back(kept);
@@ -195,11 +228,7 @@ impl IcpOdometry {
         };
         let Some(next) = self.prev.as_ref() else { return Ok(None) };
         // The target: the previous scan, or the local map of the last scans in the previous scan's frame.
-        let prev = if use_map && self.map.len() > 1 {
-            PreparedScan::new(self.map.iter().flatten().copied(), &self.config.prepare)?
-        } else {
-            prev_scan
-        };
+        let prev = map_target.unwrap_or(prev_scan);
         let predicted = self.last_motion;
         let cv_sigma = self.threshold.sigma_m();
         let config = &self.config;

@@ -212,14 +212,18 @@ pub struct HybridEstimator {
 
 impl Estimator for HybridEstimator {
     fn push(&mut self, scan: &Scan) -> Result<Option<PairEstimate>> {
-        let guess = match self.front_end.push(&scan.points)? {
+        // The SIFT front end and the ICP's scan preparation (voxel grid, normals, local map) do not depend on
+        // each other: run them side by side on the two cores, then register from the MKP guess.
+        let (front, prepared) =
+            rayon::join(|| self.front_end.push(&scan.points), || self.odometry.prepare(scan.xyz()));
+        let guess = match front? {
             Some(pair) => pair
                 .mkps()
                 .and_then(|m| ransac(&m.rows, None, &self.ransac).ok())
                 .map(|est| (est.registration.next_from_prev, self.guess_sigma_m)),
             None => None,
         };
-        icp_step(self.odometry.push_with_guess(scan.xyz(), guess)?)
+        icp_step(self.odometry.push_prepared(prepared?, guess)?)
     }
 }
 

@@ -311,10 +311,11 @@ fn dist2(a: &[u8], b: &[u8]) -> u32 {
         return u32::MAX;
     };
     let mut acc = [0i32; 8];
-    for c in 0..DESCRIPTOR_LEN / 8 {
+    for c in 0..DESCRIPTOR_LEN / 16 {
         for (l, acc_l) in acc.iter_mut().enumerate() {
-            let d = i16::from(a[c * 8 + l]) - i16::from(b[c * 8 + l]);
-            *acc_l += i32::from(d) * i32::from(d);
+            let d0 = i16::from(a[c * 16 + l]) - i16::from(b[c * 16 + l]);
+            let d1 = i16::from(a[c * 16 + 8 + l]) - i16::from(b[c * 16 + 8 + l]);
+            *acc_l += i32::from(d0) * i32::from(d0) + i32::from(d1) * i32::from(d1);
         }
     }
     acc.iter().sum::<i32>() as u32

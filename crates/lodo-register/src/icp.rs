@@ -120,10 +120,8 @@ fn accumulate(
                         acc.sse += d.norm_squared();
                     }
                     IcpMethod::PointToPlane => {
-                        if !target.has_normal[idx] {
-                            continue;
-                        }
-                        let n = target.normals[idx].cast::<f64>();
+                        let Some((n, _)) = target.geometry(idx).surface else { continue };
+                        let n = n.cast::<f64>();
                         let e = n.dot(&d);
                         let w = gm_weight(e * e, k2);
                         let mut j = Vector6::zeros();
@@ -134,16 +132,11 @@ fn accumulate(
                         acc.sse += e * e;
                     }
                     IcpMethod::Gicp => {
-                        if !target.has_normal[idx] {
-                            continue;
-                        }
+                        let Some((_, cp)) = target.geometry(idx).surface else { continue };
                         let si = source.source_cell[chunk_i * 512 + j] as usize;
-                        let cq = if source.has_normal[si] {
-                            source.covariances[si].cast::<f64>()
-                        } else {
-                            Matrix3::identity()
-                        };
-                        let cp = target.covariances[idx].cast::<f64>();
+                        let cq =
+                            source.geometry(si).surface.map_or(Matrix3::identity(), |(_, c)| c.cast::<f64>());
+                        let cp = cp.cast::<f64>();
                         let Some(m) = (cp + r * cq * r.transpose()).try_inverse() else { continue };
                         let w = gm_weight(d.norm_squared(), k2);
                         let mut j = nalgebra::Matrix3x6::zeros();

@@ -44,7 +44,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let mut out = lodo_sim::RenderedScan::default();
             let opts = lodo_sim::SweepOptions {
                 t_ref_s: i as f64 * 3.0,
-                motion_skew: true,
+                motion_skew: config.motion_skew,
                 noise_seed: 5,
                 frame: i,
             };

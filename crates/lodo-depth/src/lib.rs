@@ -9,7 +9,8 @@
 //! nearest pixel under the circular column distance.
 //!
 //! [`equalize_8bit`] maps the completed ranges to an 8-bit image by histogram equalization (the same mapping as
-//! OpenCV's `equalizeHist`, computed on a fine range histogram instead of on already-quantised 8-bit values).
+//! OpenCV's `equalizeHist`, computed on a fine range histogram instead of on already-quantised 8-bit values);
+//! [`Equalizer`] does the same with its buffers kept from frame to frame.
 //!
 //! Architecture invariant: depends only on `lodo-range`; no OpenCV, no libtorch.
 // `!(x > y)` is deliberate throughout: it is also true for NaN, which must be rejected.

@@ -1,9 +1,10 @@
 //! Per-stage benchmarks of the front end on a real HDL-64E scan pair (kitti-mini 00, frames 0–1; skipped when
-//! absent): projection, completion, equalization, SIFT, window matching vs brute force, whole frame.
+//! absent): projection, completion, equalization, ground segmentation, SIFT, window matching vs brute force, whole
+//! frame.
 //! `cargo bench -p lodo-mkp --bench frontend`
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use lodo_depth::{Completed, DepthCompleter, DepthConfig, equalize_8bit};
+use lodo_depth::{Completed, DepthCompleter, DepthConfig, Equalizer};
 use lodo_keypoints::{detect, match_brute_force, match_features};
 use lodo_mkp::{FrameProcessor, FrontEndConfig, Preset, match_frames};
 use lodo_range::RangeImage;
@@ -21,8 +22,12 @@ fn stages(c: &mut Criterion) {
     let mut done = Completed::default();
     c.bench_function("complete (EDT fill)", |b| b.iter(|| dc.complete(&img, &mut done).expect("fill")));
     let mut eq = Vec::new();
-    c.bench_function("equalize 8-bit", |b| {
-        b.iter(|| equalize_8bit(&done.range_m, cfg.hist_bins, &mut eq).expect("eq"))
+    let mut equalizer = Equalizer::new(cfg.hist_bins).expect("bins");
+    c.bench_function("equalize 8-bit", |b| b.iter(|| equalizer.equalize(&done.range_m, &mut eq)));
+    let ground_cfg = cfg.exclude_ground.segmentation().copied().unwrap_or_default();
+    let mut ground = Vec::new();
+    c.bench_function("ground segmentation", |b| {
+        b.iter(|| lodo_range::segment_ground(&img, &s0.points, &ground_cfg, &mut ground).expect("ground"))
     });
     let mask: Vec<u8> = done.filled.iter().map(|&f| if f == 0 { 255 } else { 0 }).collect();
     for preset in [Preset::Default, Preset::Light] {

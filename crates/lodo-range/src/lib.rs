@@ -11,7 +11,7 @@
 //!   The vertical field of view is a sensor parameter ([`RangeConfig`]), never the scan's own extremes; points outside
 //!   it are dropped and counted, not clamped onto the border rows.
 //! - [`RangeConfig::pixel_ray`] / [`RangeConfig::back_project`] invert this at the pixel centre.
-//! - [`segment_ground`] labels ground pixels (per-column slope propagation, O(H·W)).
+//! - [`segment_ground`] labels ground pixels (per-column slope propagation, O(H·W), plus a near-ground height band).
 //!
 //! Architecture invariant: no OpenCV, no libtorch, no other lodo crate (not even `lodo-kitti`): downstream crates
 //! reuse the projection alone.

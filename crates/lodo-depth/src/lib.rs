@@ -430,8 +430,17 @@ mod tests {
 
     #[test]
     fn exact_against_brute_force() {
-        for (seed, &(h, w, dens)) in
-            [(8, 40, 0.05), (16, 64, 0.01), (5, 7, 0.2), (12, 30, 0.003), (3, 50, 0.5)].iter().enumerate()
+        for (seed, &(h, w, dens)) in [
+            (8, 40, 0.05),
+            (16, 64, 0.01),
+            (5, 7, 0.2),
+            (12, 30, 0.003),
+            (3, 50, 0.5),
+            (1, 9, 0.25),
+            (4, 11, 0.1),
+        ]
+        .iter()
+        .enumerate()
         {
             for wrap in [true, false] {
                 for sy in [1.0, 1.24] {
@@ -467,6 +476,56 @@ mod tests {
         dc.complete(&img, &mut out).expect("fill");
         assert_eq!(out.n_filled(), cfg.len() - 2);
         assert!(out.range_m.iter().all(|&r| r == 10.0 || (r - (400.0f32 + 9.0).sqrt()).abs() < 1e-4));
+    }
+
+    /// The equalization as first written (two `bin_of` passes with saturating casts): `Equalizer` must agree.
+    fn equalize_reference(range_m: &[f32], bins: usize) -> Vec<u8> {
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for &x in range_m.iter().filter(|x| x.is_finite()) {
+            lo = lo.min(x);
+            hi = hi.max(x);
+        }
+        if !(hi > lo) {
+            return vec![0; range_m.len()];
+        }
+        let scale = (bins as f32 - 1.0) / (hi - lo);
+        let bin_of =
+            |x: f32| if x.is_finite() { (((x - lo) * scale) as usize).min(bins - 1) } else { bins - 1 };
+        let mut hist = vec![0u32; bins];
+        range_m.iter().for_each(|&x| hist[bin_of(x)] += 1);
+        let n = range_m.len() as f64;
+        let cdf_min = f64::from(*hist.iter().find(|&&c| c > 0).unwrap_or(&0));
+        let mut cdf = 0u64;
+        let lut: Vec<u8> = hist
+            .iter()
+            .map(|&c| {
+                cdf += u64::from(c);
+                let v =
+                    if n > cdf_min { ((cdf as f64 - cdf_min) / (n - cdf_min) * 255.0).round() } else { 0.0 };
+                v.clamp(0.0, 255.0) as u8
+            })
+            .collect();
+        range_m.iter().map(|&x| lut[bin_of(x)]).collect()
+    }
+
+    #[test]
+    fn equalizer_equals_the_reference() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut xs: Vec<f32> = (0..50_000).map(|_| 1.0 + rng.random::<f32>().powi(3) * 119.0).collect();
+        xs.extend([f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 1.0, 120.0, 1.0]);
+        let mut e = Equalizer::new(4096).expect("bins");
+        let mut out = Vec::new();
+        for bins in [2, 255, 4096, 100_003] {
+            let mut e2 = Equalizer::new(bins).expect("bins");
+            e2.equalize(&xs, &mut out);
+            assert_eq!(out, equalize_reference(&xs, bins), "bins {bins}");
+        }
+        // Reuse across calls of different sizes.
+        e.equalize(&xs[..1000], &mut out);
+        assert_eq!(out, equalize_reference(&xs[..1000], 4096));
+        e.equalize(&xs, &mut out);
+        assert_eq!(out, equalize_reference(&xs, 4096));
+        assert!(Equalizer::new(MAX_BINS + 1).is_err());
     }
 
     #[test]

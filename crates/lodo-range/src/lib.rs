@@ -579,6 +579,80 @@ mod tests {
         assert_eq!(img.n_valid(), 0);
     }
 
+    /// The projection as it was written before vectorizing: per point `image_coords`, the checks, and a branchy
+    /// nearest-point update. `project` must agree with it exactly.
+    fn project_reference(cfg: &RangeConfig, points: &[[f32; 4]]) -> (Vec<f32>, Vec<u32>, ProjectStats) {
+        let (w, h) = (cfg.width, cfg.height);
+        let (mut range, mut index) = (vec![0.0f32; w * h], vec![VOID; w * h]);
+        let mut st = ProjectStats { n_points: points.len(), ..Default::default() };
+        for (i, p) in points.iter().enumerate() {
+            let Some((u, v, r)) = cfg.image_coords(p[0], p[1], p[2]) else {
+                st.n_out_of_range += 1;
+                continue;
+            };
+            if !(r >= cfg.min_range_m && r <= cfg.max_range_m) {
+                st.n_out_of_range += 1;
+                continue;
+            }
+            if !(v >= 0.0 && v < h as f32) {
+                st.n_out_of_fov += 1;
+                continue;
+            }
+            let k = (v as usize).min(h - 1) * w + (u as usize).min(w - 1);
+            if index[k] == VOID {
+                range[k] = r;
+                index[k] = i as u32;
+            } else {
+                st.n_occluded += 1;
+                if r < range[k] {
+                    range[k] = r;
+                    index[k] = i as u32;
+                }
+            }
+        }
+        st.n_valid_pixels = index.iter().filter(|&&i| i != VOID).count();
+        (range, index, st)
+    }
+
+    #[test]
+    fn project_equals_the_reference_bit_for_bit() {
+        // Pseudo-random points over all directions and ranges, duplicates (ties), and special values.
+        let mut x = 0x9e37_79b9_u32;
+        let mut rnd = || {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            x as f32 / u32::MAX as f32
+        };
+        let mut pts = Vec::new();
+        for _ in 0..20_000 {
+            let (a, b, c) = (rnd() * 2.0 - 1.0, rnd() * 2.0 - 1.0, rnd() * 0.8 - 0.5);
+            let s = 0.5 + rnd() * 130.0;
+            pts.push([a * s, b * s, c * s, 0.0]);
+        }
+        let dup: Vec<[f32; 4]> = pts[..500].to_vec();
+        pts.extend(dup);
+        pts.extend([
+            [0.0, 0.0, 0.0, 0.0],
+            [-0.0, 0.0, -3.0, 0.0],
+            [0.0, -0.0, 2.0, 0.0],
+            [f32::NAN, 1.0, 1.0, 0.0],
+            [f32::INFINITY, 0.0, 0.0, 0.0],
+            [-10.0, 0.0, 0.0, 0.0],
+            [-10.0, -0.0, 0.0, 0.0],
+            [10.0, 0.0, 10.0f32 * 3.0f32.to_radians().tan(), 0.0],
+            [1e-3, 1e-3, -1e-3, 0.0],
+        ]);
+        for cfg in [RangeConfig::default(), RangeConfig { width: 999, height: 37, ..Default::default() }] {
+            let mut img = RangeImage::new(cfg).expect("config");
+            let st = img.project(&pts).expect("project");
+            let (range, index, want) = project_reference(&cfg, &pts);
+            assert_eq!(st, want);
+            assert_eq!(img.index, index);
+            assert!(img.range_m.iter().zip(&range).all(|(a, b)| a.to_bits() == b.to_bits()));
+        }
+    }
+
     #[test]
     fn fast_atan2_is_accurate() {
         let mut worst = 0.0f32;

@@ -10,6 +10,9 @@ use crate::rng::{hash, unit_f64};
 /// Cell size of the porous media's fixed structure, metres (a leaf clump).
 const POROUS_CELL_M: f64 = 0.15;
 
+/// Cell size of the fixed see-through pattern of window panes, metres.
+const PANE_CELL_M: f64 = 0.3;
+
 /// A 3-vector of f64 (kept as plain arrays: the hot loop wants no abstraction cost).
 pub type V3 = [f64; 3];
 
@@ -264,11 +267,16 @@ impl Prepared {
             if t_in < 0.0 {
                 return None;
             }
-            // See-through surface (window panes): the ray passes with probability `-free_path_m`.
-            if self.free_path_m < 0.0
-                && unit_f64(hash(&[ray.key, u64::from(prim_id), 0x5EE_7123])) < f64::from(-self.free_path_m)
-            {
-                return None;
+            // See-through surface (window panes): the share `-free_path_m` of the pane lets rays through (what is
+            // behind it decides: curtains, blinds, reflections), fixed per PANE_CELL_M cell of the hit point so
+            // the next scan sees the same pattern.
+            if self.free_path_m < 0.0 {
+                let cell =
+                    |a: usize| ((ray.origin[a] + t_in * ray.dir[a]) / PANE_CELL_M).floor() as i64 as u64;
+                let u = unit_f64(hash(&[u64::from(prim_id), cell(0), cell(1), cell(2), 0x5EE_7123]));
+                if u < f64::from(-self.free_path_m) {
+                    return None;
+                }
             }
             t_in
         };
@@ -463,15 +471,21 @@ mod tests {
 
     #[test]
     fn see_through_pane_passes_its_share() {
-        let mut p = solid(Shape::Box { center: [5.0, 0.0, 0.0], half: [0.02, 2.0, 2.0], yaw_rad: 0.0 });
+        let mut p = solid(Shape::Box { center: [5.0, 0.0, 0.0], half: [0.02, 200.0, 200.0], yaw_rad: 0.0 });
         p.free_path_m = -0.5;
+        // Rays 0.4 m apart (more than the pattern's 0.3 m cells) hit independent cells.
         let through = (0..2000u64)
             .filter(|&k| {
-                let r = Ray { origin: [0.0; 3], dir: [1.0, 0.0, 0.0], key: k };
+                let (y, z) = ((k % 50) as f64 * 0.4 - 10.0, (k / 50) as f64 * 0.4 - 8.0);
+                let r = Ray { origin: [0.0, y, z], dir: [1.0, 0.0, 0.0], key: k };
                 p.intersect(&r, 100.0, 7).is_none()
             })
             .count();
-        assert!((900..1100).contains(&through), "{through}");
+        assert!((880..1120).contains(&through), "{through}");
+        // Fixed pattern: another ray (another key) at the same spot gets the same answer.
+        let at =
+            |key: u64| p.intersect(&Ray { origin: [0.0, 0.05, 0.05], dir: [1.0, 0.0, 0.0], key }, 100.0, 7);
+        assert_eq!(at(1).is_some(), at(2).is_some());
         p.free_path_m = 0.0;
         assert!(p.intersect(&Ray { origin: [0.0; 3], dir: [1.0, 0.0, 0.0], key: 1 }, 100.0, 7).is_some());
     }

@@ -104,7 +104,7 @@ pub const MATERIALS: [Material; 16] = [
     Material { name: "concrete", reflectivity: 0.30, spread: 0.25, dropout: 0.0 },
     Material { name: "grass", reflectivity: 0.36, spread: 0.30, dropout: 0.0 },
     Material { name: "facade", reflectivity: 0.30, spread: 0.45, dropout: 0.0 },
-    Material { name: "glass", reflectivity: 0.06, spread: 0.5, dropout: 0.65 },
+    Material { name: "glass", reflectivity: 0.06, spread: 0.5, dropout: 0.5 },
     Material { name: "paint", reflectivity: 0.28, spread: 0.6, dropout: 0.05 },
     Material { name: "car-glass", reflectivity: 0.04, spread: 0.5, dropout: 0.7 },
     Material { name: "rubber", reflectivity: 0.05, spread: 0.3, dropout: 0.1 },

@@ -69,9 +69,15 @@ impl Default for RangeConfig {
 }
 
 impl RangeConfig {
-    /// Check that the config describes a sensor (non-zero size, fov_up > fov_down, 0 ≤ min < max range).
+    /// Check that the config describes a sensor (size 1..=[`MAX_SIDE`] each way and under 2^32 − 2 pixels,
+    /// fov_up > fov_down, 0 ≤ min < max range).
     pub fn validate(&self) -> Result<(), RangeError> {
-        if self.height == 0 || self.width == 0 {
+        // At most 2^22 columns/rows and fewer than 2^32 − 2 pixels: pixel numbers and codes fit a u32, and the
+        // projection's float floor (exact below 2^23) stays exact.
+        let too_big = self.height > MAX_SIDE
+            || self.width > MAX_SIDE
+            || (self.height as u64) * (self.width as u64) >= u64::from(CODE_OUT_OF_FOV);
+        if self.height == 0 || self.width == 0 || too_big {
             return Err(RangeError::InvalidConfig(format!("image size {}x{}", self.height, self.width)));
         }
         if !(self.fov_up_deg > self.fov_down_deg) || self.fov_up_deg > 90.0 || self.fov_down_deg < -90.0 {
@@ -181,6 +187,9 @@ thread_local! {
     /// [`RangeImage::project`]'s per-pixel keys, reused from call to call (no per-frame allocation once warm).
     static KEYS: std::cell::RefCell<Vec<u64>> = const { std::cell::RefCell::new(Vec::new()) };
 }
+
+/// Largest image height or width [`RangeConfig::validate`] accepts (2^22).
+pub const MAX_SIDE: usize = 1 << 22;
 
 /// Points per block of the vectorized pixel computation in [`RangeImage::project`].
 const BLOCK: usize = 64;
@@ -680,5 +689,9 @@ mod tests {
         assert!(RangeImage::new(cfg).is_err());
         let cfg = RangeConfig { width: 0, ..Default::default() };
         assert!(RangeImage::new(cfg).is_err());
+        let cfg = RangeConfig { width: MAX_SIDE + 1, ..Default::default() };
+        assert!(cfg.validate().is_err());
+        let cfg = RangeConfig { width: MAX_SIDE, height: MAX_SIDE, ..Default::default() };
+        assert!(cfg.validate().is_err());
     }
 }

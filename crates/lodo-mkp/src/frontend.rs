@@ -112,8 +112,10 @@ impl FrontEndConfig {
             exclude_ground: GroundExclusion::Detection(GroundConfig::default()),
             // Lowe ratio 0.85 rather than 0.8: Lowe's 0.8 was chosen against a database of tens of thousands of
             // descriptors; the window leaves ~30 candidates per keypoint, so a wrong second-best rarely comes close
-            // and a looser ratio keeps more correct matches (docs/frontend.md, "Session 2: seq 04").
-            matching: MatchConfig { ratio: 0.85, ..MatchConfig::default() },
+            // and a looser ratio keeps more correct matches. Window ±1 row rather than ±2: matches that moved by
+            // 2 rows were 26 % (seq 00) / 14 % (04) good, and without those candidates more of the others pass the
+            // ratio test; matching also gets ~30 % cheaper (docs/frontend.md, "Session 2: seq 04").
+            matching: MatchConfig { ratio: 0.85, window_rows: 1, ..MatchConfig::default() },
             min_mkps: 3,
             rows_per_pair: ROWS_PER_PAIR,
         };

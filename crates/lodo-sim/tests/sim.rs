@@ -269,3 +269,42 @@ fn simulated_and_real_scans_agree_on_the_coarse_figures() {
     );
     assert!((s.mean_reflectance - r.mean_reflectance).abs() < 0.1);
 }
+
+#[test]
+fn points_of_an_offset_laser_lie_on_its_cone() {
+    // One upward and one downward laser with the HDL-64E's kind of origin offset (0.21 m / 0.14 m): every point
+    // satisfies z = ρ·tan v + vo / cos v (range noise moves a point along its beam, which stays on the cone); near
+    // points therefore appear above the laser's own elevation.
+    let mut sensor = SensorModel::hdl64e();
+    sensor.elevations_deg = vec![1.5, -12.0];
+    sensor.vertical_offsets_m = vec![0.21, 0.14];
+    sensor.beam_return_rate = Vec::new();
+    sensor.ego_blocked = Vec::new();
+    sensor.azimuth_steps = 1085;
+    sensor.validate().expect("valid sensor");
+    let world = build_world(Style::Urban, 4, 100, 0.1, &sensor).expect("world");
+    let mut buf = RenderBuffers::default();
+    let mut scan = RenderedScan::default();
+    let opts = SweepOptions { t_ref_s: 3.0, motion_skew: false, noise_seed: 1, frame: 0 };
+    render_scan(&world, &sensor, &opts, &mut buf, &mut scan);
+    let mut checked = [0usize; 2];
+    let mut lifted = 0usize;
+    for p in &scan.points {
+        let rho = f64::from(p[0]).hypot(f64::from(p[1]));
+        let z = f64::from(p[2]);
+        // Which laser: the one whose cone the point is nearest to.
+        let resid = |b: usize| {
+            let (v, vo) = (sensor.elevations_deg[b].to_radians(), sensor.vertical_offsets_m[b]);
+            z - (rho * v.tan() + vo / v.cos())
+        };
+        let b = if resid(0).abs() < resid(1).abs() { 0 } else { 1 };
+        assert!(resid(b).abs() < 2e-3 * (1.0 + rho / 10.0), "point {p:?} off its cone by {}", resid(b));
+        checked[b] += 1;
+        let apparent = z.atan2(rho).to_degrees();
+        if b == 0 && rho < 15.0 && apparent > sensor.elevations_deg[0] + 0.5 {
+            lifted += 1;
+        }
+    }
+    assert!(checked[0] > 300 && checked[1] > 300, "{checked:?}");
+    assert!(lifted > 50, "near points of the upper laser appear higher ({lifted})");
+}

@@ -15,6 +15,17 @@ use lodo_model::LodoNet;
 use lodo_model::data::load_sequences;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
+/// CPU seconds (user + system) of this process so far, from `/proc/self/stat` (Linux; `None` elsewhere). Wall time
+/// is inflated on a shared machine; CPU time of a 1-thread run is not.
+fn cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which is in parentheses and may hold spaces): state is field 3, utime 14.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0) // USER_HZ is 100 on Linux
+}
+
 fn compose(motions: &[Isometry3<f64>]) -> Vec<Isometry3<f64>> {
     let mut poses = vec![Isometry3::identity()];
     for m in motions {
@@ -37,6 +48,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let n = gt.len();
 
     let (mut est, mut fallbacks, mut infer_s) = (Vec::with_capacity(n), 0usize, 0.0f64);
+    let cpu0 = cpu_s();
     let mut last = Isometry3::identity();
     for p in 0..n {
         let rows: Vec<[f32; 6]> =
@@ -55,6 +67,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         last = m;
         est.push(m);
     }
+    let cpu_ms = cpu0.zip(cpu_s()).map(|(a, b)| (b - a) / n.max(1) as f64 * 1e3);
     let mut cv_oracle = vec![Isometry3::identity()];
     cv_oracle.extend_from_slice(&gt[..n.saturating_sub(1)]);
     let prior = match args.get(3) {
@@ -74,11 +87,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let gt_poses = compose(&gt);
     println!(
         "test sequence {} ({} pairs, {:.0} real MKPs/pair); LodoNet fell back to constant velocity on {fallbacks} pairs; \
-         inference {:.2} ms/pair (1 thread)",
+         inference {:.2} ms/pair wall, {} CPU (1 thread)",
         test.name,
         n,
         test.mean_real_rows(),
-        infer_s / n.max(1) as f64 * 1e3
+        infer_s / n.max(1) as f64 * 1e3,
+        cpu_ms.map_or("n/a".to_string(), |c| format!("{c:.2} ms/pair"))
     );
     println!(
         "| method | t_rel (%) | r_rel (°/100 m) | segments | mean t_err (cm) | median t_err (cm) | mean r_err (°) |"

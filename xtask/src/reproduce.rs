@@ -359,26 +359,20 @@ fn paper_comparison(metrics: &Path, o: &Options) -> Result<String> {
         };
         let title = if ab == "aug" { "Table 2: rotation augmentation ratio" } else { "Table 3: top-k MKPs" };
         writeln!(md, "\n## {title}\n")?;
-        writeln!(
-            md,
-            "| setting | paper 07 t_rel | paper 07 r_rel | paper 08 t_rel | paper 08 r_rel | ours 07 t_rel | ours 07 r_rel | ours 08 t_rel | ours 08 r_rel |"
-        )?;
-        writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---:|")?;
+        // The paper reports 07 and 08; ours are the sequences this run tested (07, 08 in the paper's protocol).
+        write!(md, "| setting | paper 07 t_rel | paper 07 r_rel | paper 08 t_rel | paper 08 r_rel |")?;
+        for seq in &o.test {
+            write!(md, " ours {seq} t_rel | ours {seq} r_rel |")?;
+        }
+        writeln!(md)?;
+        writeln!(md, "|---|---:|---:|---:|---:|{}", "---:|".repeat(2 * o.test.len()))?;
         for (name, label, p) in rows {
-            let (t7, r7) = ours("07", &label);
-            let (t8, r8) = ours("08", &label);
-            writeln!(
-                md,
-                "| {name} | {:.2} | {:.2} | {:.2} | {:.2} | {} | {} | {} | {} |",
-                p[0],
-                p[1],
-                p[2],
-                p[3],
-                fmt_opt(t7),
-                fmt_opt(r7),
-                fmt_opt(t8),
-                fmt_opt(r8)
-            )?;
+            write!(md, "| {name} | {:.2} | {:.2} | {:.2} | {:.2} |", p[0], p[1], p[2], p[3])?;
+            for seq in &o.test {
+                let (t, r) = ours(seq, &label);
+                write!(md, " {} | {} |", fmt_opt(t), fmt_opt(r))?;
+            }
+            writeln!(md)?;
         }
     }
     Ok(md)
@@ -439,6 +433,27 @@ mod tests {
         assert!(row07.contains("| 1.86 | 1.64 |") && row07.ends_with("| 3.50 | 1.25 |"), "{row07}");
         let row08 = md.lines().find(|l| l.starts_with("| 08 |")).unwrap();
         assert!(row08.ends_with("| – | – |"), "{row08}");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn ablation_tables_show_the_tested_sequences() {
+        let dir = tempfile_dir().join("abl");
+        std::fs::create_dir_all(&dir).unwrap();
+        let metrics = dir.join("metrics.json");
+        std::fs::write(
+            &metrics,
+            r#"{"sequences":[{"name":"10","methods":{"lodonet":{"t_rel_pct":9.0,"r_rel_deg_per_100m":5.0},
+                "lodonet-topk-50":{"t_rel_pct":12.0,"r_rel_deg_per_100m":6.0}}}]}"#,
+        )
+        .unwrap();
+        let o = parse(&args("--kitti /d --test 10 --ablation topk")).unwrap();
+        let md = paper_comparison(&metrics, &o).unwrap();
+        assert!(md.contains("| ours 10 t_rel | ours 10 r_rel |"), "{md}");
+        let k50 = md.lines().find(|l| l.starts_with("| top k = 50 |")).unwrap();
+        assert!(k50.ends_with("| 12.00 | 6.00 |"), "{k50}");
+        let k100 = md.lines().find(|l| l.starts_with("| top k = 100 |")).unwrap();
+        assert!(k100.ends_with("| 9.00 | 5.00 |"), "{k100}");
         let _ = std::fs::remove_dir_all(dir);
     }
 

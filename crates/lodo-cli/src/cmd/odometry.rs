@@ -80,6 +80,10 @@ pub struct Args {
     /// sequence).
     #[arg(long)]
     local_map_scans: Option<usize>,
+    /// MKP front-end preset (default or light) of the MKP methods. Default: `default`, but `light` for the hybrid,
+    /// whose MKP estimate only has to land ICP in the right basin (the ICP refines it).
+    #[arg(long)]
+    preset: Option<String>,
     /// Print one line per pair.
     #[arg(long)]
     verbose: bool,
@@ -318,7 +322,12 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
         anyhow::bail!("--prior-sequences is only used by cv-prior");
     }
     let ransac = RansacConfig { threshold_m: args.ransac_threshold_m, ..RansacConfig::default() };
-    let front_end = || FrontEnd::new(FrontEndConfig::default()).context("setting up the MKP front end");
+    let preset: lodo_mkp::Preset = match &args.preset {
+        Some(p) => p.parse()?,
+        None if args.method == Method::Hybrid => lodo_mkp::Preset::Light,
+        None => lodo_mkp::Preset::Default,
+    };
+    let front_end = || FrontEnd::new(FrontEndConfig::preset(preset)).context("setting up the MKP front end");
     Ok(match args.method {
         Method::MkpRansac => {
             Box::new(MkpEstimator { front_end: front_end()?, ransac, refit_linearized: false })

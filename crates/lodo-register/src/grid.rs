@@ -4,8 +4,9 @@
 //! The grid is the nearest-neighbour structure: a voxel hash map suits LiDAR (sparse, large extent, near-uniform
 //! density after downsampling), builds in one pass, and answers fixed-radius queries by visiting only the voxels
 //! that overlap the query ball. Each target voxel stores the centroid of the raw points in it; its normal and
-//! covariance come from the moments of the voxel and its 26 neighbours (a 3-voxel box, using every raw point,
-//! not just the downsampled ones), computed the first time ICP matches the voxel (most target voxels never are:
+//! covariance come from the moments of the voxel and its 26 neighbours (a 3-voxel box, using every point given,
+//! not just the downsampled ones: a raw scan's points, or for `IcpOdometry`'s local map its scans thinned to one
+//! point per 0.3 m voxel), computed the first time ICP matches the voxel (most target voxels never are:
 //! 20 % fewer instructions per registration on kitti-mini 04, same results).
 
 use std::collections::HashMap;

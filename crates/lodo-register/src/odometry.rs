@@ -113,6 +113,9 @@ pub struct PreparedInput {
     kept: Option<Vec<[f32; 3]>>,
     /// The local map as the pair's target (built from the scans before this one), when the map is on.
     map_target: Option<PreparedScan>,
+    /// How many scans the tracker had taken when this was prepared: the map and the deskew motion are only valid
+    /// for the very next [`IcpOdometry::push_prepared`] of the same tracker.
+    scans_seen: u64,
 }
 
 /// ICP odometry (scan-to-local-map, or scan-to-scan) over a stream of scans.
@@ -124,6 +127,8 @@ pub struct IcpOdometry {
     threshold: AdaptiveThreshold,
     /// Range-filtered points of the last `local_map_scans` scans, each in the latest scan's frame (newest last).
     map: std::collections::VecDeque<Vec<[f32; 3]>>,
+    /// Scans taken so far (ties a [`PreparedInput`] to the state it was prepared from).
+    scans_seen: u64,
 }
 
 impl IcpOdometry {
@@ -137,6 +142,7 @@ impl IcpOdometry {
             last_motion: Isometry3::identity(),
             threshold,
             map: std::collections::VecDeque::new(),
+            scans_seen: 0,
         }
     }
 
@@ -210,7 +216,7 @@ impl IcpOdometry {
         } else {
             None
         };
-        Ok(PreparedInput { scan, kept, map_target })
+        Ok(PreparedInput { scan, kept, map_target, scans_seen: self.scans_seen })
     }
 
     /// Register a scan made ready by [`Self::prepare`] (see [`Self::push_with_guess`]).
@@ -219,7 +225,15 @@ impl IcpOdometry {
         input: PreparedInput,
         guess: Option<(Isometry3<f64>, f64)>,
     ) -> Result<Option<OdometryStep>> {
-        let PreparedInput { scan, kept, map_target } = input;
+        let PreparedInput { scan, kept, map_target, scans_seen } = input;
+        if scans_seen != self.scans_seen {
+            return Err(RegisterError::InvalidInput(format!(
+                "a scan prepared after {scans_seen} scans was pushed after {}: prepare and push_prepared must \
+                 alternate on the same tracker",
+                self.scans_seen
+            )));
+        }
+        self.scans_seen += 1;
         let Some(prev_scan) = self.prev.replace(scan) else {
             if let Some(kept) = kept {
                 self.map.push_back(kept);

@@ -346,3 +346,20 @@ fn streaming_odometry_with_local_map_tracks_a_curve() {
     assert!(t5 < 0.03 && r5 < 0.1f64.to_radians(), "local map: t {t5} r {}", r5.to_degrees());
     assert!(t5 < t1, "local map drifts more: {t5} vs {t1}");
 }
+
+/// A prepared scan belongs to the tracker state it was prepared from: pushing it out of turn is an error, not a
+/// silent registration against a map in the wrong frame.
+#[test]
+fn prepared_scans_must_be_pushed_in_turn() {
+    use lodo_register::{IcpOdometry, IcpOdometryConfig};
+    let world = street(31, false);
+    let mut odo = IcpOdometry::new(IcpOdometryConfig::default());
+    let a = odo.prepare(view(&world, &Isometry3::identity(), 0.01, 1)).unwrap();
+    let b = odo.prepare(view(&world, &Isometry3::translation(1.0, 0.0, 0.0), 0.01, 2)).unwrap();
+    assert!(odo.push_prepared(a, None).unwrap().is_none()); // first scan
+    let err = odo.push_prepared(b, None).unwrap_err();
+    assert!(matches!(err, RegisterError::InvalidInput(_)), "{err}");
+    let c = odo.prepare(view(&world, &Isometry3::translation(1.0, 0.0, 0.0), 0.01, 3)).unwrap();
+    let step = odo.push_prepared(c, None).unwrap().unwrap();
+    assert!(step.estimate.is_ok(), "{:?}", step.estimate);
+}

@@ -61,6 +61,12 @@ fn cv_prior_and_icp_on_a_simulated_pair_of_sequences() {
         (vec!["--method", "cv-prior"], "--prior-sequences"),
         (vec!["--method", "icp-po2pl", "--prior-sequences", "00"], "only used by cv-prior"),
         (vec!["--method", "cv-prior", "--prior-sequences", "07"], "prior sequence 07"),
+        (
+            vec!["--method", "cv-prior", "--prior-sequences", "00", "--voxel-m", "0.4"],
+            "--voxel-m is not used",
+        ),
+        (vec!["--method", "icp-po2pl", "--preset", "light"], "--preset is not used"),
+        (vec!["--method", "mkp-ransac", "--local-map-scans", "3"], "--local-map-scans is not used"),
     ] {
         let run = lodo()
             .arg("odometry")

@@ -80,8 +80,9 @@ pub struct Args {
     /// sequence).
     #[arg(long)]
     local_map_scans: Option<usize>,
-    /// MKP front-end preset (default or light) of the MKP methods. Default: `default`, but `light` for the hybrid,
-    /// whose MKP estimate only has to land ICP in the right basin (the ICP refines it).
+    /// MKP front-end preset (default or light) of the MKP methods and lodonet (use the preset its training data
+    /// was made with). Default: `default`, but `light` for the hybrid, whose MKP estimate only has to land ICP in
+    /// the right basin (the ICP refines it).
     #[arg(long)]
     preset: Option<String>,
     /// Print one line per pair.
@@ -301,14 +302,41 @@ fn icp_config(method: IcpMethod, args: &Args) -> IcpOdometryConfig {
     cfg
 }
 
+/// Refuse options the chosen method would silently ignore.
+fn check_options(args: &Args) -> Result<()> {
+    let uses_icp = matches!(args.method, Method::IcpPo2po | Method::IcpPo2pl | Method::Gicp | Method::Hybrid);
+    let uses_front_end =
+        matches!(args.method, Method::MkpRansac | Method::Linearized | Method::Hybrid | Method::Lodonet);
+    let uses_ransac = matches!(args.method, Method::MkpRansac | Method::Linearized | Method::Hybrid);
+    let given = |flag: &str, is_set: bool, used: bool| -> Result<()> {
+        if is_set && !used {
+            anyhow::bail!("{flag} is not used by {:?}", args.method);
+        }
+        Ok(())
+    };
+    given("--voxel-m", args.voxel_m.is_some(), uses_icp)?;
+    given("--local-map-scans", args.local_map_scans.is_some(), uses_icp)?;
+    given("--preset", args.preset.is_some(), uses_front_end)?;
+    given(
+        "--ransac-threshold-m",
+        (args.ransac_threshold_m - RansacConfig::default().threshold_m).abs() > 0.0,
+        uses_ransac,
+    )?;
+    Ok(())
+}
+
 /// Build the estimator of a method. Adding a method = one arm here.
 pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
+    check_options(args)?;
     if args.method == Method::Lodonet {
         let dir =
             args.model.as_ref().context("--method lodonet needs --model RUN_DIR (a `lodo train` output)")?;
         let model = lodo_model::LodoNet::load(dir)
             .with_context(|| format!("loading the model in {}", dir.display()))?;
-        let front_end = FrontEnd::new(FrontEndConfig::default()).context("setting up the MKP front end")?;
+        // The preset the model's training data was made with (`lodo preprocess --preset`; default unless told).
+        let preset: lodo_mkp::Preset = args.preset.as_deref().unwrap_or("default").parse()?;
+        let front_end =
+            FrontEnd::new(FrontEndConfig::preset(preset)).context("setting up the MKP front end")?;
         return Ok(Box::new(LodonetEstimator { front_end, model }));
     }
     if args.model.is_some() {

@@ -87,7 +87,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let gt_poses = compose(&gt);
     println!(
         "test sequence {} ({} pairs, {:.0} real MKPs/pair); LodoNet fell back to constant velocity on {fallbacks} pairs; \
-         inference {:.2} ms/pair wall, {} CPU (1 thread)",
+         inference {:.2} ms/pair wall, {} process CPU (all threads)",
         test.name,
         n,
         test.mean_real_rows(),

@@ -512,9 +512,17 @@ mod tests {
         // P(free path > chord 38-40 m) = exp(-1.9..-2) ≈ 13.5-15 % of 2025 ≈ 270-300
         assert!((200..380).contains(&through), "{through}");
         assert!(depth > 0.0);
-        // The structure is fixed: the same entry cell gives the same depth for another ray (another key).
-        let a = p.intersect(&Ray { origin: [0.0, 0.01, 0.01], dir: [1.0, 0.0, 0.0], key: 1 }, 1000.0, 3);
-        let b = p.intersect(&Ray { origin: [0.0, 0.02, 0.02], dir: [1.0, 0.0, 0.0], key: 2 }, 1000.0, 3);
-        assert_eq!(a.map(|h| (h.t * 10.0).round()), b.map(|h| (h.t * 10.0).round()));
+        // The structure is fixed: the same entry cell gives the same depth for another ray (another key). Twenty
+        // cells (3 cells apart in y), so that most comparisons are between two hits, not two misses.
+        let mut compared_hits = 0;
+        for k in 0..20 {
+            let y = 0.45 * k as f64 + 0.03;
+            let a = p.intersect(&Ray { origin: [0.0, y, 0.03], dir: [1.0, 0.0, 0.0], key: 1 }, 1000.0, 3);
+            let b =
+                p.intersect(&Ray { origin: [0.0, y + 0.01, 0.04], dir: [1.0, 0.0, 0.0], key: 2 }, 1000.0, 3);
+            assert_eq!(a.map(|h| (h.t * 10.0).round()), b.map(|h| (h.t * 10.0).round()), "cell {k}");
+            compared_hits += usize::from(a.is_some());
+        }
+        assert!(compared_hits >= 10, "{compared_hits} of 20 cells hit");
     }
 }

@@ -302,12 +302,17 @@ mod tests {
     use crate::geom::{Shape, normalize};
     use crate::rng::Rng;
 
-    #[test]
-    fn bvh_matches_brute_force() {
+    /// Random primitives around `offset` and rays from `offset + (0, 0, 1.7)`: the BVH's nearest hit equals a
+    /// brute-force search over every primitive.
+    fn bvh_matches_brute_force_at(offset: [f64; 3]) {
         let mut rng = Rng::new(3);
         let mut prims = Vec::new();
         for i in 0..500 {
-            let c = [rng.range(-50.0, 50.0), rng.range(-50.0, 50.0), rng.range(-3.0, 5.0)];
+            let c = [
+                offset[0] + rng.range(-50.0, 50.0),
+                offset[1] + rng.range(-50.0, 50.0),
+                offset[2] + rng.range(-3.0, 5.0),
+            ];
             let shape = match i % 4 {
                 0 => Shape::Box {
                     center: c,
@@ -327,9 +332,10 @@ mod tests {
         }
         let bvh = Bvh::build(prims.clone());
         assert_eq!(bvh.len(), 500);
+        let mut hits = 0;
         for k in 0..2000u64 {
             let dir = normalize([rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-0.4, 0.2)]);
-            let ray = Ray { origin: [0.0, 0.0, 1.7], dir, key: k };
+            let ray = Ray { origin: [offset[0], offset[1], offset[2] + 1.7], dir, key: k };
             let brute = prims
                 .iter()
                 .filter_map(|p| p.intersect(&ray, 200.0, 0).map(|h| (h.t, p.label)))
@@ -337,9 +343,25 @@ mod tests {
             let fast = bvh.nearest(&ray, 200.0).map(|h| (h.hit.t, h.prim.label));
             match (brute, fast) {
                 (None, None) => {}
-                (Some(a), Some(b)) => assert!((a.0 - b.0).abs() < 1e-9, "{a:?} {b:?}"),
-                other => panic!("mismatch {other:?}"),
+                (Some(a), Some(b)) => {
+                    assert!((a.0 - b.0).abs() < 1e-9, "{a:?} {b:?}");
+                    hits += 1;
+                }
+                other => panic!("mismatch {other:?} at offset {offset:?}"),
             }
         }
+        assert!(hits > 200, "only {hits} of 2000 rays hit");
+    }
+
+    #[test]
+    fn bvh_matches_brute_force() {
+        bvh_matches_brute_force_at([0.0; 3]);
+    }
+
+    /// The f32 node bounds are padded for worlds up to ±10 km: far from the origin (where f32 rounding is ~0.5 mm)
+    /// no hit may be culled.
+    #[test]
+    fn bvh_matches_brute_force_far_from_the_origin() {
+        bvh_matches_brute_force_at([5000.0, -4000.0, 30.0]);
     }
 }

@@ -286,9 +286,6 @@ struct EnvSite {
 /// Most bins [`equalize_8bit`] accepts (2^22: bin numbers stay exact in the float arithmetic below).
 pub const MAX_BINS: usize = 1 << 22;
 
-/// 2^23: adding it to a float in [0, 2^23) rounds that float to an integer.
-const TWO_POW_23: f32 = 8_388_608.0;
-
 /// Histogram equalization of ranges to 8 bits.
 ///
 /// `range_m` (e.g. [`Completed::range_m`]) is quantised into `bins` equal bins between its minimum and maximum,
@@ -352,9 +349,7 @@ impl Equalizer {
         self.pixel_bin.extend(range_m.iter().map(|&x| {
             let v = (x - lo) * scale;
             let v = if x.is_finite() && v < top { v } else { top };
-            let r = (v + TWO_POW_23) - TWO_POW_23;
-            let f = if r > v { r - 1.0 } else { r };
-            (f + TWO_POW_23).to_bits().wrapping_sub(TWO_POW_23.to_bits())
+            lodo_range::fastmath::small_to_u32(lodo_range::fastmath::floor_small(v))
         }));
         self.hist.clear();
         self.hist.resize(bins, 0);

@@ -20,7 +20,9 @@
 
 use std::f32::consts::PI;
 
+pub mod fastmath;
 mod ground;
+use fastmath::{floor_small, small_to_u32};
 pub use ground::{GroundConfig, segment_ground};
 
 /// Index value of a void pixel in [`RangeImage::index`].
@@ -260,23 +262,6 @@ impl Geometry {
             range[l] = r;
         }
     }
-}
-
-/// 2^23: adding it to a float in [0, 2^23) rounds that float to an integer.
-const TWO_POW_23: f32 = 8_388_608.0;
-
-/// `x.floor()` for `x` in `[0, 2^23)` by the add-and-subtract-2^23 rounding (SSE2 has no vector floor, and Rust's
-/// saturating `as` casts do not vectorize there). Meaningless (but harmless) outside that domain.
-#[inline(always)]
-fn floor_small(x: f32) -> f32 {
-    let r = (x + TWO_POW_23) - TWO_POW_23;
-    if r > x { r - 1.0 } else { r }
-}
-
-/// The integer value of an integer-valued float in `[0, 2^23)`, by its bits (a wrapping garbage value outside).
-#[inline(always)]
-fn small_to_u32(x: f32) -> u32 {
-    (x + TWO_POW_23).to_bits().wrapping_sub(TWO_POW_23.to_bits())
 }
 
 /// [`fast_atan2`] without branches (same operations, same result bit for bit, selects instead of jumps), so loops

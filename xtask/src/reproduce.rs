@@ -1,7 +1,8 @@
 //! `cargo xtask reproduce --kitti DIR`: the paper's protocol on the real KITTI odometry dataset.
 //!
-//! Preprocess the training and validation sequences, train LodoNet on 00–06, 09, 10, run it on 07 and 08, evaluate
-//! with the KITTI metrics, and put the paper's Table 1 beside our figures. `--ablation aug` and `--ablation topk`
+//! Preprocess the training, validation and test sequences, train LodoNet on 00–06, 09, 10, run it on 07 and 08
+//! (from the MKP cache, so the front end runs once per sequence, not once per model), evaluate with the KITTI
+//! metrics, and put the paper's Table 1 beside our figures. `--ablation aug` and `--ablation topk`
 //! rerun Tables 2 and 3 (one model per setting). Every sequence list is a flag, so the same command runs on a small
 //! stand-in laid out like KITTI (CI runs it on `shared/data/kitti-mini`).
 
@@ -198,7 +199,9 @@ pub fn run(args: &[String]) -> Result<()> {
     let report_dir = o.out.join("report");
     let mut stages = StageRunner::new(&o.out.join("stages"))?;
 
-    let mut to_preprocess: Vec<String> = o.train.iter().chain(&o.val).cloned().collect();
+    // The test sequences too: every LodoNet variant then reads their MKPs from the cache (`--mkp-cache`, the same
+    // rows as a live front end) instead of running the front end once per variant.
+    let mut to_preprocess: Vec<String> = o.train.iter().chain(&o.val).chain(&o.test).cloned().collect();
     to_preprocess.sort();
     to_preprocess.dedup();
     let mut cmd = env.command(&lodo);
@@ -225,7 +228,7 @@ pub fn run(args: &[String]) -> Result<()> {
         stages.run(&format!("train-{}", variant.name), cmd)?;
         let label =
             if variant.name == "base" { "lodonet".to_string() } else { format!("lodonet-{}", variant.name) };
-        run_odometry(&env, &lodo, &mut stages, &o, &label, "lodonet", Some(&run_dir), &results)?;
+        run_odometry(&env, &lodo, &mut stages, &o, &label, "lodonet", Some((&run_dir, &cache)), &results)?;
         result_dirs.push(results.join(&label));
         labels.push(label);
     }
@@ -262,7 +265,7 @@ fn run_odometry(
     o: &Options,
     label: &str,
     method: &str,
-    model: Option<&Path>,
+    model_and_cache: Option<(&Path, &Path)>,
     results: &Path,
 ) -> Result<()> {
     let dir = results.join(label);
@@ -276,8 +279,8 @@ fn run_odometry(
             .arg(seq)
             .arg("--method")
             .arg(method);
-        if let Some(m) = model {
-            cmd.arg("--model").arg(m);
+        if let Some((model, cache)) = model_and_cache {
+            cmd.arg("--model").arg(model).arg("--mkp-cache").arg(cache);
         }
         cmd.arg("--out").arg(dir.join(format!("{seq}.txt")));
         stages.run(&format!("odometry-{label}-{seq}"), cmd)?;

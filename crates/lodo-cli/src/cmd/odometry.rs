@@ -62,6 +62,11 @@ pub struct Args {
     /// A trained model run folder (for network methods only).
     #[arg(long)]
     model: Option<PathBuf>,
+    /// lodonet only: take each pair's MKPs from this `lodo preprocess` cache (`DIR/XX.safetensors`, made with
+    /// the same front-end preset) instead of running the front end again — the same rows, so the same
+    /// trajectory, in a fraction of the time (for ablations over many models).
+    #[arg(long)]
+    mkp_cache: Option<PathBuf>,
     /// Sequences of the same dataset whose mean ground-truth motion `cv-prior` repeats (comma-separated, e.g.
     /// the training sequences 00,01,02).
     #[arg(long, value_delimiter = ',')]
@@ -168,22 +173,53 @@ impl Estimator for LodonetEstimator {
             return Ok(Some(PairEstimate::no_estimate("front end: no MKPs", reason)));
         };
         let rows = &mkps.rows[..mkps.rows.len().min(self.front_end.config().rows_per_pair)];
-        match self.model.predict(rows, None) {
-            Ok(next_from_prev) => Ok(Some(PairEstimate::Motion(Registration {
-                next_from_prev,
-                inliers: rows.len(),
-                candidates: rows.len(),
-                rmse_m: f64::NAN,
-                iterations: 1,
-                converged: true,
-                degeneracy: None,
-                eigenvalue_ratio: None,
-            }))),
-            Err(e @ lodo_model::ModelError::TooFewMkps { .. }) => {
-                Ok(Some(PairEstimate::no_estimate("lodonet: too few MKPs", e)))
-            }
-            Err(e) => Err(e.into()),
+        lodonet_estimate(&self.model, rows).map(Some)
+    }
+}
+
+/// The networks' motion for one pair's MKP rows, or "no estimate" when there are too few.
+fn lodonet_estimate(model: &lodo_model::LodoNet, rows: &[[f32; 6]]) -> Result<PairEstimate> {
+    match model.predict(rows, None) {
+        Ok(next_from_prev) => Ok(PairEstimate::Motion(Registration {
+            next_from_prev,
+            inliers: rows.len(),
+            candidates: rows.len(),
+            rmse_m: f64::NAN,
+            iterations: 1,
+            converged: true,
+            degeneracy: None,
+            eigenvalue_ratio: None,
+        })),
+        Err(e @ lodo_model::ModelError::TooFewMkps { .. }) => {
+            Ok(PairEstimate::no_estimate("lodonet: too few MKPs", e))
         }
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// LodoNet on MKPs read from a `lodo preprocess` cache: the scans are not looked at.
+pub struct CachedLodonetEstimator {
+    data: lodo_mkp::SequenceDataset,
+    model: lodo_model::LodoNet,
+    pairs_done: usize,
+    seen_first: bool,
+}
+
+impl Estimator for CachedLodonetEstimator {
+    fn push(&mut self, _scan: &Scan) -> Result<Option<PairEstimate>> {
+        if !std::mem::replace(&mut self.seen_first, true) {
+            return Ok(None);
+        }
+        let p = self.pairs_done;
+        self.pairs_done += 1;
+        match self.data.status.get(p) {
+            Some(lodo_mkp::PairStatus::Ok) => {}
+            Some(lodo_mkp::PairStatus::NoEstimate(tag)) => {
+                return Ok(Some(PairEstimate::no_estimate("front end: no MKPs", format!("cached: {tag}"))));
+            }
+            None => anyhow::bail!("the MKP cache has {} pairs; pair {p} asked for", self.data.n_pairs()),
+        }
+        lodonet_estimate(&self.model, &self.data.pair_rows(p)).map(Some)
     }
 }
 
@@ -333,6 +369,28 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
             args.model.as_ref().context("--method lodonet needs --model RUN_DIR (a `lodo train` output)")?;
         let model = lodo_model::LodoNet::load(dir)
             .with_context(|| format!("loading the model in {}", dir.display()))?;
+        if let Some(cache) = &args.mkp_cache {
+            let path = cache.join(format!("{}.safetensors", args.sequence));
+            let data = lodo_mkp::SequenceDataset::read(&path)
+                .with_context(|| format!("reading the MKP cache {}", path.display()))?;
+            let seq = Sequence::open(&args.kitti, &args.sequence)
+                .with_context(|| format!("opening sequence {} of {}", args.sequence, args.kitti.display()))?;
+            if data.n_pairs() + 1 != seq.len() {
+                anyhow::bail!(
+                    "{}: {} pairs, but sequence {} has {} scans (made from another dataset?)",
+                    path.display(),
+                    data.n_pairs(),
+                    args.sequence,
+                    seq.len()
+                );
+            }
+            if let (Some(want), Some(have)) = (&args.preset, data.metadata.get("preset"))
+                && want != have
+            {
+                anyhow::bail!("{}: made with the {have} preset, not {want}", path.display());
+            }
+            return Ok(Box::new(CachedLodonetEstimator { data, model, pairs_done: 0, seen_first: false }));
+        }
         // The preset the model's training data was made with (`lodo preprocess --preset`; default unless told).
         let preset: lodo_mkp::Preset = args.preset.as_deref().unwrap_or("default").parse()?;
         let front_end =
@@ -341,6 +399,9 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
     }
     if args.model.is_some() {
         anyhow::bail!("--model is only used by network methods; {:?} does not take one", args.method);
+    }
+    if args.mkp_cache.is_some() {
+        anyhow::bail!("--mkp-cache is only used by lodonet");
     }
     if args.method == Method::CvPrior {
         let next_from_prev = mean_motion(&args.kitti, &args.prior_sequences)?;

@@ -253,17 +253,20 @@ pub struct HybridEstimator {
 
 impl Estimator for HybridEstimator {
     fn push(&mut self, scan: &Scan) -> Result<Option<PairEstimate>> {
-        // The SIFT front end and the ICP's scan preparation (voxel grid, normals, local map) do not depend on
-        // each other: run them side by side on the two cores, then register from the MKP guess.
-        let (front, prepared) =
-            rayon::join(|| self.front_end.push(&scan.points), || self.odometry.prepare(scan.xyz()));
-        let guess = match front? {
-            Some(pair) => pair
-                .mkps()
-                .and_then(|m| ransac(&m.rows, None, &self.ransac).ok())
-                .map(|est| (est.registration.next_from_prev, self.guess_sigma_m)),
-            None => None,
-        };
+        // The SIFT front end with its RANSAC and the ICP's scan preparation (voxel grid, local map) do not depend
+        // on each other: run them side by side on the two cores, then register from the MKP guess.
+        let (front_end, ransac_config, sigma) = (&mut self.front_end, &self.ransac, self.guess_sigma_m);
+        let (guess, prepared) = rayon::join(
+            || -> Result<Option<(Isometry3<f64>, f64)>> {
+                Ok(front_end.push(&scan.points)?.and_then(|pair| {
+                    pair.mkps()
+                        .and_then(|m| ransac(&m.rows, None, ransac_config).ok())
+                        .map(|est| (est.registration.next_from_prev, sigma))
+                }))
+            },
+            || self.odometry.prepare(scan.xyz()),
+        );
+        let guess = guess?;
         icp_step(self.odometry.push_prepared(prepared?, guess)?)
     }
 }

@@ -45,6 +45,26 @@ fn de<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }
 
+/// The legend every plot here uses: a translucent white box with a grey border, at `position`.
+fn draw_legend<'a, DB, CT>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+    font_px: u32,
+) -> Result<(), String>
+where
+    DB: DrawingBackend + 'a,
+    CT: CoordTranslate,
+{
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .label_font((FONT, font_px))
+        .draw()
+        .map_err(de)
+}
+
 /// Tick labels without trailing zeros: "100", "2.5", "0.05".
 fn tick(v: &f64) -> String {
     let s = format!("{v:.3}");
@@ -242,14 +262,7 @@ impl Drawing for Trajectory {
                 .label("sequence start")
                 .legend(|(x, y)| Rectangle::new([(x + 7, y - 5), (x + 17, y + 5)], BLACK.stroke_width(2)));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(160, 160, 160))
-            .label_font((FONT, 16))
-            .draw()
-            .map_err(de)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft, 16)?;
         root.present().map_err(de)
     }
 }
@@ -348,14 +361,7 @@ impl Drawing for ErrorPanels {
                     }))
                     .map_err(de)?;
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(RGBColor(160, 160, 160))
-                .label_font((FONT, 14))
-                .draw()
-                .map_err(de)?;
+            draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 14)?;
         }
         root.present().map_err(de)
     }
@@ -413,14 +419,7 @@ impl Drawing for RpePanels {
                     chart.draw_series(series.iter().map(|&p| Circle::new(p, 3, c.filled()))).map_err(de)?;
                 }
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(RGBColor(160, 160, 160))
-                .label_font((FONT, 14))
-                .draw()
-                .map_err(de)?;
+            draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 14)?;
         }
         root.present().map_err(de)
     }

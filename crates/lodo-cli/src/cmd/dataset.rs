@@ -1,19 +1,13 @@
 //! `lodo dataset --kitti DIR [--sequences 00,04]`: open every sequence, check it, print a summary.
 
-use std::path::PathBuf;
-
-use anyhow::{Context, Result};
-use lodo_kitti::{Sequence, list_sequences};
+use anyhow::Result;
+use lodo_kitti::Sequence;
 
 /// Arguments of `lodo dataset`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Dataset root (holds `sequences/` and optionally `poses/`).
-    #[arg(long)]
-    kitti: PathBuf,
-    /// Comma-separated sequence ids; default: every sequence found.
-    #[arg(long, value_delimiter = ',')]
-    sequences: Vec<String>,
+    #[command(flatten)]
+    data: super::DatasetArgs,
     /// Also read every scan (checks every file; slower).
     #[arg(long)]
     read_scans: bool,
@@ -21,21 +15,16 @@ pub struct Args {
 
 /// Run `lodo dataset`.
 pub fn run(args: Args) -> Result<()> {
-    let ids = if args.sequences.is_empty() {
-        list_sequences(&args.kitti)
-            .with_context(|| format!("listing sequences of {}", args.kitti.display()))?
-    } else {
-        args.sequences.clone()
-    };
+    let ids = args.data.ids()?;
     if ids.is_empty() {
-        anyhow::bail!("{}: no sequences (expected sequences/XX/velodyne/*.bin)", args.kitti.display());
+        anyhow::bail!("{}: no sequences (expected sequences/XX/velodyne/*.bin)", args.data.kitti.display());
     }
     println!(
         "{:<6} {:>7} {:>9} {:>11} {:>12} {:>12}",
         "seq", "scans", "duration", "path [m]", "pts/scan", "non-finite"
     );
     for id in ids {
-        let seq = Sequence::open(&args.kitti, &id)?;
+        let seq = Sequence::open(&args.data.kitti, &id)?;
         let duration = seq.times_s().and_then(|t| t.last().copied()).map(|t| format!("{t:.1} s"));
         let path_m = seq.lidar_poses().map(|p| {
             p.windows(2).map(|w| (w[1].translation.vector - w[0].translation.vector).norm()).sum::<f64>()

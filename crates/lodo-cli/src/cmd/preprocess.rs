@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use lodo_kitti::{Sequence, list_sequences, next_from_prev};
+use lodo_kitti::{Sequence, next_from_prev};
 use lodo_mkp::{
     DEFAULT_RESIDUAL_THRESHOLD_M, FrameFeatures, FrameProcessor, FrontEndConfig, PairResult, Preset,
     SequenceDataset, match_frames,
@@ -17,12 +17,8 @@ use rayon::prelude::*;
 /// Arguments of `lodo preprocess`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Dataset root (holds `sequences/` and optionally `poses/`).
-    #[arg(long)]
-    kitti: PathBuf,
-    /// Comma-separated sequence ids; default: every sequence found.
-    #[arg(long, value_delimiter = ',')]
-    sequences: Vec<String>,
+    #[command(flatten)]
+    data: super::DatasetArgs,
     /// Output folder for `XX.safetensors`.
     #[arg(long)]
     out: PathBuf,
@@ -41,12 +37,7 @@ const CHUNK: usize = 64;
 pub fn run(args: Args) -> Result<()> {
     let preset: Preset = args.preset.parse()?;
     let config = FrontEndConfig::preset(preset);
-    let ids = if args.sequences.is_empty() {
-        list_sequences(&args.kitti)
-            .with_context(|| format!("listing sequences of {}", args.kitti.display()))?
-    } else {
-        args.sequences.clone()
-    };
+    let ids = args.data.ids()?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     lodo_mkp::opencv_single_threaded();
     for id in ids {
@@ -55,7 +46,7 @@ pub fn run(args: Args) -> Result<()> {
             println!("{id}: {} exists, skipped (use --force to recompute)", path.display());
             continue;
         }
-        let seq = Sequence::open(&args.kitti, &id)?;
+        let seq = Sequence::open(&args.data.kitti, &id)?;
         let gt = seq.lidar_poses().map(|p| next_from_prev(&p));
         let n = seq.len();
         let bar = ProgressBar::new(n as u64);

@@ -127,6 +127,12 @@ pub trait Estimator {
     fn push(&mut self, scan: &Scan) -> Result<Option<PairEstimate>>;
 }
 
+/// "No estimate" for a front-end pair without MKPs, with the front end's reason.
+fn no_mkps(pair: &lodo_mkp::PairResult) -> PairEstimate {
+    let reason = pair.no_estimate().map(|r| r.to_string()).unwrap_or_default();
+    PairEstimate::no_estimate("front end: no MKPs", reason)
+}
+
 /// The MKP methods: the streaming SIFT front end, then RANSAC (+ Kabsch or the linearized system).
 pub struct MkpEstimator {
     front_end: FrontEnd,
@@ -137,10 +143,7 @@ pub struct MkpEstimator {
 impl Estimator for MkpEstimator {
     fn push(&mut self, scan: &Scan) -> Result<Option<PairEstimate>> {
         let Some(pair) = self.front_end.push(&scan.points)? else { return Ok(None) };
-        let Some(mkps) = pair.mkps() else {
-            let reason = pair.no_estimate().map(|r| r.to_string()).unwrap_or_default();
-            return Ok(Some(PairEstimate::no_estimate("front end: no MKPs", reason)));
-        };
+        let Some(mkps) = pair.mkps() else { return Ok(Some(no_mkps(&pair))) };
         let est = match ransac(&mkps.rows, None, &self.ransac) {
             Ok(est) => est,
             Err(e) => return Ok(Some(PairEstimate::from_register(Err(e))?)),
@@ -168,10 +171,7 @@ pub struct LodonetEstimator {
 impl Estimator for LodonetEstimator {
     fn push(&mut self, scan: &Scan) -> Result<Option<PairEstimate>> {
         let Some(pair) = self.front_end.push(&scan.points)? else { return Ok(None) };
-        let Some(mkps) = pair.mkps() else {
-            let reason = pair.no_estimate().map(|r| r.to_string()).unwrap_or_default();
-            return Ok(Some(PairEstimate::no_estimate("front end: no MKPs", reason)));
-        };
+        let Some(mkps) = pair.mkps() else { return Ok(Some(no_mkps(&pair))) };
         let rows = &mkps.rows[..mkps.rows.len().min(self.front_end.config().rows_per_pair)];
         lodonet_estimate(&self.model, rows).map(Some)
     }

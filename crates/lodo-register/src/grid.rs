@@ -345,26 +345,58 @@ impl PreparedScan {
     }
 
     /// Nearest target centroid within `max_dist` (≤ [`Self::max_search_radius_m`]) of `q`: (squared distance,
-    /// voxel index). Visits only the buckets whose box overlaps the query ball.
+    /// voxel index). Visits the query's own bucket first, then only those neighbouring buckets whose box is
+    /// nearer than the best match so far (most queries end after one to three hash look-ups instead of up to 27).
     #[inline]
     pub(crate) fn nearest(&self, q: &Vector3<f32>, max_dist: f32) -> Option<(f32, u32)> {
         let lo = cell_of(&(q - Vector3::repeat(max_dist)), self.inv_bucket);
         let hi = cell_of(&(q + Vector3::repeat(max_dist)), self.inv_bucket);
+        let own = cell_of(q, self.inv_bucket);
         let mut best = max_dist * max_dist;
         let mut best_idx = None;
-        for x in lo[0]..=hi[0] {
-            for y in lo[1]..=hi[1] {
-                for z in lo[2]..=hi[2] {
-                    if let Some(&(start, len)) = self.buckets.get(&pack(x, y, z)) {
-                        for (c, j) in &self.bucket_items[start as usize..(start + len) as usize] {
-                            let j = *j;
-                            let d = (c - q).norm_squared();
-                            if d < best {
-                                best = d;
-                                best_idx = Some(j);
-                            }
-                        }
+        let mut visit = |x: i32, y: i32, z: i32, best: &mut f32| {
+            if let Some(&(start, len)) = self.buckets.get(&pack(x, y, z)) {
+                for (c, j) in &self.bucket_items[start as usize..(start + len) as usize] {
+                    let d = (c - q).norm_squared();
+                    if d < *best {
+                        *best = d;
+                        best_idx = Some(*j);
                     }
+                }
+            }
+        };
+        visit(own[0], own[1], own[2], &mut best);
+        let edge = 1.0 / self.inv_bucket;
+        // Squared distance from q to the slab of bucket index `i` along one axis (0 inside it).
+        let gap2 = |i: i32, own_i: i32, qi: f32| -> f32 {
+            let g = if i < own_i {
+                qi - (i + 1) as f32 * edge
+            } else if i > own_i {
+                i as f32 * edge - qi
+            } else {
+                0.0
+            };
+            let g = g.max(0.0);
+            g * g
+        };
+        for x in lo[0]..=hi[0] {
+            let gx = gap2(x, own[0], q.x);
+            if gx >= best {
+                continue;
+            }
+            for y in lo[1]..=hi[1] {
+                let gxy = gx + gap2(y, own[1], q.y);
+                if gxy >= best {
+                    continue;
+                }
+                for z in lo[2]..=hi[2] {
+                    if [x, y, z] == own {
+                        continue;
+                    }
+                    if gxy + gap2(z, own[2], q.z) >= best {
+                        continue;
+                    }
+                    visit(x, y, z, &mut best);
                 }
             }
         }

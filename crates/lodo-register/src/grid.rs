@@ -403,3 +403,45 @@ impl PreparedScan {
         best_idx.map(|j| (best, j))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    /// The pruned bucket search returns exactly what a brute-force scan of all centroids returns, for query
+    /// radii from a tenth of a voxel up to the largest radius it answers, including queries on bucket faces.
+    #[test]
+    fn nearest_matches_brute_force() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let points: Vec<[f32; 3]> = (0..12000)
+            .map(|_| [rng.random_range(-20.0..20.0), rng.random_range(-20.0..20.0), rng.random_range(-2.0..2.0)])
+            .collect();
+        let scan = PreparedScan::new(points, &PrepareConfig { min_range_m: 0.0, ..PrepareConfig::default() })
+            .expect("valid settings");
+        let max_r = scan.max_search_radius_m();
+        let mut checked = 0;
+        for i in 0..3000 {
+            let mut q = Vector3::new(
+                rng.random_range(-21.0f32..21.0),
+                rng.random_range(-21.0f32..21.0),
+                rng.random_range(-3.0f32..3.0),
+            );
+            if i % 3 == 0 {
+                q.x = q.x.round(); // on a bucket face
+            }
+            let r = rng.random_range(0.1 * max_r..=max_r);
+            let brute = scan
+                .centroids
+                .iter()
+                .enumerate()
+                .map(|(j, c)| ((c - q).norm_squared(), j as u32))
+                .filter(|(d, _)| *d < r * r)
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            let got = scan.nearest(&q, r);
+            assert_eq!(got.map(|g| g.0), brute.map(|b| b.0), "query {q:?} radius {r}");
+            checked += usize::from(got.is_some());
+        }
+        assert!(checked > 1000, "too few queries found a neighbour ({checked}): the test would prove little");
+    }
+}

@@ -358,7 +358,8 @@ impl PreparedScan {
             if let Some(&(start, len)) = self.buckets.get(&pack(x, y, z)) {
                 for (c, j) in &self.bucket_items[start as usize..(start + len) as usize] {
                     let d = (c - q).norm_squared();
-                    if d < *best {
+                    // Equal distances go to the lower voxel index, so the answer does not depend on visit order.
+                    if d < *best || (d == *best && best_idx.is_some_and(|b| *j < b)) {
                         *best = d;
                         best_idx = Some(*j);
                     }

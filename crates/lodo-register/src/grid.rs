@@ -73,7 +73,16 @@ pub(crate) fn pack(x: i32, y: i32, z: i32) -> u64 {
 
 #[inline]
 pub(crate) fn cell_of(p: &Vector3<f32>, inv: f32) -> [i32; 3] {
-    [(p.x * inv).floor() as i32, (p.y * inv).floor() as i32, (p.z * inv).floor() as i32]
+    [floor_i32(p.x * inv), floor_i32(p.y * inv), floor_i32(p.z * inv)]
+}
+
+/// `x.floor() as i32` without the `floorf` library call that baseline x86-64 makes of it (a tenth of an ICP
+/// run's time): truncate, then step down where truncation rounded a negative value up. Equal to the original
+/// for every finite `x`, saturating the same way outside the `i32` range.
+#[inline]
+fn floor_i32(x: f32) -> i32 {
+    let i = x as i32;
+    if (i as f32) > x { i.saturating_sub(1) } else { i }
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -409,6 +418,21 @@ impl PreparedScan {
 mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
+
+    #[test]
+    fn floor_i32_equals_floor() {
+        let specials = [0.0f32, -0.0, 0.5, -0.5, 1.0, -1.0, 1e-30, -1e-30, 2.5e9, -2.5e9, f32::MAX, f32::MIN];
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let randoms = (0..10_000).map(|_| rng.random_range(-5000.0f32..5000.0));
+        for x in specials.into_iter().chain(randoms) {
+            assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
+        }
+        for k in -300..300 {
+            let x = k as f32 * 0.25; // exact multiples of the voxel edges
+            assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
+            assert_eq!(floor_i32(x.next_down()), x.next_down().floor() as i32, "{x}");
+        }
+    }
 
     /// The pruned bucket search returns exactly what a brute-force scan of all centroids returns, for query
     /// radii from a tenth of a voxel up to the largest radius it answers, including queries on bucket faces.

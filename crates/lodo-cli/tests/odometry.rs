@@ -84,11 +84,12 @@ fn cv_prior_and_icp_on_a_simulated_pair_of_sequences() {
     }
 }
 
-/// Every third frame of the real highway sequence 04 (≈ 3.9 m per pair, first pair from a standing start):
-/// ICP from constant velocity cannot reach such a motion within its search distance, the hybrid's MKP guess can.
+/// Every third frame of the real highway sequence 04 (≈ 3.9 m per pair, the first pair from a standing start):
+/// the hybrid's MKP guess reaches such a motion, and so does the ICP methods' GICP start stage (plain
+/// point-to-plane or point-to-point ICP from the standing-start guess stays stuck in the zero-motion minimum).
 #[test]
-fn hybrid_recovers_large_motions_on_real_frames() {
-    let Some(mini) = lodo_kitti::testdata::kitti_mini_or_skip("hybrid_recovers_large_motions_on_real_frames")
+fn large_motions_from_a_standing_start_on_real_frames() {
+    let Some(mini) = lodo_kitti::testdata::kitti_mini_or_skip("large_motions_from_a_standing_start_on_real_frames")
     else {
         return;
     };
@@ -113,15 +114,18 @@ fn hybrid_recovers_large_motions_on_real_frames() {
     }
     std::fs::write(seq.join("times.txt"), t).unwrap();
     std::fs::write(root.join("poses/04.txt"), p).unwrap();
-    let run = lodo()
-        .args(["odometry", "--method", "hybrid", "--sequence", "04", "--kitti"])
-        .arg(root)
-        .arg("--out")
-        .arg(root.join("hybrid.txt"))
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    // Measured 3.4 cm (icp-po2pl on the same frames: 335 cm, stuck near the standing-start guess).
-    let cm = mean_error_cm(&String::from_utf8_lossy(&run.stdout));
-    assert!(cm < 10.0, "hybrid {cm} cm on 3.9 m motions");
+    // Measured: hybrid 3.4 cm; icp-po2pl 3.4 cm and icp-po2po 4.9 cm through their GICP start stage (without
+    // it 335 and 374 cm, stuck near the standing-start guess).
+    for method in ["hybrid", "icp-po2pl", "icp-po2po"] {
+        let run = lodo()
+            .args(["odometry", "--method", method, "--sequence", "04", "--kitti"])
+            .arg(root)
+            .arg("--out")
+            .arg(root.join(format!("{method}.txt")))
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "{method}: {}", String::from_utf8_lossy(&run.stderr));
+        let cm = mean_error_cm(&String::from_utf8_lossy(&run.stdout));
+        assert!(cm < 10.0, "{method}: {cm} cm on 3.9 m motions");
+    }
 }

@@ -3,7 +3,7 @@
 //!
 //! `cargo run --release -p lodo-register --example kitti_mini -- [DIR] [po2po|po2pl|gicp]`; settings from the
 //! environment: `VOX_T`, `VOX_S`, `MINR`, `RANGE`, `SIGMA0`, `MINCORR`, `MAP` (local-map scans), `MAPVOX`,
-//! `DESKEW=1`, `VCORR` (KISS-ICP's KITTI vertical-angle correction, degrees).
+//! `DESKEW=1`, `START=none` (no GICP start stage), `VCORR` (KISS-ICP's KITTI vertical-angle correction, degrees).
 
 use std::time::Instant;
 
@@ -43,6 +43,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     env("MAP", &mut cfg.local_map_scans)?;
     env("MAPVOX", &mut cfg.local_map_voxel_m)?;
     cfg.deskew = std::env::var("DESKEW").is_ok();
+    if std::env::var("START").is_ok_and(|v| v == "none") {
+        cfg.start_method = None;
+    }
     let vcorr_deg: Option<f64> = std::env::var("VCORR").ok().and_then(|v| v.parse().ok());
     let (mut st, mut sr, mut n, mut pairs_time) = (0.0, 0.0, 0, 0.0);
     // Signed yaw error (estimate − truth, about the LiDAR z axis): a systematic bias shows here, not in |r|.

@@ -2,12 +2,13 @@
 //! a small local map, the last [`IcpOdometryConfig::local_map_scans`] scans (thinned, carried into the previous
 //! scan's frame with the estimated motions), or just the previous scan when that is 1 (scan-to-scan); the
 //! initial guess is constant velocity (or a caller's estimate, for the hybrid); the search distance and kernel
-//! adapt to how well the motion model has predicted so far (as in KISS-ICP, Vizzo et al.).
+//! adapt to how well the motion model has predicted so far (as in KISS-ICP, Vizzo et al.). Until the motion
+//! model has a record, a GICP start stage ([`IcpOdometryConfig::start_method`]) lets a sequence begin at speed.
 
 use nalgebra::Isometry3;
 
 use crate::grid::{PrepareConfig, PreparedScan};
-use crate::icp::{IcpConfig, register};
+use crate::icp::{IcpConfig, IcpMethod, register};
 use crate::{RegisterError, Registration, Result};
 
 /// KISS-ICP's adaptive threshold: σ = RMS of past motion-model deviations larger than `min_motion_m`
@@ -33,6 +34,10 @@ impl AdaptiveThreshold {
     /// The current σ, metres.
     pub fn sigma_m(&self) -> f64 {
         if self.samples == 0 { self.initial_m } else { (self.sse / self.samples as f64).sqrt() }
+    }
+    /// Whether a deviation has been recorded (σ is still `initial_m` until then).
+    pub fn has_record(&self) -> bool {
+        self.samples > 0
     }
     /// Record how far the final estimate was from the prediction.
     pub fn update(&mut self, predicted: &Isometry3<f64>, estimated: &Isometry3<f64>) {
@@ -73,6 +78,13 @@ pub struct IcpOdometryConfig {
     /// Each scan enters the local map thinned to one point per voxel of this edge, metres (bounds the cost of
     /// rebuilding the map's target grid every scan).
     pub local_map_voxel_m: f32,
+    /// Until the motion model has a record (a sequence's first pair, or while the sensor has not yet moved),
+    /// align with this cost first and start the configured one from its result; `None`, or the configured cost
+    /// itself: no such stage. Started from rest, point-to-plane and point-to-point ICP cannot pull a scan taken
+    /// at speed out of the zero-motion minimum of the ground rings that move with the sensor (kitti-mini 04
+    /// taken every third frame, 3.9 m a pair from a standing start: lost by 3.4 m); GICP's full covariances can
+    /// (3.4 cm, like KISS-ICP's 3.9 cm there), and on ordinary starts the result is the same.
+    pub start_method: Option<IcpMethod>,
 }
 
 impl Default for IcpOdometryConfig {
@@ -89,6 +101,7 @@ impl Default for IcpOdometryConfig {
             deskew: false,
             local_map_scans: 5,
             local_map_voxel_m: 0.3,
+            start_method: Some(IcpMethod::Gicp),
         }
     }
 }
@@ -254,7 +267,19 @@ impl IcpOdometry {
             icp
         };
         let estimate = match guess {
-            None => register(&prev, next, &predicted, &icp_for(cv_sigma)),
+            None => {
+                let icp = icp_for(cv_sigma);
+                let start = match config.start_method {
+                    Some(method) if method != icp.method && !self.threshold.has_record() => {
+                        // No estimate from the start stage is not fatal: the configured cost starts from the
+                        // prediction as usual.
+                        let start = IcpConfig { method, ..icp.clone() };
+                        register(&prev, next, &predicted, &start).map_or(predicted, |reg| reg.next_from_prev)
+                    }
+                    _ => predicted,
+                };
+                register(&prev, next, &start, &icp)
+            }
             Some((g, sigma)) => {
                 // Never search tighter than the motion model's own uncertainty: until σ has settled (first
                 // pairs) a wrong guess must still be recoverable.

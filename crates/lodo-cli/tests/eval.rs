@@ -87,5 +87,12 @@ fn bad_input_fails_clearly() {
     assert!(!run.status.success());
     let err = String::from_utf8_lossy(&run.stderr);
     assert!(err.contains("bad.txt:1") && err.contains("not orthonormal"), "{err}");
+    // A missing file: named once, and the operating system's reason printed once.
+    let missing = dir.join("missing.txt");
+    let run = lodo().args(["eval", "--gt"]).arg(&missing).arg("--est").arg(&bad).output().expect("run lodo");
+    assert!(!run.status.success());
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(err.contains("missing.txt"), "{err}");
+    assert_eq!(err.matches("(os error 2)").count(), 1, "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }

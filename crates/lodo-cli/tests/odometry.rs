@@ -89,7 +89,8 @@ fn cv_prior_and_icp_on_a_simulated_pair_of_sequences() {
 /// point-to-plane or point-to-point ICP from the standing-start guess stays stuck in the zero-motion minimum).
 #[test]
 fn large_motions_from_a_standing_start_on_real_frames() {
-    let Some(mini) = lodo_kitti::testdata::kitti_mini_or_skip("large_motions_from_a_standing_start_on_real_frames")
+    let Some(mini) =
+        lodo_kitti::testdata::kitti_mini_or_skip("large_motions_from_a_standing_start_on_real_frames")
     else {
         return;
     };

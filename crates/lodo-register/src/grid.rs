@@ -440,7 +440,9 @@ mod tests {
     fn nearest_matches_brute_force() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let points: Vec<[f32; 3]> = (0..12000)
-            .map(|_| [rng.random_range(-20.0..20.0), rng.random_range(-20.0..20.0), rng.random_range(-2.0..2.0)])
+            .map(|_| {
+                [rng.random_range(-20.0..20.0), rng.random_range(-20.0..20.0), rng.random_range(-2.0..2.0)]
+            })
             .collect();
         let scan = PreparedScan::new(points, &PrepareConfig { min_range_m: 0.0, ..PrepareConfig::default() })
             .expect("valid settings");

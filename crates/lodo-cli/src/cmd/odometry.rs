@@ -97,8 +97,13 @@ pub struct Args {
 
 /// What an estimator says about one pair.
 pub enum PairEstimate {
-    /// A motion `next_from_prev` with the solver's figures.
-    Motion(Registration),
+    /// A motion.
+    Motion {
+        /// Maps points of the earlier scan's frame into the later scan's.
+        next_from_prev: Isometry3<f64>,
+        /// The solver found directions the data do not constrain (and kept its initial guess there).
+        degenerate: bool,
+    },
     /// No motion; the reason (short label for the summary, full message).
     NoEstimate {
         /// Short label, grouped in the summary.
@@ -112,9 +117,14 @@ impl PairEstimate {
     fn no_estimate(label: &str, message: impl ToString) -> Self {
         Self::NoEstimate { label: label.to_string(), message: message.to_string() }
     }
+    fn motion(next_from_prev: Isometry3<f64>) -> Self {
+        Self::Motion { next_from_prev, degenerate: false }
+    }
     fn from_register(r: lodo_register::Result<Registration>) -> Result<Self> {
         match r {
-            Ok(reg) => Ok(Self::Motion(reg)),
+            Ok(reg) => {
+                Ok(Self::Motion { next_from_prev: reg.next_from_prev, degenerate: reg.degeneracy.is_some() })
+            }
             Err(e) if e.is_no_estimate() => Ok(Self::no_estimate(e.short_label(), &e)),
             Err(e) => Err(e.into()),
         }
@@ -149,7 +159,7 @@ impl Estimator for MkpEstimator {
             Err(e) => return Ok(Some(PairEstimate::from_register(Err(e))?)),
         };
         if !self.refit_linearized {
-            return Ok(Some(PairEstimate::Motion(est.registration)));
+            return Ok(Some(PairEstimate::from_register(Ok(est.registration))?));
         }
         // The paper's system on the consensus set (weights 1 for inliers, 0 for the rest).
         let weights: Vec<f32> = est.inlier_mask.iter().map(|&m| if m { 1.0 } else { 0.0 }).collect();
@@ -180,16 +190,7 @@ impl Estimator for LodonetEstimator {
 /// The networks' motion for one pair's MKP rows, or "no estimate" when there are too few.
 fn lodonet_estimate(model: &lodo_model::LodoNet, rows: &[[f32; 6]]) -> Result<PairEstimate> {
     match model.predict(rows, None) {
-        Ok(next_from_prev) => Ok(PairEstimate::Motion(Registration {
-            next_from_prev,
-            inliers: rows.len(),
-            candidates: rows.len(),
-            rmse_m: f64::NAN,
-            iterations: 1,
-            converged: true,
-            degeneracy: None,
-            eigenvalue_ratio: None,
-        })),
+        Ok(next_from_prev) => Ok(PairEstimate::motion(next_from_prev)),
         Err(e @ lodo_model::ModelError::TooFewMkps { .. }) => {
             Ok(PairEstimate::no_estimate("lodonet: too few MKPs", e))
         }
@@ -282,16 +283,7 @@ impl Estimator for ConstantMotion {
         if !std::mem::replace(&mut self.seen_first, true) {
             return Ok(None);
         }
-        Ok(Some(PairEstimate::Motion(Registration {
-            next_from_prev: self.next_from_prev,
-            inliers: 0,
-            candidates: 0,
-            rmse_m: f64::NAN,
-            iterations: 0,
-            converged: true,
-            degeneracy: None,
-            eigenvalue_ratio: None,
-        })))
+        Ok(Some(PairEstimate::motion(self.next_from_prev)))
     }
 }
 
@@ -484,11 +476,9 @@ pub fn run(args: Args) -> Result<()> {
         bar.inc(1);
         let Some(estimate) = estimate else { continue };
         let motion = match estimate {
-            PairEstimate::Motion(reg) => {
-                if reg.degeneracy.is_some() {
-                    degenerate += 1;
-                }
-                reg.next_from_prev
+            PairEstimate::Motion { next_from_prev, degenerate: flagged } => {
+                degenerate += usize::from(flagged);
+                next_from_prev
             }
             PairEstimate::NoEstimate { label, message } => {
                 if args.verbose {

@@ -311,7 +311,7 @@ impl LodoConfig {
             train: TrainConfig {
                 learning_rate: 1e-3,
                 batch_size: 32,
-                epochs: 60,
+                epochs: 40,
                 max_minutes: Some(12.0),
                 selection_subsample: Some(256),
                 threads: 2,

@@ -462,6 +462,10 @@ pub struct TrainData<'a> {
 ///
 /// If `run_dir/state.json` exists the run resumes after its last finished epoch; the stored configuration must
 /// equal `config` except for `train.epochs` and `train.max_minutes`, which may be changed to extend a run.
+///
+/// Determinism holds for one training at a time per process: it seeds libtorch's process-wide random generator,
+/// so anything else drawing from it meanwhile (another training, network initialisation on another thread)
+/// changes the run.
 pub fn train(
     run_dir: &Path,
     data: &TrainData<'_>,

@@ -15,6 +15,16 @@ use nalgebra::{Point3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use tch::{Kind, Tensor, nn::ModuleT};
 
+/// libtorch's random generator is one per process, and `cargo test` runs the tests of this file on parallel
+/// threads: every test that seeds or draws from it (initialising networks, training) holds this lock, or one
+/// test's draws land in another's sequence and the determinism test fails at random.
+static TORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn torch_rng() -> std::sync::MutexGuard<'static, ()> {
+    // A test that panicked while holding the lock poisons it; the generator is reseeded by the next holder.
+    TORCH_RNG.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn tiny() -> LodoConfig {
     let mut c = LodoConfig::preset("tiny").unwrap();
     c.train.threads = 1;
@@ -75,6 +85,7 @@ fn dataset_file_round_trips_and_bad_files_are_named() {
 
 #[test]
 fn shapes_and_masks() {
+    let _rng = torch_rng();
     let c = tiny();
     tch::manual_seed(0);
     let nets = Networks::new(&c.model);
@@ -115,6 +126,7 @@ fn shapes_and_masks() {
 
 #[test]
 fn gradients_reach_every_parameter() {
+    let _rng = torch_rng();
     let c = tiny();
     tch::manual_seed(0);
     let nets = Networks::new(&c.model);
@@ -146,6 +158,7 @@ fn write_dataset(dir: &std::path::Path) {
 
 #[test]
 fn tiny_batch_can_be_overfit() {
+    let _rng = torch_rng();
     let dir = tempfile::tempdir().unwrap();
     let seq = synthetic_sequence(&SyntheticSpec { pairs: 8, rows: 64, seed: 5, ..Default::default() });
     let mut c = tiny();
@@ -168,6 +181,7 @@ fn tiny_batch_can_be_overfit() {
 
 #[test]
 fn training_is_deterministic_resumes_exactly_and_checkpoints_reload_bit_identically() {
+    let _rng = torch_rng();
     let data_dir = tempfile::tempdir().unwrap();
     write_dataset(data_dir.path());
     let seqs = load_sequences(data_dir.path(), &["00".into(), "01".into()]).unwrap();
@@ -230,6 +244,7 @@ fn training_is_deterministic_resumes_exactly_and_checkpoints_reload_bit_identica
 
 #[test]
 fn corrupt_or_mismatched_checkpoints_give_clear_errors() {
+    let _rng = torch_rng();
     let dir = tempfile::tempdir().unwrap();
     let c = tiny();
     tch::manual_seed(0);
@@ -400,6 +415,7 @@ impl MkpFrontEnd for FakeFrontEnd {
 
 #[test]
 fn streaming_odometry_counts_fallbacks() {
+    let _rng = torch_rng();
     let c = tiny();
     tch::manual_seed(0);
     let model = LodoNet::from_networks(Networks::new(&c.model), c.clone());

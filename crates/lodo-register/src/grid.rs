@@ -2,12 +2,13 @@
 //! normal) used as the *target*, and a coarser voxel downsampling used as the *source*.
 //!
 //! The grid is the nearest-neighbour structure: a voxel hash map suits LiDAR (sparse, large extent, near-uniform
-//! density after downsampling), builds in one pass, and answers fixed-radius queries by visiting only the voxels
-//! that overlap the query ball. Each target voxel stores the centroid of the raw points in it; its normal and
-//! covariance come from the moments of the voxel and its 26 neighbours (a 3-voxel box, using every point given,
-//! not just the downsampled ones: a raw scan's points, or for `IcpOdometry`'s local map its scans thinned to one
-//! point per 0.3 m voxel), computed the first time ICP matches the voxel (most target voxels never are:
-//! 20 % fewer instructions per registration on kitti-mini 04, same results).
+//! density after downsampling), builds in one pass, and answers fixed-radius queries by visiting the query's own
+//! bucket, then only the neighbouring buckets nearer than the best match so far. Each target voxel stores the
+//! centroid of the raw points in it; its normal and covariance come from the moments of the voxel and its 26
+//! neighbours (a 3-voxel box, using every point given, not just the downsampled ones: a raw scan's points, or for
+//! `IcpOdometry`'s local map its scans thinned to one point per 0.3 m voxel), computed the first time ICP matches
+//! the voxel (most target voxels never are: 20 % fewer instructions per registration on kitti-mini 04, same
+//! results).
 
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
@@ -466,7 +467,8 @@ mod tests {
                 .filter(|(d, _)| *d < r * r)
                 .min_by(|a, b| a.0.total_cmp(&b.0));
             let got = scan.nearest(&q, r);
-            assert_eq!(got.map(|g| g.0), brute.map(|b| b.0), "query {q:?} radius {r}");
+            // The same distance and, on ties, the same (lowest) voxel index.
+            assert_eq!(got, brute, "query {q:?} radius {r}");
             checked += usize::from(got.is_some());
         }
         assert!(checked > 1000, "too few queries found a neighbour ({checked}): the test would prove little");

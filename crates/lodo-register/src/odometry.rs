@@ -2,8 +2,9 @@
 //! a small local map, the last [`IcpOdometryConfig::local_map_scans`] scans (thinned, carried into the previous
 //! scan's frame with the estimated motions), or just the previous scan when that is 1 (scan-to-scan); the
 //! initial guess is constant velocity (or a caller's estimate, for the hybrid); the search distance and kernel
-//! adapt to how well the motion model has predicted so far (as in KISS-ICP, Vizzo et al.). Until the motion
-//! model has a record, a GICP start stage ([`IcpOdometryConfig::start_method`]) lets a sequence begin at speed.
+//! adapt to how well the motion model has predicted so far (as in KISS-ICP, Vizzo et al.). On the first pair,
+//! whose guess is no motion at all, a GICP start stage ([`IcpOdometryConfig::start_method`]) lets a sequence
+//! begin at speed.
 
 use nalgebra::Isometry3;
 
@@ -34,10 +35,6 @@ impl AdaptiveThreshold {
     /// The current σ, metres.
     pub fn sigma_m(&self) -> f64 {
         if self.samples == 0 { self.initial_m } else { (self.sse / self.samples as f64).sqrt() }
-    }
-    /// Whether a deviation has been recorded (σ is still `initial_m` until then).
-    pub fn has_record(&self) -> bool {
-        self.samples > 0
     }
     /// Record how far the final estimate was from the prediction.
     pub fn update(&mut self, predicted: &Isometry3<f64>, estimated: &Isometry3<f64>) {
@@ -78,12 +75,12 @@ pub struct IcpOdometryConfig {
     /// Each scan enters the local map thinned to one point per voxel of this edge, metres (bounds the cost of
     /// rebuilding the map's target grid every scan).
     pub local_map_voxel_m: f32,
-    /// Until the motion model has a record (a sequence's first pair, or while the sensor has not yet moved),
-    /// align with this cost first and start the configured one from its result; `None`, or the configured cost
-    /// itself: no such stage. Started from rest, point-to-plane and point-to-point ICP cannot pull a scan taken
-    /// at speed out of the zero-motion minimum of the ground rings that move with the sensor (kitti-mini 04
-    /// taken every third frame, 3.9 m a pair from a standing start: lost by 3.4 m); GICP's full covariances can
-    /// (3.4 cm, like KISS-ICP's 3.9 cm there), and on ordinary starts the result is the same.
+    /// On the first pair of a sequence, whose constant-velocity guess is no motion at all, align with this cost
+    /// first and start the configured one from its result; `None`, or the configured cost itself: no such stage.
+    /// Started from rest, point-to-plane and point-to-point ICP cannot pull a scan taken at speed out of the
+    /// zero-motion minimum of the ground rings that move with the sensor (kitti-mini 04 taken every third frame,
+    /// 3.9 m a pair: lost by 3.4 m); GICP's full covariances can (3.4 cm, like KISS-ICP's 3.8 cm there), and on
+    /// ordinary starts the result is the same. Later pairs start from the motion of the one before.
     pub start_method: Option<IcpMethod>,
 }
 
@@ -254,6 +251,8 @@ impl IcpOdometry {
             return Ok(None);
         };
         let Some(next) = self.prev.as_ref() else { return Ok(None) };
+        // The first pair: two scans taken, no motion estimated yet.
+        let first_pair = self.scans_seen == 2;
         // The target: the previous scan, or the local map of the last scans in the previous scan's frame.
         let prev = map_target.unwrap_or(prev_scan);
         let predicted = self.last_motion;
@@ -270,7 +269,7 @@ impl IcpOdometry {
             None => {
                 let icp = icp_for(cv_sigma);
                 let start = match config.start_method {
-                    Some(method) if method != icp.method && !self.threshold.has_record() => {
+                    Some(method) if method != icp.method && first_pair => {
                         // No estimate from the start stage is not fatal: the configured cost starts from the
                         // prediction as usual.
                         let start = IcpConfig { method, ..icp.clone() };

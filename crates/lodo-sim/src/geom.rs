@@ -13,6 +13,13 @@ const POROUS_CELL_M: f64 = 0.15;
 /// Cell size of the fixed see-through pattern of window panes, metres.
 const PANE_CELL_M: f64 = 0.3;
 
+/// The cell of edge `cell_m` holding the point at distance `t` along `ray`, as hash inputs (the fixed random
+/// structure of porous media and window panes).
+#[inline]
+fn cell_at(ray: &Ray, t: f64, cell_m: f64) -> [u64; 3] {
+    std::array::from_fn(|a| ((ray.origin[a] + t * ray.dir[a]) / cell_m).floor() as i64 as u64)
+}
+
 /// A 3-vector of f64 (kept as plain arrays: the hot loop wants no abstraction cost).
 pub type V3 = [f64; 3];
 
@@ -255,9 +262,8 @@ impl Prepared {
             // random number belongs to the entry point's cell (POROUS_CELL_M), not to the ray, so foliage has a
             // fixed clumpy structure that the next scan sees again, as real leaves are.
             let t_entry = t_in.max(0.0);
-            let cell =
-                |a: usize| ((ray.origin[a] + t_entry * ray.dir[a]) / POROUS_CELL_M).floor() as i64 as u64;
-            let u = unit_f64(hash(&[u64::from(prim_id), cell(0), cell(1), cell(2)])).max(1e-12);
+            let [cx, cy, cz] = cell_at(ray, t_entry, POROUS_CELL_M);
+            let u = unit_f64(hash(&[u64::from(prim_id), cx, cy, cz])).max(1e-12);
             let t = t_entry + (-u.ln()) * f64::from(self.free_path_m);
             if t > t_out {
                 return None;
@@ -271,9 +277,8 @@ impl Prepared {
             // behind it decides: curtains, blinds, reflections), fixed per PANE_CELL_M cell of the hit point so
             // the next scan sees the same pattern.
             if self.free_path_m < 0.0 {
-                let cell =
-                    |a: usize| ((ray.origin[a] + t_in * ray.dir[a]) / PANE_CELL_M).floor() as i64 as u64;
-                let u = unit_f64(hash(&[u64::from(prim_id), cell(0), cell(1), cell(2), 0x5EE_7123]));
+                let [cx, cy, cz] = cell_at(ray, t_in, PANE_CELL_M);
+                let u = unit_f64(hash(&[u64::from(prim_id), cx, cy, cz, 0x5EE_7123]));
                 if u < f64::from(-self.free_path_m) {
                     return None;
                 }

@@ -184,9 +184,10 @@ impl IcpOdometry {
         self.push_prepared(input, guess)
     }
 
-    /// The part of [`Self::push_with_guess`] that does not need the guess: filtering, deskewing, voxel grid and
-    /// normals of the new scan, and the local map's target grid. It borrows the tracker immutably, so a caller can run it while it computes the
-    /// guess (the hybrid runs it beside the SIFT front end), then hand it to [`Self::push_prepared`].
+    /// The part of [`Self::push_with_guess`] that does not need the guess: filtering, deskewing and the voxel grid
+    /// of the new scan, and the local map's target grid (voxel normals are computed later, when ICP first matches
+    /// a voxel). It borrows the tracker immutably, so a caller can run it while it computes the guess (the hybrid
+    /// runs it beside the SIFT front end), then hand it to [`Self::push_prepared`].
     pub fn prepare(&self, points: impl IntoIterator<Item = [f32; 3]>) -> Result<PreparedInput> {
         let deskew = if self.config.deskew && self.prev.is_some() {
             // Time s ∈ [0, 1] from azimuth; the point moves to the mid-sweep frame: exp((s − ½)·log(prev_from_next)).

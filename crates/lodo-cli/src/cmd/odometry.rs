@@ -120,11 +120,12 @@ impl PairEstimate {
     fn motion(next_from_prev: Isometry3<f64>) -> Self {
         Self::Motion { next_from_prev, degenerate: false }
     }
+    fn registered(reg: &Registration) -> Self {
+        Self::Motion { next_from_prev: reg.next_from_prev, degenerate: reg.degeneracy.is_some() }
+    }
     fn from_register(r: lodo_register::Result<Registration>) -> Result<Self> {
         match r {
-            Ok(reg) => {
-                Ok(Self::Motion { next_from_prev: reg.next_from_prev, degenerate: reg.degeneracy.is_some() })
-            }
+            Ok(reg) => Ok(Self::registered(&reg)),
             Err(e) if e.is_no_estimate() => Ok(Self::no_estimate(e.short_label(), &e)),
             Err(e) => Err(e.into()),
         }
@@ -159,7 +160,7 @@ impl Estimator for MkpEstimator {
             Err(e) => return Ok(Some(PairEstimate::from_register(Err(e))?)),
         };
         if !self.refit_linearized {
-            return Ok(Some(PairEstimate::from_register(Ok(est.registration))?));
+            return Ok(Some(PairEstimate::registered(&est.registration)));
         }
         // The paper's system on the consensus set (weights 1 for inliers, 0 for the rest).
         let weights: Vec<f32> = est.inlier_mask.iter().map(|&m| if m { 1.0 } else { 0.0 }).collect();
@@ -359,6 +360,14 @@ fn check_options(args: &Args) -> Result<()> {
 /// Build the estimator of a method. Adding a method = one arm here.
 pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
     check_options(args)?;
+    // The MKP front end's preset: as told (for lodonet, the one its training data was made with, `lodo preprocess
+    // --preset`), else the default one, but the light one for the hybrid.
+    let preset: lodo_mkp::Preset = match &args.preset {
+        Some(p) => p.parse()?,
+        None if args.method == Method::Hybrid => lodo_mkp::Preset::Light,
+        None => lodo_mkp::Preset::Default,
+    };
+    let front_end = || FrontEnd::new(FrontEndConfig::preset(preset)).context("setting up the MKP front end");
     if args.method == Method::Lodonet {
         let dir =
             args.model.as_ref().context("--method lodonet needs --model RUN_DIR (a `lodo train` output)")?;
@@ -386,11 +395,7 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
             }
             return Ok(Box::new(CachedLodonetEstimator { data, model, pairs_done: 0, seen_first: false }));
         }
-        // The preset the model's training data was made with (`lodo preprocess --preset`; default unless told).
-        let preset: lodo_mkp::Preset = args.preset.as_deref().unwrap_or("default").parse()?;
-        let front_end =
-            FrontEnd::new(FrontEndConfig::preset(preset)).context("setting up the MKP front end")?;
-        return Ok(Box::new(LodonetEstimator { front_end, model }));
+        return Ok(Box::new(LodonetEstimator { front_end: front_end()?, model }));
     }
     if args.model.is_some() {
         anyhow::bail!("--model is only used by network methods; {:?} does not take one", args.method);
@@ -406,12 +411,6 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
         anyhow::bail!("--prior-sequences is only used by cv-prior");
     }
     let ransac = RansacConfig { threshold_m: args.ransac_threshold_m, ..RansacConfig::default() };
-    let preset: lodo_mkp::Preset = match &args.preset {
-        Some(p) => p.parse()?,
-        None if args.method == Method::Hybrid => lodo_mkp::Preset::Light,
-        None => lodo_mkp::Preset::Default,
-    };
-    let front_end = || FrontEnd::new(FrontEndConfig::preset(preset)).context("setting up the MKP front end");
     Ok(match args.method {
         Method::MkpRansac => {
             Box::new(MkpEstimator { front_end: front_end()?, ransac, refit_linearized: false })

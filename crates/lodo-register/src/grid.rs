@@ -198,10 +198,25 @@ pub(crate) struct VoxelGeometry {
 pub const GICP_EPSILON: f64 = 1e-3;
 
 impl PreparedScan {
-    /// Filter, voxelise and compute normals for one scan (`[x, y, z]` in its LiDAR frame, metres). Non-finite
-    /// points are skipped. An empty result is allowed here; registering against it gives
-    /// [`RegisterError::EmptyScan`].
+    /// Filter and voxelise one scan (`[x, y, z]` in its LiDAR frame, metres) as target and source; voxel normals
+    /// are computed when ICP first matches a voxel. Non-finite points are skipped. An empty result is allowed
+    /// here; registering against it gives [`RegisterError::EmptyScan`].
     pub fn new(points: impl IntoIterator<Item = [f32; 3]>, config: &PrepareConfig) -> Result<Self> {
+        Self::build(points, config, true)
+    }
+
+    /// As [`Self::new`], for a scan that is only ever registered against (a target, such as `IcpOdometry`'s
+    /// local map): the same grid, no source points (it saves a hash insert per voxel). Registering it as the
+    /// source gives [`RegisterError::EmptyScan`].
+    pub fn target_only(points: impl IntoIterator<Item = [f32; 3]>, config: &PrepareConfig) -> Result<Self> {
+        Self::build(points, config, false)
+    }
+
+    fn build(
+        points: impl IntoIterator<Item = [f32; 3]>,
+        config: &PrepareConfig,
+        with_source: bool,
+    ) -> Result<Self> {
         let ok = |v: f32| v.is_finite() && v > 0.0;
         if !(ok(config.target_voxel_m)
             && ok(config.source_voxel_m)
@@ -241,7 +256,7 @@ impl PreparedScan {
                 keys.push(c);
             }
             moments[idx as usize].add_point(&v.cast::<f64>());
-            if idx == next {
+            if idx == next && with_source {
                 first_points.push(v);
             }
         }

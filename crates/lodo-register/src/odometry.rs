@@ -223,7 +223,7 @@ impl IcpOdometry {
             (PreparedScan::new(points, &self.config.prepare)?, None)
         };
         let map_target = if use_map && self.map.len() > 1 {
-            Some(PreparedScan::new(self.map.iter().flatten().copied(), &self.config.prepare)?)
+            Some(PreparedScan::target_only(self.map.iter().flatten().copied(), &self.config.prepare)?)
         } else {
             None
         };

@@ -77,8 +77,9 @@ impl Acc {
     }
 }
 
+/// Geman–McClure weight `(k² / (k² + r²))²` of a squared residual `r2` for the squared scale `k2`.
 #[inline]
-fn gm_weight(r2: f64, k2: f64) -> f64 {
+pub(crate) fn gm_weight(r2: f64, k2: f64) -> f64 {
     let w = k2 / (k2 + r2);
     w * w
 }

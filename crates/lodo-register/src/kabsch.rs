@@ -3,6 +3,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 use crate::geometry::isometry_from_rt;
+use crate::icp::gm_weight;
 use crate::{Mkp, RegisterError, Registration, Result};
 
 /// A point set counts as collinear when the second principal standard deviation of its spread is below this
@@ -139,5 +140,44 @@ pub fn kabsch(mkps: &[Mkp], weights: Option<&[f32]>) -> Result<Registration> {
     let pairs = pairs_from_mkps(mkps, weights)?;
     let mut reg = kabsch_pairs(&pairs)?;
     reg.candidates = mkps.len();
+    Ok(reg)
+}
+
+/// Iteratively reweighted Kabsch: start from the weighted fit with `prior_weights` (e.g. the selection network's
+/// scores), then `iterations` times refit with each row's weight = its prior weight × the Geman–McClure weight
+/// `(k² / (k² + r²))²` of its residual `r = ‖T·prev − next‖` under the current fit (`k = kernel_m`). Rows far off
+/// the consensus fade out smoothly instead of being cut at a threshold, so the result is continuous in the data.
+/// Stops early when the motion changes by less than 1e-6 m / 1e-7 rad. Errors as [`kabsch`].
+pub fn irls_kabsch(
+    mkps: &[Mkp],
+    prior_weights: Option<&[f32]>,
+    kernel_m: f64,
+    iterations: usize,
+) -> Result<Registration> {
+    if !(kernel_m.is_finite() && kernel_m > 0.0) {
+        return Err(RegisterError::InvalidInput(format!("IRLS kernel {kernel_m} m must be positive")));
+    }
+    let prior = pairs_from_mkps(mkps, prior_weights)?;
+    let mut reg = kabsch_pairs(&prior)?;
+    let k2 = kernel_m * kernel_m;
+    let residual2 = |t: &nalgebra::Isometry3<f64>, p: &Pair| {
+        (t * nalgebra::Point3::from(p.prev) - nalgebra::Point3::from(p.next)).norm_squared()
+    };
+    let mut pairs = prior.clone();
+    for it in 0..iterations {
+        let t = reg.next_from_prev;
+        for (p, w0) in pairs.iter_mut().zip(&prior) {
+            p.weight = w0.weight * gm_weight(residual2(&t, p), k2);
+        }
+        let next = kabsch_pairs(&pairs)?;
+        let delta = next.next_from_prev.inverse() * t;
+        reg = next;
+        reg.iterations = it + 2;
+        if delta.translation.vector.norm() < 1e-6 && delta.rotation.angle() < 1e-7 {
+            break;
+        }
+    }
+    reg.candidates = mkps.len();
+    reg.inliers = prior.iter().filter(|p| residual2(&reg.next_from_prev, p) < k2).count();
     Ok(reg)
 }

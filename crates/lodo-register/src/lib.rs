@@ -30,7 +30,7 @@ mod types;
 pub use error::RegisterError;
 pub use grid::{GICP_EPSILON, PrepareConfig, PreparedScan};
 pub use icp::{IcpConfig, IcpMethod, register};
-pub use kabsch::{COINCIDENT_SPREAD_M, COLLINEAR_RATIO, kabsch};
+pub use kabsch::{COINCIDENT_SPREAD_M, COLLINEAR_RATIO, irls_kabsch, kabsch};
 pub use linearized::{LinearizedConfig, linearized};
 pub use odometry::{AdaptiveThreshold, IcpOdometry, IcpOdometryConfig, OdometryStep, PreparedInput};
 pub use ransac::{RansacConfig, RansacEstimate, ransac};

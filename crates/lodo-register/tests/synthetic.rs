@@ -3,7 +3,7 @@
 
 use lodo_register::{
     IcpConfig, IcpMethod, LinearizedConfig, Mkp, PrepareConfig, PreparedScan, RansacConfig, RegisterError,
-    kabsch, linearized, ransac, register,
+    irls_kabsch, kabsch, linearized, ransac, register,
 };
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::{RngExt, SeedableRng};
@@ -64,6 +64,29 @@ fn kabsch_weights_ignore_zero_weight_outliers() {
     let (t, r) = err(&reg.next_from_prev, &truth);
     assert!(t < 1e-4 && r < 1e-5, "t {t} r {r}");
     assert!(matches!(kabsch(&m, Some(&w[..10])), Err(RegisterError::InvalidInput(_))));
+}
+
+#[test]
+fn irls_kabsch_fades_out_outliers_that_prior_weights_only_damp() {
+    // 35 % gross outliers (0.5–3 m off) that the prior weights (a selection network's scores) damp to 0.2 but do
+    // not remove: the weighted fit is pulled off; the reweighted one finds the motion to the noise level.
+    let truth = motion(1.5, -0.3, [0.9, 0.05, 0.01]);
+    let mut m = mkps(&truth, 200, 0.01, 7);
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let mut w = vec![0.9f32; 200];
+    for i in 0..70 {
+        for v in &mut m[i][3..6] {
+            *v += rng.random_range(0.5..3.0) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+        }
+        w[i] = 0.2;
+    }
+    let (t_w, r_w) = err(&kabsch(&m, Some(&w)).unwrap().next_from_prev, &truth);
+    let reg = irls_kabsch(&m, Some(&w), 0.1, 10).unwrap();
+    let (t, r) = err(&reg.next_from_prev, &truth);
+    assert!(t_w > 0.05, "the weighted fit alone should be pulled off: {t_w} m");
+    assert!(t < 0.005 && r < 0.02f64.to_radians(), "IRLS: t {t} m r {r} rad (weighted fit: {t_w} m, {r_w} rad)");
+    assert!((125..=135).contains(&reg.inliers), "inliers {}", reg.inliers);
+    assert!(irls_kabsch(&m, Some(&w), 0.0, 10).is_err());
 }
 
 #[test]

@@ -12,6 +12,8 @@
 //!   the pose of its own instant), deterministic per-ray noise, and KITTI's point order.
 //! - [`simulate_sequence`]: writes one sequence (`velodyne/*.bin`, `labels/*.label`, `calib.txt`, `times.txt`,
 //!   `poses/XX.txt`) through `lodo-kitti`, streaming: one scan in memory at a time.
+//! - [`corpus`]: recipes for training corpora, many varied worlds (relief, speeds, stops, turns, sensor mount)
+//!   from one master seed.
 //! - [`stats`]: the realism figures (points, range histogram, ground share, fill ratio, reflectance) computed the
 //!   same way on simulated and real scans.
 //!
@@ -22,6 +24,7 @@
 
 mod builder;
 pub mod bvh;
+pub mod corpus;
 mod error;
 pub mod geom;
 pub mod lidar;
@@ -41,7 +44,7 @@ use nalgebra::{Isometry3, Matrix3x4, Translation3, UnitQuaternion};
 pub use error::SimError;
 pub use lidar::{RenderBuffers, RenderedScan, SweepOptions, render_scan};
 pub use sensor::{BlockedSector, SensorModel, ZeroReflectance};
-pub use world::{World, build_world};
+pub use world::{World, WorldVariation, build_world, build_world_varied};
 
 /// Result alias for this crate.
 pub type Result<T, E = SimError> = std::result::Result<T, E>;

@@ -460,6 +460,54 @@ pub fn build_world(
     frame_period_s: f64,
     sensor: &SensorModel,
 ) -> Result<World, SimError> {
+    build_world_varied(style, seed, frames, frame_period_s, sensor, &WorldVariation::default())
+}
+
+/// Changes to a style's parameters, for training corpora that should not all look like three worlds.
+/// [`WorldVariation::default`] changes nothing: [`build_world`] is this with the default, byte for byte.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorldVariation {
+    /// Factor on the style's terrain relief (1 = the style's; 0 = flat; 2.5 = steep hills, slopes ≈ 10 %).
+    pub hilly_scale: f64,
+    /// Factor on the driver's cruise and top speeds (the top speed is kept ≤ 16 m/s, 1.6 m per scan at 10 Hz).
+    pub speed_scale: f64,
+    /// Probability of a stop at an intersection (city styles); `None` = the style's.
+    pub stop_prob: Option<f64>,
+    /// Probability of turning at an intersection (city styles; the style's is 0.45); `None` = the style's.
+    pub turn_prob: Option<f64>,
+}
+
+impl Default for WorldVariation {
+    fn default() -> Self {
+        Self { hilly_scale: 1.0, speed_scale: 1.0, stop_prob: None, turn_prob: None }
+    }
+}
+
+impl WorldVariation {
+    /// Check the ranges (finite, non-negative, probabilities in [0, 1], speed factor in (0, 2]).
+    pub fn validate(&self) -> Result<(), SimError> {
+        let prob_ok = |p: Option<f64>| p.is_none_or(|p| (0.0..=1.0).contains(&p));
+        if !(self.hilly_scale.is_finite() && (0.0..=5.0).contains(&self.hilly_scale))
+            || !(self.speed_scale.is_finite() && self.speed_scale > 0.0 && self.speed_scale <= 2.0)
+            || !prob_ok(self.stop_prob)
+            || !prob_ok(self.turn_prob)
+        {
+            return Err(SimError::BadConfig(format!("world variation out of range: {self:?}")));
+        }
+        Ok(())
+    }
+}
+
+/// [`build_world`] with a [`WorldVariation`] of the style's parameters.
+pub fn build_world_varied(
+    style: Style,
+    seed: u64,
+    frames: usize,
+    frame_period_s: f64,
+    sensor: &SensorModel,
+    variation: &WorldVariation,
+) -> Result<World, SimError> {
+    variation.validate()?;
     let mount_height_m = sensor.mount_height_m;
     let mount = UnitQuaternion::from_euler_angles(
         sensor.mount_roll_deg.to_radians(),
@@ -467,7 +515,20 @@ pub fn build_world(
         0.0,
     );
     let rng = Rng::new(seed);
-    let p = params(style);
+    let mut p = params(style);
+    if *variation != WorldVariation::default() {
+        p.hilly *= variation.hilly_scale;
+        let top = (p.driver.max_mps * variation.speed_scale).min(16.0);
+        let k = top / p.driver.max_mps;
+        p.driver.max_mps = top;
+        p.driver.cruise_mps = (p.driver.cruise_mps.0 * k, p.driver.cruise_mps.1 * k);
+        if let Some(sp) = variation.stop_prob
+            && style != Style::Highway
+        {
+            p.stop_prob = sp;
+        }
+    }
+    let turn_prob = variation.turn_prob.unwrap_or(0.45);
     let terrain = Terrain::new(&mut rng.fork(1), p.hilly);
     let duration_s = frames as f64 * frame_period_s + 1.0;
     let max_len = duration_s * p.driver.max_mps + 200.0;
@@ -493,7 +554,7 @@ pub fn build_world(
                 &mut rng.fork(4),
                 &ego_off,
                 &|_, _| true,
-                0.45,
+                turn_prob,
             );
             let mut srng = rng.fork(5);
             let mut stops: Vec<Stop> = Vec::new();

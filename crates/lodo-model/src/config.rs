@@ -120,6 +120,12 @@ pub struct TrainConfig {
     /// Missing in `config.json` files written before it existed, which then mean "off".
     #[serde(default)]
     pub motion_aug: Option<MotionAugConfig>,
+    /// Per-network stopping rule: a network (selection, rotation, translation) whose own validation loss has not
+    /// improved for this many epochs is frozen at its best epoch's weights, and training ends when all three
+    /// are frozen; `best.safetensors` then holds each network at its own best epoch. `None`: one joint best
+    /// epoch (lowest rotation + translation loss), no freezing. Missing in older `config.json` files (= `None`).
+    #[serde(default)]
+    pub patience: Option<usize>,
 }
 
 /// Exact motion augmentation (training only). A training pair is a set of rows `(p, q)` with `q ≈ T·p`,
@@ -316,6 +322,7 @@ impl LodoConfig {
                 selection_subsample: Some(256),
                 threads: 2,
                 motion_aug: Some(MotionAugConfig::default()),
+                patience: None,
             },
         }
     }
@@ -333,6 +340,7 @@ impl LodoConfig {
                 selection_subsample: None,
                 threads: 2,
                 motion_aug: None,
+                patience: None,
             },
         }
     }
@@ -436,6 +444,9 @@ impl LodoConfig {
             {
                 return bad("train.motion_aug: bounds must be >= 0 (angles below 90°)".into());
             }
+        }
+        if self.train.patience == Some(0) {
+            return bad("train.patience must be at least 1 epoch (or null for one joint best epoch)".into());
         }
         if m.input.point_scale_m <= 0.0 || m.input.diff_scale_m <= 0.0 {
             return bad("input scales must be positive".into());

@@ -32,6 +32,17 @@ impl LodoNet {
         Ok(Self { nets, config, weights: weights.to_path_buf() })
     }
 
+    /// A model from the bytes of a run folder's `config.json` and `best.safetensors` (e.g. embedded in a
+    /// binary with `include_bytes!`); `origin` names them in errors.
+    pub fn from_bytes(config_json: &str, weights: &[u8], origin: &Path) -> Result<Self> {
+        let run: crate::train::RunConfig = serde_json::from_str(config_json)
+            .map_err(|e| ModelError::checkpoint(origin, format!("config.json: {e}")))?;
+        run.config.validate()?;
+        let mut nets = Networks::new(&run.config.model);
+        nets.load_named(&crate::model::tensors_from_bytes(weights, origin)?, origin)?;
+        Ok(Self { nets, config: run.config, weights: origin.to_path_buf() })
+    }
+
     /// Wrap freshly trained (or random) networks.
     pub fn from_networks(nets: Networks, config: LodoConfig) -> Self {
         Self { nets, config, weights: PathBuf::new() }
@@ -56,6 +67,22 @@ impl LodoNet {
     /// number of rows) and a mask (`true` = real row; `None` = all real). Fails with
     /// [`ModelError::TooFewMkps`] when fewer than `model.min_mkps` rows are real.
     pub fn predict(&self, rows: &[[f32; 6]], mask: Option<&[bool]>) -> Result<Isometry3<f64>> {
+        let (t, mt) = self.input_tensors(rows, mask)?;
+        let out = Networks::motions(&self.nets.predict_batch(&t, &mt))?;
+        out.into_iter().next().ok_or_else(|| ModelError::Input("empty prediction".into()))
+    }
+
+    /// The selection network's score in [0, 1] of every row (the probability that the row is an inlier), with
+    /// the same input rules as [`LodoNet::predict`]: rows masked out or with a non-finite value get −1. Fails with
+    /// [`ModelError::TooFewMkps`] when fewer than `model.min_mkps` rows are real.
+    pub fn scores(&self, rows: &[[f32; 6]], mask: Option<&[bool]>) -> Result<Vec<f32>> {
+        let (t, mt) = self.input_tensors(rows, mask)?;
+        let s = tch::no_grad(|| self.nets.scores(&t, &mt, false));
+        Ok(Vec::<f32>::try_from(&s.flatten(0, -1))?)
+    }
+
+    /// `[1, N, 6]` rows (filler and non-finite rows zeroed) and `[1, N]` mask of one pair, checked.
+    fn input_tensors(&self, rows: &[[f32; 6]], mask: Option<&[bool]>) -> Result<(Tensor, Tensor)> {
         if let Some(m) = mask
             && m.len() != rows.len()
         {
@@ -74,10 +101,7 @@ impl LodoNet {
         let flat: Vec<f32> =
             rows.iter().zip(&maskf).flat_map(|(r, &m)| if m > 0.0 { *r } else { [0.0; 6] }).collect();
         let n = rows.len() as i64;
-        let t = Tensor::from_slice(&flat).view([1, n, 6]);
-        let mt = Tensor::from_slice(&maskf).view([1, n]);
-        let out = Networks::motions(&self.nets.predict_batch(&t, &mt))?;
-        out.into_iter().next().ok_or_else(|| ModelError::Input("empty prediction".into()))
+        Ok((Tensor::from_slice(&flat).view([1, n, 6]), Tensor::from_slice(&maskf).view([1, n])))
     }
 
     /// Batch inference: rows `[B, N, 6]` f32 and mask `[B, N]` (1 = real) → one `next_from_prev` per pair.

@@ -215,6 +215,21 @@ pub fn read_tensors(path: &Path) -> Result<HashMap<String, Tensor>> {
     Ok(list.into_iter().collect())
 }
 
+/// Every f32 tensor of safetensors bytes (e.g. weights embedded in a binary); errors name `origin`.
+pub fn tensors_from_bytes(bytes: &[u8], origin: &Path) -> Result<HashMap<String, Tensor>> {
+    let st = safetensors::SafeTensors::deserialize(bytes)
+        .map_err(|e| ModelError::checkpoint(origin, format!("not a readable safetensors file ({e})")))?;
+    let mut out = HashMap::new();
+    for (name, view) in st.tensors() {
+        if view.dtype() != safetensors::Dtype::F32 {
+            return Err(ModelError::checkpoint(origin, format!("{name}: dtype {:?}, expected f32", view.dtype())));
+        }
+        let size: Vec<i64> = view.shape().iter().map(|&x| x as i64).collect();
+        out.insert(name, Tensor::f_from_data_size(view.data(), &size, Kind::Float)?);
+    }
+    Ok(out)
+}
+
 /// Write named tensors to a safetensors file atomically (temp name + rename).
 pub fn write_tensors(path: &Path, tensors: &[(String, Tensor)]) -> Result<()> {
     let mut tmp_name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();

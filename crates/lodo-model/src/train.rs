@@ -12,6 +12,7 @@
 //! RUN_DIR/last-epoch-NNN.safetensors  weights + Adam moments after epoch NNN (only the newest is kept)
 //! ```
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -91,6 +92,20 @@ struct RunState {
     best_epoch: Option<usize>,
     last_checkpoint: Option<String>,
     adam_steps: [i64; 3],
+    /// With `train.patience`: each network's best epoch (selection, rotation, translation).
+    #[serde(default)]
+    module_best: [Option<usize>; 3],
+    /// With `train.patience`: the networks frozen at their best weights.
+    #[serde(default)]
+    frozen: [bool; 3],
+}
+
+impl EpochRecord {
+    /// The validation loss network `m` (0 selection, 1 rotation, 2 translation) is judged on by the
+    /// per-network stopping rule.
+    pub fn module_loss(&self, m: usize) -> f64 {
+        [self.val_selection, self.val_rotation, self.val_translation][m]
+    }
 }
 
 /// What a run folder's `config.json` holds: the configuration and the data it was trained on.
@@ -125,8 +140,13 @@ impl TrainObserver for Silent {}
 pub struct TrainSummary {
     /// Every finished epoch, including those of earlier (resumed) runs.
     pub history: Vec<EpochRecord>,
-    /// The best epoch (1-based).
+    /// The best epoch (1-based; with `train.patience`, the last epoch in which any network improved).
     pub best_epoch: Option<usize>,
+    /// Validation figures of the weights in `best.safetensors` (with `train.patience`, of the mix of each
+    /// network's best epoch, evaluated after training).
+    pub best: Option<EpochRecord>,
+    /// With `train.patience`: each network's best epoch (selection, rotation, translation).
+    pub module_best: [Option<usize>; 3],
     /// Epochs run by this call.
     pub epochs_run: usize,
     /// Epoch count resumed from.
@@ -536,6 +556,13 @@ pub fn train(
     let steps = train_refs.len().div_ceil(bs);
 
     while state.epochs_done < tc.epochs {
+        if state.frozen.iter().all(|&f| f) {
+            stop_reason = format!(
+                "every network had already stopped improving (best epochs {})",
+                module_best_text(&state.module_best)
+            );
+            break;
+        }
         if let Some(b) = budget_s
             && started.elapsed().as_secs_f64() + last_epoch_s > b
         {
@@ -551,7 +578,7 @@ pub fn train(
         observer.epoch_start(epoch, tc.epochs, steps);
         let (mut ls, mut lr_, mut lt) = (0.0, 0.0, 0.0);
         for (step, chunk) in order.chunks(bs).enumerate() {
-            let (s, r, t) = train_step(&nets, &mut opts, data.train, chunk, config, &mut rng);
+            let (s, r, t) = train_step(&nets, &mut opts, data.train, chunk, config, state.frozen, &mut rng);
             ls += s;
             lr_ += r;
             lt += t;
@@ -568,13 +595,31 @@ pub fn train(
         rec.epoch_s = t0.elapsed().as_secs_f64();
         last_epoch_s = rec.epoch_s;
 
-        let best_score = state.best_epoch.and_then(|e| state.history.get(e - 1)).map(EpochRecord::val_score);
-        let is_best = best_score.is_none_or(|b| rec.val_score() < b);
-        if is_best {
-            nets.save_weights(&run_dir.join("best.safetensors"))?;
-            write_json(&run_dir.join("best.json"), &rec)?;
-            state.best_epoch = Some(epoch);
-        }
+        let is_best = match config.train.patience {
+            None => {
+                let best_score =
+                    state.best_epoch.and_then(|e| state.history.get(e - 1)).map(EpochRecord::val_score);
+                let is_best = best_score.is_none_or(|b| rec.val_score() < b);
+                if is_best {
+                    nets.save_weights(&run_dir.join("best.safetensors"))?;
+                    write_json(&run_dir.join("best.json"), &rec)?;
+                    state.best_epoch = Some(epoch);
+                }
+                is_best
+            }
+            Some(patience) => {
+                let improved = per_network_best(run_dir, &mut nets, &mut state, &rec, epoch, patience)?;
+                for (m, name) in MODULES.iter().enumerate() {
+                    if state.frozen[m] && state.module_best[m].is_some_and(|b| epoch - b == patience) {
+                        observer.message(&format!(
+                            "{name}: no better validation loss for {patience} epochs: frozen at epoch {}",
+                            state.module_best[m].unwrap_or(0)
+                        ));
+                    }
+                }
+                improved
+            }
+        };
         // Checkpoint, then the state that names it, then remove the older checkpoint.
         let ckpt = format!("last-epoch-{epoch:03}.safetensors");
         let mut tensors = nets.named_weights();
@@ -595,8 +640,30 @@ pub fn train(
         }
         observer.epoch_end(&rec, is_best);
         epochs_run += 1;
+        if state.frozen.iter().all(|&f| f) {
+            stop_reason = format!(
+                "every network stopped improving (patience {} epochs; best epochs {})",
+                config.train.patience.unwrap_or(0),
+                module_best_text(&state.module_best)
+            );
+            break;
+        }
+    }
+
+    let mut best = state.best_epoch.and_then(|e| state.history.get(e - 1)).cloned();
+    let best_path = run_dir.join("best.safetensors");
+    if config.train.patience.is_some() && best_path.is_file() {
+        // The shipped weights mix the networks' own best epochs: judge that mix itself.
+        let mut composite = Networks::new(&config.model);
+        composite.load_weights(&best_path)?;
+        let mut rec = evaluate(&composite, data.val, config)?;
+        rec.epoch = state.best_epoch.unwrap_or(0);
+        write_json(&run_dir.join("best.json"), &rec)?;
+        best = Some(rec);
     }
     Ok(TrainSummary {
+        best,
+        module_best: state.module_best,
         history: state.history,
         best_epoch: state.best_epoch,
         epochs_run,
@@ -644,6 +711,7 @@ fn train_step(
     seqs: &[MkpSequence],
     chunk: &[PairRef],
     config: &LodoConfig,
+    frozen: [bool; 3],
     rng: &mut ChaCha8Rng,
 ) -> (f64, f64, f64) {
     let mc = &config.model;
@@ -660,11 +728,16 @@ fn train_step(
     };
     // (1) selection
     let sub = apply(make_batch(seqs, chunk, config.train.selection_subsample, thr, rng));
-    opts.selection.zero_grad();
-    let logits = nets.selection.forward_t(&nets.encode(&sub.rows, &sub.mask), true);
-    let sel_loss = selection_loss(&logits, &sub.labels, &sub.mask);
-    sel_loss.backward();
-    opts.selection.step();
+    let sel_loss = if frozen[0] {
+        0.0
+    } else {
+        opts.selection.zero_grad();
+        let logits = nets.selection.forward_t(&nets.encode(&sub.rows, &sub.mask), true);
+        let sel_loss = selection_loss(&logits, &sub.labels, &sub.mask);
+        sel_loss.backward();
+        opts.selection.step();
+        sel_loss.double_value(&[])
+    };
 
     // (2) regressors on the top-k of all rows
     let full = if config.train.selection_subsample.is_some() {
@@ -687,16 +760,97 @@ fn train_step(
     let rot_rows = Tensor::cat(&rot_in, 0);
     let rot_mask = sel_mask.repeat([copies, 1]);
     let rot_tgt = Tensor::cat(&rot_tgt, 0);
-    opts.rotation.zero_grad();
-    opts.translation.zero_grad();
-    let rot_pred = nets.rotation.forward_t(&nets.encode(&rot_rows, &rot_mask), true);
-    let trans_pred = nets.translation.forward_t(&nets.encode(&sel, &sel_mask), true);
-    let rot_loss = l2_loss(&rot_pred, &rot_tgt);
-    let trans_loss = l2_loss(&trans_pred, &tt);
-    (&rot_loss + &trans_loss).backward();
-    opts.rotation.step();
-    opts.translation.step();
-    (sel_loss.double_value(&[]), rot_loss.double_value(&[]), trans_loss.double_value(&[]))
+    let (mut rot_loss, mut trans_loss) = (0.0, 0.0);
+    if !frozen[1] {
+        opts.rotation.zero_grad();
+        let loss = l2_loss(&nets.rotation.forward_t(&nets.encode(&rot_rows, &rot_mask), true), &rot_tgt);
+        loss.backward();
+        opts.rotation.step();
+        rot_loss = loss.double_value(&[]);
+    }
+    if !frozen[2] {
+        opts.translation.zero_grad();
+        let loss = l2_loss(&nets.translation.forward_t(&nets.encode(&sel, &sel_mask), true), &tt);
+        loss.backward();
+        opts.translation.step();
+        trans_loss = loss.double_value(&[]);
+    }
+    (sel_loss, rot_loss, trans_loss)
+}
+
+/// "selection 12, rotation 7, translation 20".
+fn module_best_text(best: &[Option<usize>; 3]) -> String {
+    MODULES
+        .iter()
+        .zip(best)
+        .map(|(m, b)| format!("{m} {}", b.map_or("–".to_string(), |e| e.to_string())))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The per-network stopping rule after epoch `epoch` (see `TrainConfig::patience`): every network whose own
+/// validation loss improved has its weights copied into `best.safetensors` (the others keep theirs there); a
+/// network without improvement for `patience` epochs is frozen and its live weights are reset to its best ones.
+/// Returns whether any network improved.
+fn per_network_best(
+    run_dir: &Path,
+    nets: &mut Networks,
+    state: &mut RunState,
+    rec: &EpochRecord,
+    epoch: usize,
+    patience: usize,
+) -> Result<bool> {
+    let mut improved = [false; 3];
+    for m in 0..3 {
+        if state.frozen[m] {
+            continue;
+        }
+        let best = state.module_best[m].and_then(|e| state.history.get(e - 1)).map(|r| r.module_loss(m));
+        if best.is_none_or(|b| rec.module_loss(m) < b) {
+            improved[m] = true;
+            state.module_best[m] = Some(epoch);
+        }
+    }
+    let best_path = run_dir.join("best.safetensors");
+    if improved.iter().any(|&i| i) {
+        let stored = if best_path.is_file() { read_tensors(&best_path)? } else { HashMap::new() };
+        let tensors: Vec<(String, Tensor)> = nets
+            .named_weights()
+            .into_iter()
+            .map(|(name, t)| {
+                let m = MODULES.iter().position(|m| name.starts_with(&format!("{m}."))).unwrap_or(0);
+                match stored.get(&name) {
+                    Some(old) if !improved[m] => (name, old.shallow_clone()),
+                    _ => (name, t),
+                }
+            })
+            .collect();
+        write_tensors(&best_path, &tensors)?;
+        write_json(&run_dir.join("best.json"), rec)?;
+        state.best_epoch = Some(epoch);
+    }
+    let to_freeze: Vec<usize> = (0..3)
+        .filter(|&m| !state.frozen[m] && state.module_best[m].is_some_and(|b| epoch - b >= patience))
+        .collect();
+    if !to_freeze.is_empty() {
+        let stored = read_tensors(&best_path)?;
+        tch::no_grad(|| -> Result<()> {
+            for (name, mut dst) in nets.named_weights() {
+                let m = MODULES.iter().position(|m| name.starts_with(&format!("{m}."))).unwrap_or(0);
+                if to_freeze.contains(&m) {
+                    let src = stored
+                        .get(&name)
+                        .ok_or_else(|| ModelError::checkpoint(&best_path, format!("tensor {name} missing")))?;
+                    dst.f_copy_(src)?;
+                }
+            }
+            Ok(())
+        })?;
+        for m in to_freeze {
+            state.frozen[m] = true;
+        }
+    }
+    Ok(improved.iter().any(|&i| i))
 }
 
 /// Path of the best weights in a run folder.

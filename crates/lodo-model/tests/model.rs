@@ -430,3 +430,72 @@ fn streaming_odometry_counts_fallbacks() {
     let _ = odo.push(&[]).unwrap().unwrap();
     assert_eq!((odo.pairs(), odo.fallbacks()), (3, 1));
 }
+
+#[test]
+fn per_network_stopping_freezes_each_network_at_its_best_epoch_and_resumes_exactly() {
+    let _rng = torch_rng();
+    let data_dir = tempfile::tempdir().unwrap();
+    write_dataset(data_dir.path());
+    let seqs = load_sequences(data_dir.path(), &["00".into(), "01".into()]).unwrap();
+    let (tr, va) = seqs.split_at(1);
+    let data = TrainData { train: tr, val: va };
+    let mut c = tiny();
+    c.train.epochs = 40;
+    c.train.patience = Some(2);
+    let a = tempfile::tempdir().unwrap();
+    let s = train(a.path(), &data, &c, &mut Silent).unwrap();
+    let h = &s.history;
+    // Each network's best epoch is the argmin of its own validation loss, and it was frozen `patience` epochs
+    // later: from then on its training loss is reported as 0 (no step taken).
+    for m in 0..3 {
+        let best = s.module_best[m].unwrap();
+        let frozen_at = (best + 2).min(h.len());
+        let argmin = (1..=frozen_at).min_by(|&x, &y| h[x - 1].module_loss(m).total_cmp(&h[y - 1].module_loss(m)));
+        assert_eq!(Some(best), argmin, "network {m}");
+        let loss = |r: &lodo_model::train::EpochRecord| [r.train_selection, r.train_rotation, r.train_translation][m];
+        if best + 2 < h.len() {
+            assert!(h[best + 2..].iter().all(|r| loss(r) == 0.0), "network {m} trained after freezing");
+        }
+    }
+    if s.epochs_run < 40 {
+        assert!(s.stop_reason.contains("stopped improving"), "{}", s.stop_reason);
+    }
+    // The stored weights are each network at its own best epoch, and `best` judges exactly them.
+    let model = LodoNet::load(a.path()).unwrap();
+    let rec = lodo_model::train::evaluate(model.networks(), va, &c).unwrap();
+    let best = s.best.as_ref().unwrap();
+    assert_relative_eq!(rec.val_rotation, best.val_rotation, max_relative = 1e-9);
+    assert_relative_eq!(rec.val_translation, best.val_translation, max_relative = 1e-9);
+    // Resumed after 3 epochs: the same weights.
+    let b = tempfile::tempdir().unwrap();
+    let mut c3 = c.clone();
+    c3.train.epochs = 3;
+    train(b.path(), &data, &c3, &mut Silent).unwrap();
+    train(b.path(), &data, &c, &mut Silent).unwrap();
+    let (wa, wb) = (
+        read_tensors(&a.path().join("best.safetensors")).unwrap(),
+        read_tensors(&b.path().join("best.safetensors")).unwrap(),
+    );
+    for (k, t) in &wa {
+        assert!(t.equal(&wb[k]), "{k} differs between the uninterrupted and the resumed run");
+    }
+
+    // The same model from embedded bytes, and the selection scores of a pair.
+    let config = std::fs::read_to_string(a.path().join("config.json")).unwrap();
+    let weights = std::fs::read(a.path().join("best.safetensors")).unwrap();
+    let embedded = LodoNet::from_bytes(&config, &weights, std::path::Path::new("embedded")).unwrap();
+    let seq = &va[0];
+    let rows: Vec<[f32; 6]> = seq.pair_mkps(0).chunks_exact(6).map(|r| r.try_into().unwrap()).collect();
+    let mask: Vec<bool> = seq.pair_mask(0).iter().map(|&m| m != 0).collect();
+    assert_eq!(
+        model.predict(&rows, Some(&mask)).unwrap().to_homogeneous(),
+        embedded.predict(&rows, Some(&mask)).unwrap().to_homogeneous()
+    );
+    let scores = embedded.scores(&rows, Some(&mask)).unwrap();
+    assert_eq!(scores.len(), rows.len());
+    for (s, &m) in scores.iter().zip(&mask) {
+        assert!(if m { (0.0..=1.0).contains(s) } else { *s == -1.0 }, "score {s} mask {m}");
+    }
+    let err = LodoNet::from_bytes(&config, b"not safetensors", std::path::Path::new("embedded")).unwrap_err();
+    assert!(err.to_string().contains("embedded"), "{err}");
+}

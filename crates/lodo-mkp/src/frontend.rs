@@ -92,6 +92,13 @@ pub struct FrontEndConfig {
     pub min_mkps: usize,
     /// Rows of the fixed-size tensor ([`ROWS_PER_PAIR`]).
     pub rows_per_pair: usize,
+    /// Slide the frame-(i+1) point of an MKP on steep surfaces (its column tangent within ≈ 37° of vertical: walls,
+    /// poles, trunks) along that tangent to the height of its frame-i point. Keypoints stay on their laser ring
+    /// while the car moves, so such a point sits higher (lower) on the surface than the physical point of frame i
+    /// when the car approaches (leaves) it: a vertical bias that becomes a pitch bias of every MKP method
+    /// (docs/frontend.md, "The MKPs' pitch bias"). The slide assumes the sensor moves level between two scans
+    /// (a few mm here). Default: off (measured: removes the pitch bias in simulation, not on the real frames).
+    pub vertical_slide: bool,
 }
 
 impl Default for FrontEndConfig {
@@ -118,6 +125,7 @@ impl FrontEndConfig {
             matching: MatchConfig { ratio: 0.85, window_rows: 1, ..MatchConfig::default() },
             min_mkps: 3,
             rows_per_pair: ROWS_PER_PAIR,
+            vertical_slide: false,
         };
         match preset {
             // Sigma 0.7 rather than lodo-keypoints' 0.8: with the ground masked out (about half the valid pixels)
@@ -235,6 +243,10 @@ pub struct FrameFeatures {
     pub keypoint_xyz: Vec<[f32; 3]>,
     /// Per keypoint, whether its pixel is ground (all false when ground segmentation is off).
     pub keypoint_ground: Vec<bool>,
+    /// Per keypoint, the unit direction in which the surface point moves along its image column (through the
+    /// measured points of the rows above and below on the same surface; zeros where there are none). Computed
+    /// only with [`FrontEndConfig::vertical_slide`], else empty.
+    pub keypoint_tangent: Vec<[f32; 3]>,
     /// Ground pixels of the frame (0 when ground segmentation is off).
     pub n_ground_pixels: usize,
     /// Stage timings.
@@ -322,6 +334,7 @@ impl FrameProcessor {
             keypoint_point: Vec::new(),
             keypoint_xyz: Vec::new(),
             keypoint_ground: Vec::new(),
+            keypoint_tangent: Vec::new(),
             n_ground_pixels: 0,
             timing,
         };
@@ -386,6 +399,15 @@ impl FrameProcessor {
                 }
             }
         }
+        let keypoint_tangent = if self.config.vertical_slide {
+            features
+                .keypoints
+                .iter()
+                .map(|kp| kp.pixel(h, w).map_or([0.0; 3], |(r, c)| column_tangent(&self.image, points, r, c)))
+                .collect()
+        } else {
+            Vec::new()
+        };
         Ok(FrameFeatures {
             status: FrameStatus::Ok,
             project,
@@ -394,11 +416,37 @@ impl FrameProcessor {
             keypoint_point,
             keypoint_xyz,
             keypoint_ground,
+            keypoint_tangent,
             n_ground_pixels,
             timing,
         })
     }
 }
+
+/// The unit column tangent at pixel (row, col): the direction from the measured point of the row above to that of
+/// the row below (or to / from the pixel's own point when only one is there), both on the pixel's surface (range
+/// within 5 % + 0.1 m); zeros without such a neighbour or a measured point.
+fn column_tangent(image: &RangeImage, points: &[[f32; 4]], row: usize, col: usize) -> [f32; 3] {
+    let at = |r: usize| image.index_at(r, col).map(|i| points[i as usize]);
+    let Some(p) = at(row) else { return [0.0; 3] };
+    let norm = |a: [f32; 4]| (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+    let rp = norm(p);
+    let same = |q: &[f32; 4]| (norm(*q) - rp).abs() < 0.05 * rp + 0.1;
+    let up = row.checked_sub(1).and_then(at).filter(same);
+    let down = (row + 1 < image.height()).then(|| at(row + 1)).flatten().filter(same);
+    let (a, b) = match (up, down) {
+        (Some(a), Some(b)) => (a, b),
+        (Some(a), None) => (a, p),
+        (None, Some(b)) => (p, b),
+        (None, None) => return [0.0; 3],
+    };
+    let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    if n > 1e-6 { [d[0] / n, d[1] / n, d[2] / n] } else { [0.0; 3] }
+}
+
+/// Cosine to the vertical above which a column tangent counts as steep for [`FrontEndConfig::vertical_slide`].
+pub const STEEP_TANGENT_Z: f32 = 0.8;
 
 /// Counters of one pair.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -501,6 +549,14 @@ pub fn match_frames(
                 continue;
             }
         }
+        let mut xb = xb;
+        if config.vertical_slide
+            && let Some(t) = next.keypoint_tangent.get(b)
+            && t[2].abs() > STEEP_TANGENT_Z
+        {
+            let k = (xa[2] - xb[2]) / t[2];
+            xb = [xb[0] + k * t[0], xb[1] + k * t[1], xa[2]];
+        }
         mkps.rows.push([xa[0], xa[1], xa[2], xb[0], xb[1], xb[2]]);
         mkps.info.push(MkpInfo {
             pixel_prev: [ka.x, ka.y],
@@ -558,5 +614,56 @@ impl FrontEnd {
     /// Forget the previous frame (the next push starts a new sequence).
     pub fn reset(&mut self) {
         self.prev = None;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points of a wall at x = 12 m (y from −3 to 3 m, z from −1.7 to 2 m) and of a ground plane at z = −1.7 m
+    /// behind the sensor (x from −30 to −6 m), dense enough to fill every pixel they cover.
+    fn wall_and_ground() -> Vec<[f32; 4]> {
+        let mut pts = Vec::new();
+        for i in 0..600 {
+            for j in 0..150 {
+                pts.push([12.0, -3.0 + i as f32 * 0.01, -1.7 + j as f32 * 0.025, 0.5]);
+            }
+        }
+        for i in 0..1200 {
+            for j in 0..200 {
+                pts.push([-30.0 + i as f32 * 0.02, -2.0 + j as f32 * 0.02, -1.7, 0.5]);
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn column_tangents_are_vertical_on_walls_and_level_on_the_ground() {
+        let pts = wall_and_ground();
+        let cfg = RangeConfig::default();
+        let mut image = RangeImage::new(cfg).unwrap();
+        image.project(&pts).unwrap();
+        let (mut wall, mut ground) = (0, 0);
+        for row in 1..cfg.height - 1 {
+            for col in 0..cfg.width {
+                let Some(i) = image.index_at(row, col) else { continue };
+                let t = column_tangent(&image, &pts, row, col);
+                if t == [0.0; 3] {
+                    continue;
+                }
+                let p = pts[i as usize];
+                if p[0] == 12.0 && p[2] > -1.6 {
+                    assert!(t[2].abs() > 0.9, "wall tangent {t:?} at {p:?}");
+                    wall += 1;
+                } else if p[0] < -7.0 && p[2] == -1.7 {
+                    assert!(t[2].abs() < 1e-3, "ground tangent {t:?} at {p:?}");
+                    ground += 1;
+                }
+            }
+        }
+        assert!(wall > 100 && ground > 100, "wall {wall} ground {ground} pixels checked");
+        // No measured point, or no neighbour on the same surface: no tangent.
+        assert_eq!(column_tangent(&image, &pts, 0, cfg.width / 4), [0.0; 3]);
     }
 }

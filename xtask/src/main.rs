@@ -13,6 +13,7 @@ use std::process::ExitCode;
 use anyhow::{Result, bail};
 
 mod pipeline;
+mod pretrain;
 mod report;
 mod reproduce;
 mod setup;
@@ -28,7 +29,8 @@ commands:
   demo [--quick|--tiny] [--out DIR]
                         the main job: simulate, preprocess, train, odometry, eval, report (see README)
   reproduce --kitti DIR the paper's protocol on real KITTI data
-  preprocess|train|eval|odometry|simulate|inspect ARGS
+  pretrain [--install]  the shipped LodoNet: a simulated corpus (lodo corpus) and training to convergence
+  preprocess|train|eval|odometry|simulate|inspect|corpus|mkp-floor ARGS
                         build lodo (release) and run `lodo <command> ARGS` with the right environment
   bench [ARGS]          setup, then cargo bench --workspace ARGS
 ";
@@ -65,7 +67,8 @@ fn run(args: &[String]) -> Result<()> {
         }
         "demo" => pipeline::demo(rest),
         "reproduce" => pipeline::reproduce(rest),
-        "preprocess" | "train" | "eval" | "odometry" | "simulate" | "inspect" => {
+        "pretrain" => pretrain::run(rest),
+        "preprocess" | "train" | "eval" | "odometry" | "simulate" | "inspect" | "corpus" | "mkp-floor" => {
             let env = setup::setup()?;
             let lodo = pipeline::build_lodo(&env)?;
             let mut cmd = env.command(&lodo);

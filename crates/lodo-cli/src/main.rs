@@ -8,6 +8,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod cmd;
+mod shipped;
 
 /// LiDAR odometry after LodoNet: range images, SIFT keypoint matching, PointNet regression.
 #[derive(Parser)]
@@ -19,6 +20,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Simulate many varied worlds and keep only their MKP datasets: a training corpus in one streaming pass.
+    Corpus(cmd::corpus::Args),
     /// Check a KITTI-layout dataset folder and summarise its sequences.
     Dataset(cmd::dataset::Args),
     /// KITTI odometry metrics (devkit t_rel / r_rel, RPE, ATE): table, metrics.json and plots.
@@ -27,6 +30,8 @@ enum Command {
     Inspect(cmd::inspect::Args),
     /// Run the front end over whole sequences and write MKP datasets (safetensors).
     Preprocess(cmd::preprocess::Args),
+    /// The MKPs' ceiling: oracle selection (ground-truth residual) + Kabsch, its drift and rotation bias.
+    MkpFloor(cmd::floor::Args),
     /// Estimate a trajectory: MKP RANSAC, linearized, ICP variants, GICP, hybrid, or LodoNet (--model RUN_DIR).
     Odometry(cmd::odometry::Args),
     /// Simulate KITTI-layout LiDAR sequences with exact poses and SemanticKITTI labels.
@@ -38,10 +43,12 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Corpus(args) => cmd::corpus::run(args),
         Command::Dataset(args) => cmd::dataset::run(args),
         Command::Eval(args) => cmd::eval::run(args),
         Command::Inspect(args) => cmd::inspect::run(args),
         Command::Preprocess(args) => cmd::preprocess::run(args),
+        Command::MkpFloor(args) => cmd::floor::run(args),
         Command::Odometry(args) => cmd::odometry::run(args),
         Command::Simulate(args) => cmd::simulate::run(args),
         Command::Train(args) => cmd::train::run(args),

@@ -1,7 +1,9 @@
 //! One module per subcommand.
 
+pub mod corpus;
 pub mod dataset;
 pub mod eval;
+pub mod floor;
 pub mod inspect;
 pub mod odometry;
 pub mod preprocess;

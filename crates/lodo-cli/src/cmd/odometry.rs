@@ -37,8 +37,12 @@ pub enum Method {
     Gicp,
     /// MKP RANSAC estimate as the initial guess of a short point-to-plane ICP.
     Hybrid,
-    /// LodoNet: SIFT MKPs + the trained selection / rotation / translation networks (needs --model RUN_DIR).
+    /// LodoNet: SIFT MKPs + the trained selection / rotation / translation networks (--model RUN_DIR, default:
+    /// the shipped model).
     Lodonet,
+    /// LodoNet's selection network, then a weighted Kabsch on its top-k MKPs with the scores as weights,
+    /// iteratively reweighted by a Geman–McClure kernel (`--irls-kernel-m`); no regressors (--model as lodonet).
+    LodonetKabsch,
     /// Baseline without any sensor: constant velocity at the mean ground-truth motion of `--prior-sequences`
     /// (the training sequences), the same motion for every pair.
     CvPrior,
@@ -59,7 +63,8 @@ pub struct Args {
     /// Output trajectory (KITTI pose format, camera frame of frame 0).
     #[arg(long)]
     out: PathBuf,
-    /// A trained model run folder (for network methods only).
+    /// A trained model run folder (network methods only; a `lodo train` output). Default: the model shipped in
+    /// `models/lodonet-sim`, trained on simulated data only (its MODEL_CARD.md has its figures).
     #[arg(long)]
     model: Option<PathBuf>,
     /// lodonet only: take each pair's MKPs from this `lodo preprocess` cache (`DIR/XX.safetensors`, made with
@@ -90,9 +95,34 @@ pub struct Args {
     /// the right basin (the ICP refines it).
     #[arg(long)]
     preset: Option<String>,
+    /// lodonet-kabsch only: Geman–McClure kernel scale of the reweighted Kabsch, metres.
+    #[arg(long)]
+    irls_kernel_m: Option<f64>,
+    /// MKP methods: slide MKPs on steep surfaces to their frame-i height (`FrontEndConfig::vertical_slide`, against
+    /// the MKPs' pitch bias; docs/frontend.md). Default: true for lodonet-kabsch, false for the others (the
+    /// shipped LodoNet was trained on MKPs without it).
+    #[arg(long)]
+    vertical_slide: Option<bool>,
     /// Print one line per pair.
     #[arg(long)]
     verbose: bool,
+}
+
+/// Default kernel scale of `lodonet-kabsch`'s reweighted Kabsch, metres.
+pub const IRLS_KERNEL_M: f64 = 0.05;
+/// Reweighting rounds of `lodonet-kabsch`.
+pub const IRLS_ITERATIONS: usize = 10;
+
+/// How a network method turns MKP rows into a motion.
+#[derive(Debug, Clone, Copy)]
+pub enum NetSolver {
+    /// The paper's regressors on the selection's top k.
+    Regress,
+    /// The selection's top k, solved by [`lodo_register::irls_kabsch`] with the scores as prior weights.
+    Kabsch {
+        /// Kernel scale, metres.
+        kernel_m: f64,
+    },
 }
 
 /// What an estimator says about one pair.
@@ -177,6 +207,7 @@ impl Estimator for MkpEstimator {
 pub struct LodonetEstimator {
     front_end: FrontEnd,
     model: lodo_model::LodoNet,
+    solver: NetSolver,
 }
 
 impl Estimator for LodonetEstimator {
@@ -184,18 +215,37 @@ impl Estimator for LodonetEstimator {
         let Some(pair) = self.front_end.push(&scan.points)? else { return Ok(None) };
         let Some(mkps) = pair.mkps() else { return Ok(Some(no_mkps(&pair))) };
         let rows = &mkps.rows[..mkps.rows.len().min(self.front_end.config().rows_per_pair)];
-        lodonet_estimate(&self.model, rows).map(Some)
+        lodonet_estimate(&self.model, rows, self.solver).map(Some)
     }
 }
 
-/// The networks' motion for one pair's MKP rows, or "no estimate" when there are too few.
-fn lodonet_estimate(model: &lodo_model::LodoNet, rows: &[[f32; 6]]) -> Result<PairEstimate> {
-    match model.predict(rows, None) {
-        Ok(next_from_prev) => Ok(PairEstimate::motion(next_from_prev)),
-        Err(e @ lodo_model::ModelError::TooFewMkps { .. }) => {
-            Ok(PairEstimate::no_estimate("lodonet: too few MKPs", e))
+/// The network method's motion for one pair's MKP rows, or "no estimate" when there are too few.
+fn lodonet_estimate(model: &lodo_model::LodoNet, rows: &[[f32; 6]], solver: NetSolver) -> Result<PairEstimate> {
+    let too_few = |e| Ok(PairEstimate::no_estimate("lodonet: too few MKPs", e));
+    match solver {
+        NetSolver::Regress => match model.predict(rows, None) {
+            Ok(next_from_prev) => Ok(PairEstimate::motion(next_from_prev)),
+            Err(e @ lodo_model::ModelError::TooFewMkps { .. }) => too_few(e),
+            Err(e) => Err(e.into()),
+        },
+        NetSolver::Kabsch { kernel_m } => {
+            let scores = match model.scores(rows, None) {
+                Ok(s) => s,
+                Err(e @ lodo_model::ModelError::TooFewMkps { .. }) => return too_few(e),
+                Err(e) => return Err(e.into()),
+            };
+            let mut order: Vec<usize> = (0..rows.len()).filter(|&i| scores[i] > 0.0).collect();
+            order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
+            order.truncate(model.config().model.selection.top_k);
+            let top: Vec<[f32; 6]> = order.iter().map(|&i| rows[i]).collect();
+            let weights: Vec<f32> = order.iter().map(|&i| scores[i]).collect();
+            PairEstimate::from_register(lodo_register::irls_kabsch(
+                &top,
+                Some(&weights),
+                kernel_m,
+                IRLS_ITERATIONS,
+            ))
         }
-        Err(e) => Err(e.into()),
     }
 }
 
@@ -203,6 +253,7 @@ fn lodonet_estimate(model: &lodo_model::LodoNet, rows: &[[f32; 6]]) -> Result<Pa
 pub struct CachedLodonetEstimator {
     data: lodo_mkp::SequenceDataset,
     model: lodo_model::LodoNet,
+    solver: NetSolver,
     pairs_done: usize,
     seen_first: bool,
 }
@@ -221,7 +272,7 @@ impl Estimator for CachedLodonetEstimator {
             }
             None => anyhow::bail!("the MKP cache has {} pairs; pair {p} asked for", self.data.n_pairs()),
         }
-        lodonet_estimate(&self.model, &self.data.pair_rows(p)).map(Some)
+        lodonet_estimate(&self.model, &self.data.pair_rows(p), self.solver).map(Some)
     }
 }
 
@@ -337,8 +388,10 @@ fn icp_config(method: IcpMethod, args: &Args) -> IcpOdometryConfig {
 /// Refuse options the chosen method would silently ignore.
 fn check_options(args: &Args) -> Result<()> {
     let uses_icp = matches!(args.method, Method::IcpPo2po | Method::IcpPo2pl | Method::Gicp | Method::Hybrid);
-    let uses_front_end =
-        matches!(args.method, Method::MkpRansac | Method::Linearized | Method::Hybrid | Method::Lodonet);
+    let uses_front_end = matches!(
+        args.method,
+        Method::MkpRansac | Method::Linearized | Method::Hybrid | Method::Lodonet | Method::LodonetKabsch
+    );
     let uses_ransac = matches!(args.method, Method::MkpRansac | Method::Linearized | Method::Hybrid);
     let given = |flag: &str, is_set: bool, used: bool| -> Result<()> {
         if is_set && !used {
@@ -349,6 +402,8 @@ fn check_options(args: &Args) -> Result<()> {
     given("--voxel-m", args.voxel_m.is_some(), uses_icp)?;
     given("--local-map-scans", args.local_map_scans.is_some(), uses_icp)?;
     given("--preset", args.preset.is_some(), uses_front_end)?;
+    given("--vertical-slide", args.vertical_slide.is_some(), uses_front_end)?;
+    given("--irls-kernel-m", args.irls_kernel_m.is_some(), args.method == Method::LodonetKabsch)?;
     given(
         "--ransac-threshold-m",
         (args.ransac_threshold_m - RansacConfig::default().threshold_m).abs() > 0.0,
@@ -367,12 +422,32 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
         None if args.method == Method::Hybrid => lodo_mkp::Preset::Light,
         None => lodo_mkp::Preset::Default,
     };
-    let front_end = || FrontEnd::new(FrontEndConfig::preset(preset)).context("setting up the MKP front end");
-    if args.method == Method::Lodonet {
-        let dir =
-            args.model.as_ref().context("--method lodonet needs --model RUN_DIR (a `lodo train` output)")?;
-        let model = lodo_model::LodoNet::load(dir)
-            .with_context(|| format!("loading the model in {}", dir.display()))?;
+    let vertical_slide = args.vertical_slide.unwrap_or(args.method == Method::LodonetKabsch);
+    let front_end_config = FrontEndConfig { vertical_slide, ..FrontEndConfig::preset(preset) };
+    let front_end = || FrontEnd::new(front_end_config).context("setting up the MKP front end");
+    let net_solver = match args.method {
+        Method::Lodonet => Some(NetSolver::Regress),
+        Method::LodonetKabsch => {
+            let kernel_m = args.irls_kernel_m.unwrap_or(IRLS_KERNEL_M);
+            if !(kernel_m.is_finite() && kernel_m > 0.0) {
+                anyhow::bail!("--irls-kernel-m {kernel_m}: must be a positive number of metres");
+            }
+            Some(NetSolver::Kabsch { kernel_m })
+        }
+        _ => None,
+    };
+    if let Some(solver) = net_solver {
+        let model = match &args.model {
+            Some(dir) => lodo_model::LodoNet::load(dir)
+                .with_context(|| format!("loading the model in {}", dir.display()))?,
+            None => {
+                eprintln!(
+                    "lodo: no --model given: using the shipped model ({}, trained on simulated data only)",
+                    crate::shipped::DIR
+                );
+                crate::shipped::load().context("loading the shipped model")?
+            }
+        };
         if let Some(cache) = &args.mkp_cache {
             let path = cache.join(format!("{}.safetensors", args.sequence));
             let data = lodo_mkp::SequenceDataset::read(&path)
@@ -393,15 +468,31 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
             {
                 anyhow::bail!("{}: made with the {have} preset, not {want}", path.display());
             }
-            return Ok(Box::new(CachedLodonetEstimator { data, model, pairs_done: 0, seen_first: false }));
+            let cached_slide = data.metadata.get("config").is_some_and(|c| c.contains("vertical_slide: true"));
+            if cached_slide != vertical_slide {
+                anyhow::bail!(
+                    "{}: made with vertical_slide {cached_slide}, but {:?} uses {vertical_slide} here (make the cache \
+                     with `lodo preprocess{}` or pass --vertical-slide {cached_slide})",
+                    path.display(),
+                    args.method,
+                    if vertical_slide { " --vertical-slide" } else { "" }
+                );
+            }
+            return Ok(Box::new(CachedLodonetEstimator {
+                data,
+                model,
+                solver,
+                pairs_done: 0,
+                seen_first: false,
+            }));
         }
-        return Ok(Box::new(LodonetEstimator { front_end: front_end()?, model }));
+        return Ok(Box::new(LodonetEstimator { front_end: front_end()?, model, solver }));
     }
     if args.model.is_some() {
         anyhow::bail!("--model is only used by network methods; {:?} does not take one", args.method);
     }
     if args.mkp_cache.is_some() {
-        anyhow::bail!("--mkp-cache is only used by lodonet");
+        anyhow::bail!("--mkp-cache is only used by the network methods (lodonet, lodonet-kabsch)");
     }
     if args.method == Method::CvPrior {
         let next_from_prev = mean_motion(&args.kitti, &args.prior_sequences)?;
@@ -427,7 +518,7 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
         Method::Gicp => {
             Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::Gicp, args)) })
         }
-        Method::Lodonet | Method::CvPrior => anyhow::bail!("{:?} is built above", args.method),
+        Method::Lodonet | Method::LodonetKabsch | Method::CvPrior => anyhow::bail!("{:?} is built above", args.method),
         Method::Hybrid => {
             let mut cfg = icp_config(IcpMethod::PointToPlane, args);
             cfg.icp.max_iterations = 15;

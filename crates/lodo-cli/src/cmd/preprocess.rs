@@ -28,6 +28,10 @@ pub struct Args {
     /// Recompute sequences whose file already exists.
     #[arg(long)]
     force: bool,
+    /// Slide MKPs on steep surfaces to the height of their frame-i point (`FrontEndConfig::vertical_slide`; an
+    /// experiment against the MKPs' pitch bias, docs/frontend.md).
+    #[arg(long)]
+    vertical_slide: bool,
 }
 
 /// Frames processed together (bounded memory: features of one chunk are held at once).
@@ -36,7 +40,7 @@ const CHUNK: usize = 64;
 /// Run `lodo preprocess`.
 pub fn run(args: Args) -> Result<()> {
     let preset: Preset = args.preset.parse()?;
-    let config = FrontEndConfig::preset(preset);
+    let config = FrontEndConfig { vertical_slide: args.vertical_slide, ..FrontEndConfig::preset(preset) };
     let ids = args.data.ids()?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     lodo_mkp::opencv_single_threaded();

@@ -146,12 +146,18 @@ pub fn run(args: Args) -> Result<()> {
         summary.history.len(),
         mean_pps
     );
-    if let Some(best) = summary.best_epoch.and_then(|e| summary.history.get(e - 1)) {
+    if let Some(best) = &summary.best {
+        let which = if config.train.patience.is_some() {
+            let [s, r, t] = summary.module_best.map(|e| e.map_or("–".to_string(), |e| e.to_string()));
+            format!("networks at their best epochs (selection {s}, rotation {r}, translation {t})")
+        } else {
+            format!("best epoch {}", best.epoch)
+        };
         println!(
-            "best epoch {}: val t_err {:.1} cm, r_err {:.3}° -> {}",
-            best.epoch,
+            "{which}: val t_err {:.1} cm, r_err {:.3}°, top-k inliers {:.0}% -> {}",
             best.val_t_err_m * 100.0,
             best.val_r_err_deg,
+            best.val_topk_inlier * 100.0,
             out.join("best.safetensors").display()
         );
     }

@@ -1,0 +1,229 @@
+//! `lodo corpus --out DIR --worlds 30 --frames 601 --val-worlds 3`: a training corpus at the paper's scale in one
+//! streaming pass — simulate a world, run the MKP front end on each scan as it is rendered, keep only the MKP
+//! dataset (`DIR/tNNN.safetensors`, `DIR/vNNN.safetensors`: the `lodo preprocess` layout). No scan touches the
+//! disk. Worlds are made side by side (rayon), each finished world is written atomically, and a rerun skips the
+//! worlds already written, so a killed run resumes where it stopped; the bytes depend only on the seeds and
+//! settings. World recipes (style, relief, speeds, stops, turns, sensor mount): `lodo_sim::corpus`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use lodo_mkp::{FrameFeatures, FrameProcessor, FrontEndConfig, Preset, SequenceDataset, match_frames};
+use lodo_sim::corpus::WorldRecipe;
+use lodo_sim::{RenderBuffers, RenderedScan, SensorModel, SweepOptions, build_world_varied, render_scan};
+use rayon::prelude::*;
+
+/// Arguments of `lodo corpus`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Output folder (gets `tNNN.safetensors`, `vNNN.safetensors` and `corpus.json`).
+    #[arg(long)]
+    out: PathBuf,
+    /// Training worlds.
+    #[arg(long, default_value_t = 30)]
+    worlds: u32,
+    /// Validation worlds (their own master seed: no training world shares a world seed with them).
+    #[arg(long, default_value_t = 3)]
+    val_worlds: u32,
+    /// Scans per world (10 Hz).
+    #[arg(long, default_value_t = 601)]
+    frames: usize,
+    /// Scans per validation world.
+    #[arg(long, default_value_t = 250)]
+    val_frames: usize,
+    /// Master seed of the training worlds; the validation worlds use seed + 1 000 003.
+    #[arg(long, default_value_t = 2026)]
+    seed: u64,
+    /// Sensor: a built-in name (hdl64e) or a sensor .json file (its mount is perturbed per world).
+    #[arg(long, default_value = "hdl64e")]
+    sensor: String,
+    /// Front-end parameter preset: default or light.
+    #[arg(long, default_value = "default")]
+    preset: String,
+    /// Worlds made at the same time (each renders with every core; 2 keeps both cores busy during its serial
+    /// front-end stages).
+    #[arg(long, default_value_t = 2)]
+    jobs: usize,
+}
+
+/// The validation worlds' master seed for a training seed.
+pub fn val_seed(seed: u64) -> u64 {
+    seed.wrapping_add(1_000_003)
+}
+
+/// One world to make.
+struct Job {
+    name: String,
+    recipe: WorldRecipe,
+    frames: usize,
+}
+
+/// What one finished world holds.
+struct Done {
+    name: String,
+    pairs: usize,
+    mean_mkps: f64,
+    good_share: f64,
+    distance_m: f64,
+    secs: f64,
+}
+
+fn make_world(job: &Job, config: &FrontEndConfig, preset: Preset, path: &Path, bar: &ProgressBar) -> Result<Done> {
+    let start = Instant::now();
+    let r = &job.recipe;
+    let period_s = 0.1;
+    let world = build_world_varied(r.style, r.world_seed, job.frames, period_s, &r.sensor, &r.variation)
+        .with_context(|| format!("world {} ({})", job.name, r.describe()))?;
+    let (times, poses) = lodo_sim::sequence_poses(&world, job.frames, period_s);
+    let gt = lodo_kitti::next_from_prev(&poses);
+    let mut dataset = SequenceDataset::new(config.rows_per_pair, true);
+    dataset.metadata.insert("sequence".into(), job.name.clone());
+    dataset.metadata.insert("preset".into(), preset.to_string());
+    dataset.metadata.insert("config".into(), format!("{config:?}"));
+    dataset.metadata.insert("world".into(), r.describe());
+    dataset.metadata.insert("world_seed".into(), r.world_seed.to_string());
+    let mut processor = FrameProcessor::new(*config)?;
+    let (mut buffers, mut scan) = (RenderBuffers::default(), RenderedScan::default());
+    let mut prev: Option<FrameFeatures> = None;
+    let (mut real, mut good, mut with_mkps) = (0usize, 0usize, 0usize);
+    for (frame, &t) in times.iter().enumerate() {
+        let opts = SweepOptions { t_ref_s: t, motion_skew: false, noise_seed: r.noise_seed, frame: frame as u64 };
+        render_scan(&world, &r.sensor, &opts, &mut buffers, &mut scan);
+        let next = processor.process(&scan.points).with_context(|| format!("{} frame {frame}", job.name))?;
+        if let Some(p) = &prev {
+            let pair = match_frames(p, &next, config)?;
+            let truth = gt[frame - 1];
+            dataset.push(&pair, Some(&truth))?;
+            if let Some(m) = pair.mkps() {
+                with_mkps += 1;
+                let rows = &m.rows[..m.rows.len().min(config.rows_per_pair)];
+                real += rows.len();
+                good += rows
+                    .iter()
+                    .filter(|row| f64::from(lodo_mkp::residual_m(row, &truth)) < lodo_mkp::DEFAULT_RESIDUAL_THRESHOLD_M)
+                    .count();
+            }
+        }
+        prev = Some(next);
+        bar.inc(1);
+    }
+    dataset.write(path)?;
+    Ok(Done {
+        name: job.name.clone(),
+        pairs: dataset.n_pairs(),
+        mean_mkps: real as f64 / with_mkps.max(1) as f64,
+        good_share: good as f64 / real.max(1) as f64,
+        distance_m: world.ego_distance_m(times.last().copied().unwrap_or(0.0)),
+        secs: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// Run `lodo corpus`.
+pub fn run(args: Args) -> Result<()> {
+    if args.worlds == 0 || args.frames < 2 || (args.val_worlds > 0 && args.val_frames < 2) {
+        bail!("--worlds must be at least 1 and --frames / --val-frames at least 2");
+    }
+    if args.worlds > 999 || args.val_worlds > 999 {
+        bail!("at most 999 training and 999 validation worlds (three-digit names)");
+    }
+    let preset: Preset = args.preset.parse()?;
+    let config = FrontEndConfig::preset(preset);
+    let base = SensorModel::load(&args.sensor)?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    lodo_mkp::opencv_single_threaded();
+    let mut jobs = Vec::new();
+    for k in 0..args.worlds {
+        jobs.push(Job { name: format!("t{k:03}"), recipe: WorldRecipe::new(args.seed, k, &base), frames: args.frames });
+    }
+    for k in 0..args.val_worlds {
+        let recipe = WorldRecipe::new(val_seed(args.seed), k, &base);
+        jobs.push(Job { name: format!("v{k:03}"), recipe, frames: args.val_frames });
+    }
+    let path_of = |name: &str| args.out.join(format!("{name}.safetensors"));
+    let (done, todo): (Vec<&Job>, Vec<&Job>) = jobs.iter().partition(|j| path_of(&j.name).is_file());
+    if !done.is_empty() {
+        println!("{} of {} worlds already in {} (kept; delete a file to remake it)", done.len(), jobs.len(), args.out.display());
+    }
+    let total: u64 = todo.iter().map(|j| j.frames as u64).sum();
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template("corpus [{bar:40}] {pos}/{len} scans {per_sec} eta {eta} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let start = Instant::now();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.jobs.max(1))
+        .build()
+        .context("starting the world threads")?;
+    let results: Vec<Result<Done>> = pool.install(|| {
+        todo.par_iter()
+            .map(|job| {
+                let d = make_world(job, &config, preset, &path_of(&job.name), &bar)?;
+                let line = format!(
+                    "{}: {} ({}), {} pairs, {:.0} m, {:.0} MKPs/pair, {:.0} % good, {:.0} s",
+                    d.name,
+                    job.recipe.describe(),
+                    job.recipe.world_seed,
+                    d.pairs,
+                    d.distance_m,
+                    d.mean_mkps,
+                    100.0 * d.good_share,
+                    d.secs
+                );
+                // A hidden bar (no terminal: logs, CI) drops println: print the line plainly then.
+                if bar.is_hidden() {
+                    println!("{line}");
+                } else {
+                    bar.println(line);
+                }
+                Ok(d)
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let made: Vec<Done> = results.into_iter().collect::<Result<_>>()?;
+    let secs = start.elapsed().as_secs_f64();
+    let frames_made: usize = todo.iter().map(|j| j.frames).sum();
+    if !made.is_empty() {
+        println!(
+            "made {} worlds, {frames_made} scans in {:.1} min = {:.1} scans/s (simulation and front end)",
+            made.len(),
+            secs / 60.0,
+            frames_made as f64 / secs
+        );
+    }
+    let train: Vec<String> = jobs.iter().filter(|j| j.name.starts_with('t')).map(|j| j.name.clone()).collect();
+    let val: Vec<String> = jobs.iter().filter(|j| j.name.starts_with('v')).map(|j| j.name.clone()).collect();
+    let manifest = serde_json::json!({
+        "format": "lodo-corpus/1",
+        "seed": args.seed,
+        "val_seed": val_seed(args.seed),
+        "frames": args.frames,
+        "val_frames": args.val_frames,
+        "sensor": base.name,
+        "preset": preset.to_string(),
+        "train": train,
+        "val": val,
+        "worlds": jobs.iter().map(|j| serde_json::json!({
+            "name": j.name,
+            "world_seed": j.recipe.world_seed,
+            "recipe": j.recipe.describe(),
+            "frames": j.frames,
+        })).collect::<Vec<_>>(),
+    });
+    let manifest_path = args.out.join("corpus.json");
+    lodo_kitti::write_atomic(&manifest_path, serde_json::to_string_pretty(&manifest)?.as_bytes())?;
+    println!(
+        "corpus: {} training worlds ({} pairs), {} validation worlds -> {}\ntrain with: lodo train --data {} --train {} --val {} --out RUN_DIR",
+        train.len(),
+        train.len() * (args.frames - 1),
+        val.len(),
+        manifest_path.display(),
+        args.out.display(),
+        train.join(","),
+        val.join(",")
+    );
+    Ok(())
+}

@@ -1,0 +1,109 @@
+//! `lodo corpus`, `lodo mkp-floor` and the network methods from the outside, at a tiny size: a corpus is
+//! deterministic and resumes by skipping finished worlds; the MKP floor reads it; a model trained on it runs as
+//! `lodonet` and `lodonet-kabsch`, and the options of the network methods are checked.
+#![allow(clippy::unwrap_used)]
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn lodo() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_lodo"))
+}
+
+fn ok(out: Output) -> String {
+    assert!(
+        out.status.success(),
+        "stdout: {}\nstderr: {}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn corpus(out: &Path) -> String {
+    ok(lodo()
+        .args(["corpus", "--worlds", "2", "--val-worlds", "1", "--frames", "5", "--val-frames", "4", "--out"])
+        .arg(out)
+        .output()
+        .unwrap())
+}
+
+#[test]
+fn corpus_is_deterministic_resumable_and_trains_the_network_methods() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = dir.path().join("corpus");
+    let first = corpus(&c);
+    assert!(first.contains("lodo train --data"), "{first}");
+    let names = ["t000", "t001", "v000"];
+    let bytes: Vec<Vec<u8>> =
+        names.iter().map(|n| std::fs::read(c.join(format!("{n}.safetensors"))).unwrap()).collect();
+    let manifest = std::fs::read_to_string(c.join("corpus.json")).unwrap();
+    assert!(manifest.contains("\"t001\"") && manifest.contains("\"v000\""), "{manifest}");
+    // A rerun keeps finished worlds; a deleted world is made again, byte for byte.
+    std::fs::remove_file(c.join("t001.safetensors")).unwrap();
+    let again = corpus(&c);
+    assert!(again.contains("2 of 3 worlds already"), "{again}");
+    for (n, b) in names.iter().zip(&bytes) {
+        assert_eq!(&std::fs::read(c.join(format!("{n}.safetensors"))).unwrap(), b, "{n} differs");
+    }
+    assert!(!c.join("t001.safetensors.tmp").exists());
+
+    let floor = ok(lodo().args(["mkp-floor", "--sequences", "t000,v000", "--data"]).arg(&c).output().unwrap());
+    assert!(floor.contains("| t000 | 4 |") && floor.contains("| v000 | 3 |"), "{floor}");
+    let missing = lodo().args(["mkp-floor", "--sequences", "t009", "--data"]).arg(&c).output().unwrap();
+    assert!(!missing.status.success());
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("t009.safetensors"));
+
+    // A tiny model on the corpus, with the per-network stopping rule.
+    let run = dir.path().join("run");
+    let trained = ok(lodo()
+        .args(["train", "--preset", "tiny", "--train", "t000,t001", "--val", "v000", "--epochs", "3"])
+        .args(["--set", "patience=1", "--data"])
+        .arg(&c)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap());
+    assert!(trained.contains("networks at their best epochs"), "{trained}");
+
+    // Both network methods on a simulated sequence.
+    let data = dir.path().join("data");
+    ok(lodo()
+        .args(["simulate", "--frames", "5", "--style", "urban", "--seed", "3", "--out"])
+        .arg(&data)
+        .output()
+        .unwrap());
+    for method in ["lodonet", "lodonet-kabsch"] {
+        let out = dir.path().join(format!("{method}.txt"));
+        let text = ok(lodo()
+            .args(["odometry", "--method", method, "--sequence", "00", "--kitti"])
+            .arg(&data)
+            .arg("--model")
+            .arg(&run)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap());
+        assert!(text.contains("frame-to-frame error"), "{method}: {text}");
+        assert_eq!(std::fs::read_to_string(&out).unwrap().lines().count(), 5, "{method}");
+    }
+    for (args, needle) in [
+        (vec!["--method", "lodonet", "--irls-kernel-m", "0.2"], "--irls-kernel-m is not used"),
+        (vec!["--method", "lodonet-kabsch", "--irls-kernel-m", "-1"], "positive"),
+    ] {
+        let run_out = lodo()
+            .arg("odometry")
+            .args(&args)
+            .args(["--sequence", "00", "--kitti"])
+            .arg(&data)
+            .arg("--model")
+            .arg(&run)
+            .arg("--out")
+            .arg(dir.path().join("x.txt"))
+            .output()
+            .unwrap();
+        assert!(!run_out.status.success(), "{args:?} should fail");
+        let err = String::from_utf8_lossy(&run_out.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}

@@ -89,10 +89,23 @@ impl DemoPlan {
     }
 }
 
-/// The methods the demo compares on the test sequence: every `lodo odometry` method, the sensorless
-/// constant-velocity baseline (`cv-prior`, the mean training motion) last.
-pub const DEMO_METHODS: [&str; 8] =
-    ["lodonet", "mkp-ransac", "linearized", "icp-po2po", "icp-po2pl", "gicp", "hybrid", "cv-prior"];
+/// The methods the demo compares on the test sequence, as (report label, `lodo odometry --method`): every
+/// method, LodoNet twice — the model the demo trains in its own budget (`lodonet`, `lodonet-kabsch`) and the
+/// model shipped in `models/lodonet-sim` (`lodonet-shipped`, `lodonet-kabsch-shipped`: no `--model`) — and the
+/// sensorless constant-velocity baseline (`cv-prior`, the mean training motion) last.
+pub const DEMO_METHODS: [(&str, &str); 11] = [
+    ("lodonet", "lodonet"),
+    ("lodonet-kabsch", "lodonet-kabsch"),
+    ("lodonet-shipped", "lodonet"),
+    ("lodonet-kabsch-shipped", "lodonet-kabsch"),
+    ("mkp-ransac", "mkp-ransac"),
+    ("linearized", "linearized"),
+    ("icp-po2po", "icp-po2po"),
+    ("icp-po2pl", "icp-po2pl"),
+    ("gicp", "gicp"),
+    ("hybrid", "hybrid"),
+    ("cv-prior", "cv-prior"),
+];
 
 /// `cargo xtask demo [--quick|--tiny] [--out DIR]`: the main job on built-in simulated data.
 pub fn demo(args: &[String]) -> Result<()> {
@@ -158,8 +171,8 @@ pub fn demo(args: &[String]) -> Result<()> {
     cmd.arg("--out").arg(&run_dir).arg("--minutes").arg(plan.train_minutes.to_string());
     stages.run("train", cmd)?;
 
-    for method in DEMO_METHODS {
-        let method_dir = results.join(method);
+    for (label, method) in DEMO_METHODS {
+        let method_dir = results.join(label);
         std::fs::create_dir_all(&method_dir)?;
         let mut cmd = env.command(&lodo);
         cmd.arg("odometry").arg("--kitti").arg(&data).arg("--sequence").arg(plan.test.name());
@@ -167,19 +180,19 @@ pub fn demo(args: &[String]) -> Result<()> {
             .arg(method)
             .arg("--out")
             .arg(method_dir.join(format!("{}.txt", plan.test.name())));
-        if method == "lodonet" {
+        if method.starts_with("lodonet") && !label.ends_with("-shipped") {
             cmd.arg("--model").arg(&run_dir);
         }
         if method == "cv-prior" {
             cmd.arg("--prior-sequences").arg(train_ids.join(","));
         }
-        stages.run(&format!("odometry-{method}"), cmd)?;
+        stages.run(&format!("odometry-{label}"), cmd)?;
     }
 
     let mut cmd = env.command(&lodo);
     cmd.arg("eval").arg("--kitti").arg(&data).arg("--sequences").arg(plan.test.name());
-    for method in DEMO_METHODS {
-        cmd.arg("--results").arg(results.join(method)).arg("--label").arg(method);
+    for (label, _) in DEMO_METHODS {
+        cmd.arg("--results").arg(results.join(label)).arg("--label").arg(label);
     }
     cmd.arg("--out").arg(&report_dir);
     // Evaluation is cheap and its inputs may have changed: always rerun it.

@@ -487,11 +487,12 @@ impl WorldVariation {
     /// Check the ranges (finite, non-negative, probabilities in [0, 1], speed factor in (0, 2]).
     pub fn validate(&self) -> Result<(), SimError> {
         let prob_ok = |p: Option<f64>| p.is_none_or(|p| (0.0..=1.0).contains(&p));
-        if !(self.hilly_scale.is_finite() && (0.0..=5.0).contains(&self.hilly_scale))
-            || !(self.speed_scale.is_finite() && self.speed_scale > 0.0 && self.speed_scale <= 2.0)
-            || !prob_ok(self.stop_prob)
-            || !prob_ok(self.turn_prob)
-        {
+        let ok = (0.0..=5.0).contains(&self.hilly_scale)
+            && self.speed_scale > 0.0
+            && self.speed_scale <= 2.0
+            && prob_ok(self.stop_prob)
+            && prob_ok(self.turn_prob);
+        if !ok {
             return Err(SimError::BadConfig(format!("world variation out of range: {self:?}")));
         }
         Ok(())

@@ -48,7 +48,8 @@ fn corpus_is_deterministic_resumable_and_trains_the_network_methods() {
     }
     assert!(!c.join("t001.safetensors.tmp").exists());
 
-    let floor = ok(lodo().args(["mkp-floor", "--sequences", "t000,v000", "--data"]).arg(&c).output().unwrap());
+    let floor =
+        ok(lodo().args(["mkp-floor", "--sequences", "t000,v000", "--data"]).arg(&c).output().unwrap());
     assert!(floor.contains("| t000 | 4 |") && floor.contains("| v000 | 3 |"), "{floor}");
     let missing = lodo().args(["mkp-floor", "--sequences", "t009", "--data"]).arg(&c).output().unwrap();
     assert!(!missing.status.success());

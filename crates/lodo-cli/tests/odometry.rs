@@ -67,7 +67,10 @@ fn cv_prior_and_icp_on_a_simulated_pair_of_sequences() {
         ),
         (vec!["--method", "icp-po2pl", "--preset", "light"], "--preset is not used"),
         (vec!["--method", "mkp-ransac", "--local-map-scans", "3"], "--local-map-scans is not used"),
-        (vec!["--method", "icp-po2pl", "--mkp-cache", "cache"], "--mkp-cache is only used by the network methods"),
+        (
+            vec!["--method", "icp-po2pl", "--mkp-cache", "cache"],
+            "--mkp-cache is only used by the network methods",
+        ),
     ] {
         let run = lodo()
             .arg("odometry")

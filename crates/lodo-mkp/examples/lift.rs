@@ -144,7 +144,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         let mut rows = Vec::new();
                         let mut tangents: Vec<Vector3<f64>> = Vec::new();
                         for info in &mkps.info {
-                            let lift_mode = if ["rows", "bilinear"].contains(mode) { mode } else { "nearest" };
+                            let lift_mode =
+                                if ["rows", "bilinear"].contains(mode) { mode } else { "nearest" };
                             let (Some(p), Some(mut q)) = (
                                 pframe.lift(info.pixel_prev[0], info.pixel_prev[1], lift_mode),
                                 frame.lift(info.pixel_next[0], info.pixel_next[1], lift_mode),
@@ -183,7 +184,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                                 let t = frame
                                     .column_tangent(info.pixel_next[0], info.pixel_next[1])
                                     .unwrap_or_else(Vector3::zeros);
-                                tangents.push(if *mode == "vline" && t.z.abs() <= 0.8 { Vector3::zeros() } else { t });
+                                tangents.push(if *mode == "vline" && t.z.abs() <= 0.8 {
+                                    Vector3::zeros()
+                                } else {
+                                    t
+                                });
                                 if p.x > 5.0 {
                                     acc[mi].dz_ahead.0 += res.z;
                                     acc[mi].dz_ahead.1 += 1;
@@ -207,7 +212,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                             }
                         }
                         let fit = lodo_register::kabsch(&rows, None).map(|r| r.next_from_prev);
-                        let fit = if *mode == "line" || *mode == "vline" { fit.map(|t0| point_to_line(&rows, &tangents, t0)) } else { fit };
+                        let fit = if *mode == "line" || *mode == "vline" {
+                            fit.map(|t0| point_to_line(&rows, &tangents, t0))
+                        } else {
+                            fit
+                        };
                         if let Ok(reg) = fit {
                             let e = reg.inverse() * truth;
                             let a = &mut acc[mi];
@@ -223,7 +232,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             prev = Some((f, frame));
         }
     }
-    println!("| lifting | pairs | oracle rows/pair | t [cm] | r [°] | bias roll / pitch / yaw [°] | dz ahead [cm] |");
+    println!(
+        "| lifting | pairs | oracle rows/pair | t [cm] | r [°] | bias roll / pitch / yaw [°] | dz ahead [cm] |"
+    );
     println!("|---|---:|---:|---:|---:|---|---:|");
     for (mode, a) in modes.iter().zip(&acc) {
         let n = a.pairs.max(1) as f64;

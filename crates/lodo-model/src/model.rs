@@ -222,7 +222,10 @@ pub fn tensors_from_bytes(bytes: &[u8], origin: &Path) -> Result<HashMap<String,
     let mut out = HashMap::new();
     for (name, view) in st.tensors() {
         if view.dtype() != safetensors::Dtype::F32 {
-            return Err(ModelError::checkpoint(origin, format!("{name}: dtype {:?}, expected f32", view.dtype())));
+            return Err(ModelError::checkpoint(
+                origin,
+                format!("{name}: dtype {:?}, expected f32", view.dtype()),
+            ));
         }
         let size: Vec<i64> = view.shape().iter().map(|&x| x as i64).collect();
         out.insert(name, Tensor::f_from_data_size(view.data(), &size, Kind::Float)?);

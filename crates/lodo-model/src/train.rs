@@ -801,13 +801,13 @@ fn per_network_best(
     patience: usize,
 ) -> Result<bool> {
     let mut improved = [false; 3];
-    for m in 0..3 {
+    for (m, better) in improved.iter_mut().enumerate() {
         if state.frozen[m] {
             continue;
         }
         let best = state.module_best[m].and_then(|e| state.history.get(e - 1)).map(|r| r.module_loss(m));
         if best.is_none_or(|b| rec.module_loss(m) < b) {
-            improved[m] = true;
+            *better = true;
             state.module_best[m] = Some(epoch);
         }
     }
@@ -838,9 +838,9 @@ fn per_network_best(
             for (name, mut dst) in nets.named_weights() {
                 let m = MODULES.iter().position(|m| name.starts_with(&format!("{m}."))).unwrap_or(0);
                 if to_freeze.contains(&m) {
-                    let src = stored
-                        .get(&name)
-                        .ok_or_else(|| ModelError::checkpoint(&best_path, format!("tensor {name} missing")))?;
+                    let src = stored.get(&name).ok_or_else(|| {
+                        ModelError::checkpoint(&best_path, format!("tensor {name} missing"))
+                    })?;
                     dst.f_copy_(src)?;
                 }
             }

@@ -450,9 +450,12 @@ fn per_network_stopping_freezes_each_network_at_its_best_epoch_and_resumes_exact
     for m in 0..3 {
         let best = s.module_best[m].unwrap();
         let frozen_at = (best + 2).min(h.len());
-        let argmin = (1..=frozen_at).min_by(|&x, &y| h[x - 1].module_loss(m).total_cmp(&h[y - 1].module_loss(m)));
+        let argmin =
+            (1..=frozen_at).min_by(|&x, &y| h[x - 1].module_loss(m).total_cmp(&h[y - 1].module_loss(m)));
         assert_eq!(Some(best), argmin, "network {m}");
-        let loss = |r: &lodo_model::train::EpochRecord| [r.train_selection, r.train_rotation, r.train_translation][m];
+        let loss = |r: &lodo_model::train::EpochRecord| {
+            [r.train_selection, r.train_rotation, r.train_translation][m]
+        };
         if best + 2 < h.len() {
             assert!(h[best + 2..].iter().all(|r| loss(r) == 0.0), "network {m} trained after freezing");
         }
@@ -496,6 +499,8 @@ fn per_network_stopping_freezes_each_network_at_its_best_epoch_and_resumes_exact
     for (s, &m) in scores.iter().zip(&mask) {
         assert!(if m { (0.0..=1.0).contains(s) } else { *s == -1.0 }, "score {s} mask {m}");
     }
-    let err = LodoNet::from_bytes(&config, b"not safetensors", std::path::Path::new("embedded")).unwrap_err();
-    assert!(err.to_string().contains("embedded"), "{err}");
+    match LodoNet::from_bytes(&config, b"not safetensors", std::path::Path::new("embedded")) {
+        Ok(_) => panic!("garbage weights were accepted"),
+        Err(err) => assert!(err.to_string().contains("embedded"), "{err}"),
+    }
 }

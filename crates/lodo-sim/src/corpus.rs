@@ -47,14 +47,7 @@ impl WorldRecipe {
         sensor.mount_height_m += rng.range(-0.2, 0.2);
         sensor.mount_pitch_deg += rng.range(-1.0, 1.0);
         sensor.mount_roll_deg += rng.range(-0.5, 0.5);
-        Self {
-            index,
-            style,
-            world_seed: rng.next_u64(),
-            noise_seed: rng.next_u64(),
-            variation,
-            sensor,
-        }
+        Self { index, style, world_seed: rng.next_u64(), noise_seed: rng.next_u64(), variation, sensor }
     }
 
     /// A one-line description (style, relief, speed, stops, turns, mount).

@@ -70,7 +70,13 @@ struct Done {
     secs: f64,
 }
 
-fn make_world(job: &Job, config: &FrontEndConfig, preset: Preset, path: &Path, bar: &ProgressBar) -> Result<Done> {
+fn make_world(
+    job: &Job,
+    config: &FrontEndConfig,
+    preset: Preset,
+    path: &Path,
+    bar: &ProgressBar,
+) -> Result<Done> {
     let start = Instant::now();
     let r = &job.recipe;
     let period_s = 0.1;
@@ -89,7 +95,8 @@ fn make_world(job: &Job, config: &FrontEndConfig, preset: Preset, path: &Path, b
     let mut prev: Option<FrameFeatures> = None;
     let (mut real, mut good, mut with_mkps) = (0usize, 0usize, 0usize);
     for (frame, &t) in times.iter().enumerate() {
-        let opts = SweepOptions { t_ref_s: t, motion_skew: false, noise_seed: r.noise_seed, frame: frame as u64 };
+        let opts =
+            SweepOptions { t_ref_s: t, motion_skew: false, noise_seed: r.noise_seed, frame: frame as u64 };
         render_scan(&world, &r.sensor, &opts, &mut buffers, &mut scan);
         let next = processor.process(&scan.points).with_context(|| format!("{} frame {frame}", job.name))?;
         if let Some(p) = &prev {
@@ -102,7 +109,9 @@ fn make_world(job: &Job, config: &FrontEndConfig, preset: Preset, path: &Path, b
                 real += rows.len();
                 good += rows
                     .iter()
-                    .filter(|row| f64::from(lodo_mkp::residual_m(row, &truth)) < lodo_mkp::DEFAULT_RESIDUAL_THRESHOLD_M)
+                    .filter(|row| {
+                        f64::from(lodo_mkp::residual_m(row, &truth)) < lodo_mkp::DEFAULT_RESIDUAL_THRESHOLD_M
+                    })
                     .count();
             }
         }
@@ -135,7 +144,11 @@ pub fn run(args: Args) -> Result<()> {
     lodo_mkp::opencv_single_threaded();
     let mut jobs = Vec::new();
     for k in 0..args.worlds {
-        jobs.push(Job { name: format!("t{k:03}"), recipe: WorldRecipe::new(args.seed, k, &base), frames: args.frames });
+        jobs.push(Job {
+            name: format!("t{k:03}"),
+            recipe: WorldRecipe::new(args.seed, k, &base),
+            frames: args.frames,
+        });
     }
     for k in 0..args.val_worlds {
         let recipe = WorldRecipe::new(val_seed(args.seed), k, &base);
@@ -144,7 +157,12 @@ pub fn run(args: Args) -> Result<()> {
     let path_of = |name: &str| args.out.join(format!("{name}.safetensors"));
     let (done, todo): (Vec<&Job>, Vec<&Job>) = jobs.iter().partition(|j| path_of(&j.name).is_file());
     if !done.is_empty() {
-        println!("{} of {} worlds already in {} (kept; delete a file to remake it)", done.len(), jobs.len(), args.out.display());
+        println!(
+            "{} of {} worlds already in {} (kept; delete a file to remake it)",
+            done.len(),
+            jobs.len(),
+            args.out.display()
+        );
     }
     let total: u64 = todo.iter().map(|j| j.frames as u64).sum();
     let bar = ProgressBar::new(total);
@@ -194,7 +212,8 @@ pub fn run(args: Args) -> Result<()> {
             frames_made as f64 / secs
         );
     }
-    let train: Vec<String> = jobs.iter().filter(|j| j.name.starts_with('t')).map(|j| j.name.clone()).collect();
+    let train: Vec<String> =
+        jobs.iter().filter(|j| j.name.starts_with('t')).map(|j| j.name.clone()).collect();
     let val: Vec<String> = jobs.iter().filter(|j| j.name.starts_with('v')).map(|j| j.name.clone()).collect();
     let manifest = serde_json::json!({
         "format": "lodo-corpus/1",

@@ -79,7 +79,9 @@ fn compose(motions: &[Isometry3<f64>]) -> Vec<Isometry3<f64>> {
 
 fn floor(ds: &SequenceDataset, threshold_m: f32) -> Result<Floor> {
     let (Some(res), Some(gt)) = (ds.residual_m.as_ref(), ds.next_from_prev.as_ref()) else {
-        bail!("the dataset has no ground truth (residual_m / next_from_prev): preprocess a sequence with poses");
+        bail!(
+            "the dataset has no ground truth (residual_m / next_from_prev): preprocess a sequence with poses"
+        );
     };
     let r = ds.rows_per_pair;
     let (mut est, mut no_estimate, mut rows_used) = (Vec::with_capacity(gt.len()), 0, 0usize);

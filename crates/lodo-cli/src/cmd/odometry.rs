@@ -220,7 +220,11 @@ impl Estimator for LodonetEstimator {
 }
 
 /// The network method's motion for one pair's MKP rows, or "no estimate" when there are too few.
-fn lodonet_estimate(model: &lodo_model::LodoNet, rows: &[[f32; 6]], solver: NetSolver) -> Result<PairEstimate> {
+fn lodonet_estimate(
+    model: &lodo_model::LodoNet,
+    rows: &[[f32; 6]],
+    solver: NetSolver,
+) -> Result<PairEstimate> {
     let too_few = |e| Ok(PairEstimate::no_estimate("lodonet: too few MKPs", e));
     match solver {
         NetSolver::Regress => match model.predict(rows, None) {
@@ -468,7 +472,8 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
             {
                 anyhow::bail!("{}: made with the {have} preset, not {want}", path.display());
             }
-            let cached_slide = data.metadata.get("config").is_some_and(|c| c.contains("vertical_slide: true"));
+            let cached_slide =
+                data.metadata.get("config").is_some_and(|c| c.contains("vertical_slide: true"));
             if cached_slide != vertical_slide {
                 anyhow::bail!(
                     "{}: made with vertical_slide {cached_slide}, but {:?} uses {vertical_slide} here (make the cache \
@@ -518,7 +523,9 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
         Method::Gicp => {
             Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::Gicp, args)) })
         }
-        Method::Lodonet | Method::LodonetKabsch | Method::CvPrior => anyhow::bail!("{:?} is built above", args.method),
+        Method::Lodonet | Method::LodonetKabsch | Method::CvPrior => {
+            anyhow::bail!("{:?} is built above", args.method)
+        }
         Method::Hybrid => {
             let mut cfg = icp_config(IcpMethod::PointToPlane, args);
             cfg.icp.max_iterations = 15;

@@ -35,17 +35,19 @@ fn corpus_is_deterministic_resumable_and_trains_the_network_methods() {
     let first = corpus(&c);
     assert!(first.contains("lodo train --data"), "{first}");
     let names = ["t000", "t001", "v000"];
-    let bytes: Vec<Vec<u8>> =
-        names.iter().map(|n| std::fs::read(c.join(format!("{n}.safetensors"))).unwrap()).collect();
+    let read = |n: &str| lodo_mkp::SequenceDataset::read(&c.join(format!("{n}.safetensors"))).unwrap();
+    let before: Vec<lodo_mkp::SequenceDataset> = names.iter().map(|n| read(n)).collect();
     let manifest = std::fs::read_to_string(c.join("corpus.json")).unwrap();
     assert!(manifest.contains("\"t001\"") && manifest.contains("\"v000\""), "{manifest}");
-    // A rerun keeps finished worlds; a deleted world is made again, byte for byte.
+    // A rerun keeps finished worlds; a deleted world is made again with the same content (tensors and metadata;
+    // the header's key order follows a hash map, so the bytes may differ).
     std::fs::remove_file(c.join("t001.safetensors")).unwrap();
     let again = corpus(&c);
     assert!(again.contains("2 of 3 worlds already"), "{again}");
-    for (n, b) in names.iter().zip(&bytes) {
-        assert_eq!(&std::fs::read(c.join(format!("{n}.safetensors"))).unwrap(), b, "{n} differs");
+    for (n, b) in names.iter().zip(&before) {
+        assert!(read(n) == *b, "{n} differs");
     }
+    assert!(before[0].mkps != before[1].mkps, "two worlds gave the same MKPs");
     assert!(!c.join("t001.safetensors.tmp").exists());
 
     let floor =
@@ -90,7 +92,7 @@ fn corpus_is_deterministic_resumable_and_trains_the_network_methods() {
     }
     for (args, needle) in [
         (vec!["--method", "lodonet", "--irls-kernel-m", "0.2"], "--irls-kernel-m is not used"),
-        (vec!["--method", "lodonet-kabsch", "--irls-kernel-m", "-1"], "positive"),
+        (vec!["--method", "lodonet-kabsch", "--irls-kernel-m=-1"], "positive"),
     ] {
         let run_out = lodo()
             .arg("odometry")

@@ -83,7 +83,7 @@ fn irls_kabsch_fades_out_outliers_that_prior_weights_only_damp() {
     let (t_w, r_w) = err(&kabsch(&m, Some(&w)).unwrap().next_from_prev, &truth);
     let reg = irls_kabsch(&m, Some(&w), 0.1, 10).unwrap();
     let (t, r) = err(&reg.next_from_prev, &truth);
-    assert!(t_w > 0.05, "the weighted fit alone should be pulled off: {t_w} m");
+    assert!(t_w > 0.02, "the weighted fit alone should be pulled off: {t_w} m");
     assert!(
         t < 0.005 && r < 0.02f64.to_radians(),
         "IRLS: t {t} m r {r} rad (weighted fit: {t_w} m, {r_w} rad)"

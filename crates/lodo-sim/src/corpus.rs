@@ -86,7 +86,8 @@ mod tests {
             r.variation.validate().expect("valid variation");
             r.sensor.validate().expect("valid sensor");
             assert!((base.mount_height_m - r.sensor.mount_height_m).abs() <= 0.2);
-            assert!(r.sensor.mount_pitch_deg.abs() <= 1.0 && r.sensor.mount_roll_deg.abs() <= 0.5);
+            assert!((r.sensor.mount_pitch_deg - base.mount_pitch_deg).abs() <= 1.0);
+            assert!((r.sensor.mount_roll_deg - base.mount_roll_deg).abs() <= 0.5);
         }
         assert_eq!(a.iter().filter(|r| r.style == Style::Highway).count(), 10);
     }

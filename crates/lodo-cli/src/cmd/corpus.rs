@@ -2,8 +2,8 @@
 //! streaming pass — simulate a world, run the MKP front end on each scan as it is rendered, keep only the MKP
 //! dataset (`DIR/tNNN.safetensors`, `DIR/vNNN.safetensors`: the `lodo preprocess` layout). No scan touches the
 //! disk. Worlds are made side by side (rayon), each finished world is written atomically, and a rerun skips the
-//! worlds already written, so a killed run resumes where it stopped; the bytes depend only on the seeds and
-//! settings. World recipes (style, relief, speeds, stops, turns, sensor mount): `lodo_sim::corpus`.
+//! worlds already written, so a killed run resumes where it stopped; the tensors and metadata depend only on the
+//! seeds and settings (the safetensors header's key order does not: it follows a hash map). World recipes (style, relief, speeds, stops, turns, sensor mount): `lodo_sim::corpus`.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;

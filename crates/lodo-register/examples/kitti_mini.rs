@@ -2,8 +2,8 @@
 //! frame-to-frame error of every pair against ground truth. A tuning aid; `lodo odometry` is the real command.
 //!
 //! `cargo run --release -p lodo-register --example kitti_mini -- [DIR] [po2po|po2pl|gicp]`; settings from the
-//! environment: `VOX_T`, `VOX_S`, `MINR`, `RANGE`, `SIGMA0`, `MINCORR`, `MAP` (local-map scans), `MAPVOX`,
-//! `DESKEW=1`, `START=none` (no GICP start stage), `VCORR` (KISS-ICP's KITTI vertical-angle correction, degrees).
+//! environment: `VOX_T`, `VOX_S`, `MINR`, `RANGE`, `SIGMA0`, `MINCORR`, `WINDOW=1` (the window of the last
+//! scans instead of the voxel map), `MAP` (window scans), `MAPVOX`, `DESKEW=1`, `START=none` (no GICP start stage), `VCORR` (KISS-ICP's KITTI vertical-angle correction, degrees).
 
 use std::time::Instant;
 
@@ -42,6 +42,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     env("MINCORR", &mut cfg.min_correspondence_m)?;
     env("MAP", &mut cfg.local_map_scans)?;
     env("MAPVOX", &mut cfg.local_map_voxel_m)?;
+    if std::env::var("WINDOW").is_ok() {
+        cfg.voxel_map = None; // the window of the last MAP scans instead of the persistent voxel map
+    }
     cfg.deskew = std::env::var("DESKEW").is_ok();
     if std::env::var("START").is_ok_and(|v| v == "none") {
         cfg.start_method = None;
@@ -53,7 +56,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for id in lodo_kitti::list_sequences(&dir)? {
         let seq = lodo_kitti::Sequence::open(&dir, &id)?;
         let gt = lodo_kitti::next_from_prev(&seq.lidar_poses().ok_or("no poses")?);
-        let mut odo = IcpOdometry::new(cfg.clone());
+        let mut odo = IcpOdometry::new(cfg.clone())?;
         for i in 0..seq.len() {
             let scan = seq.scan(i)?;
             let t0 = Instant::now();

@@ -87,14 +87,14 @@ fn floor_i32(x: f32) -> i32 {
 }
 
 #[derive(Debug, Clone, Copy, Default)]
-struct Moments {
-    n: u32,
+pub(crate) struct Moments {
+    pub(crate) n: u32,
     s: [f64; 3],
     ss: [f64; 6], // xx xy xz yy yz zz
 }
 
 impl Moments {
-    fn add_point(&mut self, p: &Vector3<f64>) {
+    pub(crate) fn add_point(&mut self, p: &Vector3<f64>) {
         self.n += 1;
         for i in 0..3 {
             self.s[i] += p[i];
@@ -106,7 +106,7 @@ impl Moments {
         self.ss[4] += p.y * p.z;
         self.ss[5] += p.z * p.z;
     }
-    fn add(&mut self, o: &Moments) {
+    pub(crate) fn add(&mut self, o: &Moments) {
         self.n += o.n;
         for i in 0..3 {
             self.s[i] += o.s[i];
@@ -115,7 +115,7 @@ impl Moments {
             self.ss[i] += o.ss[i];
         }
     }
-    fn mean(&self) -> Vector3<f64> {
+    pub(crate) fn mean(&self) -> Vector3<f64> {
         Vector3::new(self.s[0], self.s[1], self.s[2]) / f64::from(self.n)
     }
     fn covariance(&self) -> Matrix3<f64> {
@@ -196,6 +196,143 @@ pub(crate) struct VoxelGeometry {
 
 /// GICP regularisation: covariance eigenvalues become (ε, 1, 1) (Segal et al.).
 pub const GICP_EPSILON: f64 = 1e-3;
+
+impl VoxelGeometry {
+    /// The surface of a neighbourhood with these moments (`None` below `min_points` points or without a
+    /// preferred direction).
+    pub(crate) fn from_moments(acc: &Moments, min_points: u32) -> Self {
+        if acc.n < min_points {
+            return Self { surface: None };
+        }
+        let Some((n, l_min, l_mid)) = smallest_eigen(&acc.covariance()) else {
+            return Self { surface: None };
+        };
+        if !(l_mid > 1e-8 && l_min.is_finite()) {
+            return Self { surface: None };
+        }
+        // V diag(ε, 1, 1) Vᵀ = I − (1 − ε) n nᵀ.
+        let reg = Matrix3::identity() - n * n.transpose() * (1.0 - GICP_EPSILON);
+        Self { surface: Some((n.cast::<f32>(), reg.cast::<f32>())) }
+    }
+}
+
+/// The moments of voxel `key` and its 26 neighbours (a 3-voxel box); `moments_of` looks a packed key up.
+pub(crate) fn neighbourhood<'a>(key: [i32; 3], moments_of: impl Fn(u64) -> Option<&'a Moments>) -> Moments {
+    let [x, y, z] = key;
+    let mut acc = Moments::default();
+    for dx in -1..=1 {
+        for dy in -1..=1 {
+            for dz in -1..=1 {
+                if let Some(m) = moments_of(pack(x + dx, y + dy, z + dz)) {
+                    acc.add(m);
+                }
+            }
+        }
+    }
+    acc
+}
+
+/// What ICP registers against: target points (voxel centroids) with a nearest-neighbour query and their local
+/// surfaces. [`PreparedScan`] (one scan, or the window of the last scans) and [`crate::VoxelMap`] (the persistent
+/// local map) are both targets.
+pub(crate) trait Target: Sync {
+    /// Number of target points.
+    fn len(&self) -> usize;
+    /// The largest search radius [`Self::nearest`] answers exactly, metres.
+    fn max_search_radius_m(&self) -> f32;
+    /// Nearest target point within `max_dist` of `q`: (squared distance, index).
+    fn nearest(&self, q: &Vector3<f32>, max_dist: f32) -> Option<(f32, u32)>;
+    /// Target point `i`.
+    fn point(&self, i: usize) -> Vector3<f32>;
+    /// The local surface at target point `i`.
+    fn surface(&self, i: usize) -> Option<(Vector3<f32>, Matrix3<f32>)>;
+}
+
+impl Target for PreparedScan {
+    fn len(&self) -> usize {
+        self.target_len()
+    }
+    fn max_search_radius_m(&self) -> f32 {
+        PreparedScan::max_search_radius_m(self)
+    }
+    #[inline]
+    fn nearest(&self, q: &Vector3<f32>, max_dist: f32) -> Option<(f32, u32)> {
+        PreparedScan::nearest(self, q, max_dist)
+    }
+    #[inline]
+    fn point(&self, i: usize) -> Vector3<f32> {
+        self.centroids[i]
+    }
+    #[inline]
+    fn surface(&self, i: usize) -> Option<(Vector3<f32>, Matrix3<f32>)> {
+        self.geometry(i).surface
+    }
+}
+
+/// Nearest item within `max_dist` of `q` over search buckets of edge `1 / inv_bucket` (`items(key)`: the
+/// (point, index) items of the bucket with that packed key): (squared distance, index). Visits the query's own
+/// bucket first, then only those neighbouring buckets whose box is nearer than the best match so far; equal
+/// distances go to the lower index, so the answer does not depend on visit order.
+#[inline]
+pub(crate) fn nearest_in_buckets<'a>(
+    q: &Vector3<f32>,
+    max_dist: f32,
+    inv_bucket: f32,
+    items: impl Fn(u64) -> Option<&'a [(Vector3<f32>, u32)]>,
+) -> Option<(f32, u32)> {
+    let lo = cell_of(&(q - Vector3::repeat(max_dist)), inv_bucket);
+    let hi = cell_of(&(q + Vector3::repeat(max_dist)), inv_bucket);
+    let own = cell_of(q, inv_bucket);
+    let mut best = max_dist * max_dist;
+    let mut best_idx = None;
+    let mut visit = |x: i32, y: i32, z: i32, best: &mut f32| {
+        if let Some(bucket) = items(pack(x, y, z)) {
+            for (c, j) in bucket {
+                let d = (c - q).norm_squared();
+                if d < *best || (d == *best && best_idx.is_some_and(|b| *j < b)) {
+                    *best = d;
+                    best_idx = Some(*j);
+                }
+            }
+        }
+    };
+    visit(own[0], own[1], own[2], &mut best);
+    let edge = 1.0 / inv_bucket;
+    // Squared distance from q to the slab of bucket index `i` along one axis (0 inside it).
+    let gap2 = |i: i32, own_i: i32, qi: f32| -> f32 {
+        let g = if i < own_i {
+            qi - (i + 1) as f32 * edge
+        } else if i > own_i {
+            i as f32 * edge - qi
+        } else {
+            0.0
+        };
+        let g = g.max(0.0);
+        g * g
+    };
+    for x in lo[0]..=hi[0] {
+        let gx = gap2(x, own[0], q.x);
+        if gx >= best {
+            continue;
+        }
+        for y in lo[1]..=hi[1] {
+            let gxy = gx + gap2(y, own[1], q.y);
+            if gxy >= best {
+                continue;
+            }
+            for z in lo[2]..=hi[2] {
+                if [x, y, z] == own {
+                    continue;
+                }
+                if gxy + gap2(z, own[2], q.z) >= best {
+                    continue;
+                }
+                visit(x, y, z, &mut best);
+            }
+        }
+    }
+    best_idx.map(|j| (best, j))
+}
 
 impl PreparedScan {
     /// Filter and voxelise one scan (`[x, y, z]` in its LiDAR frame, metres) as target and source; voxel normals
@@ -326,29 +463,8 @@ impl PreparedScan {
     }
 
     fn compute_geometry(&self, i: usize) -> VoxelGeometry {
-        let [x, y, z] = self.keys[i];
-        let mut acc = Moments::default();
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
-                    if let Some(&j) = self.cells.get(&pack(x + dx, y + dy, z + dz)) {
-                        acc.add(&self.moments[j as usize]);
-                    }
-                }
-            }
-        }
-        if acc.n < self.min_points_for_normal {
-            return VoxelGeometry { surface: None };
-        }
-        let Some((n, l_min, l_mid)) = smallest_eigen(&acc.covariance()) else {
-            return VoxelGeometry { surface: None };
-        };
-        if !(l_mid > 1e-8 && l_min.is_finite()) {
-            return VoxelGeometry { surface: None };
-        }
-        // V diag(ε, 1, 1) Vᵀ = I − (1 − ε) n nᵀ.
-        let reg = Matrix3::identity() - n * n.transpose() * (1.0 - GICP_EPSILON);
-        VoxelGeometry { surface: Some((n.cast::<f32>(), reg.cast::<f32>())) }
+        let acc = neighbourhood(self.keys[i], |key| self.cells.get(&key).map(|&j| &self.moments[j as usize]));
+        VoxelGeometry::from_moments(&acc, self.min_points_for_normal)
     }
 
     /// Number of target voxels.
@@ -374,59 +490,9 @@ impl PreparedScan {
     /// nearer than the best match so far (4.9 hash look-ups per query on kitti-mini instead of 8–27).
     #[inline]
     pub(crate) fn nearest(&self, q: &Vector3<f32>, max_dist: f32) -> Option<(f32, u32)> {
-        let lo = cell_of(&(q - Vector3::repeat(max_dist)), self.inv_bucket);
-        let hi = cell_of(&(q + Vector3::repeat(max_dist)), self.inv_bucket);
-        let own = cell_of(q, self.inv_bucket);
-        let mut best = max_dist * max_dist;
-        let mut best_idx = None;
-        let mut visit = |x: i32, y: i32, z: i32, best: &mut f32| {
-            if let Some(&(start, len)) = self.buckets.get(&pack(x, y, z)) {
-                for (c, j) in &self.bucket_items[start as usize..(start + len) as usize] {
-                    let d = (c - q).norm_squared();
-                    // Equal distances go to the lower voxel index, so the answer does not depend on visit order.
-                    if d < *best || (d == *best && best_idx.is_some_and(|b| *j < b)) {
-                        *best = d;
-                        best_idx = Some(*j);
-                    }
-                }
-            }
-        };
-        visit(own[0], own[1], own[2], &mut best);
-        let edge = 1.0 / self.inv_bucket;
-        // Squared distance from q to the slab of bucket index `i` along one axis (0 inside it).
-        let gap2 = |i: i32, own_i: i32, qi: f32| -> f32 {
-            let g = if i < own_i {
-                qi - (i + 1) as f32 * edge
-            } else if i > own_i {
-                i as f32 * edge - qi
-            } else {
-                0.0
-            };
-            let g = g.max(0.0);
-            g * g
-        };
-        for x in lo[0]..=hi[0] {
-            let gx = gap2(x, own[0], q.x);
-            if gx >= best {
-                continue;
-            }
-            for y in lo[1]..=hi[1] {
-                let gxy = gx + gap2(y, own[1], q.y);
-                if gxy >= best {
-                    continue;
-                }
-                for z in lo[2]..=hi[2] {
-                    if [x, y, z] == own {
-                        continue;
-                    }
-                    if gxy + gap2(z, own[2], q.z) >= best {
-                        continue;
-                    }
-                    visit(x, y, z, &mut best);
-                }
-            }
-        }
-        best_idx.map(|j| (best, j))
+        nearest_in_buckets(q, max_dist, self.inv_bucket, |key| {
+            self.buckets.get(&key).map(|&(start, len)| &self.bucket_items[start as usize..(start + len) as usize])
+        })
     }
 }
 

@@ -2,11 +2,12 @@
 //! Gauss–Newton steps on SE(3), and degeneracy-aware updates (solution remapping: directions the Hessian does not
 //! constrain keep the initial guess instead of drifting).
 
-use nalgebra::{Isometry3, Matrix3, Matrix6, SymmetricEigen, Vector6};
+use nalgebra::{Isometry3, Matrix3, Matrix6, SymmetricEigen, Translation3, Vector3, Vector6};
 use rayon::prelude::*;
 
 use crate::geometry::{exp_increment, is_finite, skew};
-use crate::grid::PreparedScan;
+use crate::grid::{PreparedScan, Target};
+use crate::map::VoxelMap;
 use crate::{Degeneracy, RegisterError, Registration, Result};
 
 /// Which ICP cost.
@@ -83,10 +84,12 @@ fn gm_weight(r2: f64, k2: f64) -> f64 {
     w * w
 }
 
+/// Normal equations at `pose` (target_from_source) for a left increment about `origin` (target frame).
 fn accumulate(
     source: &PreparedScan,
-    target: &PreparedScan,
+    target: &impl Target,
     pose: &Isometry3<f64>,
+    origin: &Vector3<f64>,
     config: &IcpConfig,
 ) -> Acc {
     let r = pose.rotation.to_rotation_matrix().into_inner();
@@ -105,10 +108,11 @@ fn accumulate(
                 let Some((_, idx)) = target.nearest(&y, max_d) else { continue };
                 let idx = idx as usize;
                 let yd = y.cast::<f64>();
-                let p = target.centroids[idx].cast::<f64>();
+                let p = target.point(idx).cast::<f64>();
                 let d = yd - p;
-                // Jacobian of T·q under a left increment [ω; t]: [−[y]×, I].
-                let jr = -skew(&yd);
+                // Jacobian of T·q under a left increment [ω; t] about the origin o: [−[y − o]×, I].
+                let yo = yd - origin;
+                let jr = -skew(&yo);
                 match config.method {
                     IcpMethod::PointToPoint => {
                         let w = gm_weight(d.norm_squared(), k2);
@@ -120,19 +124,19 @@ fn accumulate(
                         acc.sse += d.norm_squared();
                     }
                     IcpMethod::PointToPlane => {
-                        let Some((n, _)) = target.geometry(idx).surface else { continue };
+                        let Some((n, _)) = target.surface(idx) else { continue };
                         let n = n.cast::<f64>();
                         let e = n.dot(&d);
                         let w = gm_weight(e * e, k2);
                         let mut j = Vector6::zeros();
-                        j.fixed_rows_mut::<3>(0).copy_from(&yd.cross(&n));
+                        j.fixed_rows_mut::<3>(0).copy_from(&yo.cross(&n));
                         j.fixed_rows_mut::<3>(3).copy_from(&n);
                         acc.h += j * j.transpose() * w;
                         acc.g += j * (e * w);
                         acc.sse += e * e;
                     }
                     IcpMethod::Gicp => {
-                        let Some((_, cp)) = target.geometry(idx).surface else { continue };
+                        let Some((_, cp)) = target.surface(idx) else { continue };
                         let si = source.source_cell[chunk_i * 512 + j] as usize;
                         let cq =
                             source.geometry(si).surface.map_or(Matrix3::identity(), |(_, c)| c.cast::<f64>());
@@ -190,6 +194,30 @@ pub fn register(
     guess_next_from_prev: &Isometry3<f64>,
     config: &IcpConfig,
 ) -> Result<Registration> {
+    register_to(prev, next, guess_next_from_prev, config, false)
+}
+
+/// Register scan `next` against a persistent [`VoxelMap`] (in its own frame, "map"): the result's
+/// `next_from_prev` is `next_from_map`, starting from `guess_next_from_map`. The steps are linearized about the
+/// sensor's guessed position in the map, not the map's origin, which may be kilometres away.
+pub fn register_to_map(
+    map: &VoxelMap,
+    next: &PreparedScan,
+    guess_next_from_map: &Isometry3<f64>,
+    config: &IcpConfig,
+) -> Result<Registration> {
+    register_to(map, next, guess_next_from_map, config, true)
+}
+
+/// The Gauss–Newton loop of [`register`] and [`register_to_map`]; `about_sensor`: linearize about the guessed
+/// sensor position instead of the target frame's origin.
+fn register_to(
+    prev: &impl Target,
+    next: &PreparedScan,
+    guess_next_from_prev: &Isometry3<f64>,
+    config: &IcpConfig,
+    about_sensor: bool,
+) -> Result<Registration> {
     if !(config.max_correspondence_m > 0.0
         && config.kernel_m > 0.0
         && config.max_correspondence_m.is_finite())
@@ -200,8 +228,8 @@ pub fn register(
         )));
     }
     let needed = config.min_matches.max(6);
-    if prev.target_len() < needed {
-        return Err(RegisterError::EmptyScan { which: "previous", points: prev.target_len(), needed });
+    if prev.len() < needed {
+        return Err(RegisterError::EmptyScan { which: "previous", points: prev.len(), needed });
     }
     if next.source_len() < needed {
         return Err(RegisterError::EmptyScan { which: "next", points: next.source_len(), needed });
@@ -210,6 +238,8 @@ pub fn register(
         return Err(RegisterError::InvalidInput("non-finite initial guess".into()));
     }
     let mut pose = guess_next_from_prev.inverse(); // prev_from_next
+    let origin = if about_sensor { pose.translation.vector } else { Vector3::zeros() };
+    let to_origin = Translation3::from(origin);
     let scale = next.mean_range_m;
     let mut converged = false;
     let mut iterations = 0;
@@ -217,7 +247,7 @@ pub fn register(
     let mut eigen_ratio = 0.0;
     for _ in 0..config.max_iterations.max(1) {
         iterations += 1;
-        let acc = accumulate(next, prev, &pose, config);
+        let acc = accumulate(next, prev, &pose, &origin, config);
         if acc.n < needed {
             return Err(RegisterError::TooFewMatches {
                 found: acc.n,
@@ -231,7 +261,11 @@ pub fn register(
         }
         eigen_ratio = ratio;
         degeneracy = (bad > 0).then_some(Degeneracy { directions: bad, eigenvalue_ratio: ratio });
-        pose = exp_increment(&delta) * pose;
+        pose = if about_sensor {
+            to_origin * exp_increment(&delta) * to_origin.inverse() * pose
+        } else {
+            exp_increment(&delta) * pose
+        };
         let step = delta.fixed_rows::<3>(0).norm() * scale.max(1.0) + delta.fixed_rows::<3>(3).norm();
         if step < config.tolerance_m {
             converged = true;
@@ -241,7 +275,7 @@ pub fn register(
     if !is_finite(&pose) {
         return Err(RegisterError::NonFinite { solver: "ICP" });
     }
-    let fin = accumulate(next, prev, &pose, config);
+    let fin = accumulate(next, prev, &pose, &origin, config);
     if fin.n < needed {
         return Err(RegisterError::TooFewMatches {
             found: fin.n,

@@ -7,7 +7,8 @@
 //! * On whole scans: [`PreparedScan`] (range filter, voxel hash grid with normals and covariances, source
 //!   downsampling) and [`register`] (point-to-point, point-to-plane, GICP; Geman–McClure kernel;
 //!   degeneracy-aware steps). [`IcpOdometry`] streams scans with a constant-velocity guess and KISS-ICP's adaptive
-//!   threshold; the hybrid passes an MKP estimate as its initial guess.
+//!   threshold against a persistent [`VoxelMap`] (or a window of the last scans; [`register_to_map`]); the
+//!   hybrid passes an MKP estimate as its initial guess.
 //!
 //! Every estimate is `next_from_prev: Isometry3<f64>` (maps points of frame i into frame i+1). When the data do
 //! not determine a motion (fewer than 3 MKPs, collinear points, empty scans) the result is an explicit
@@ -23,15 +24,17 @@ mod grid;
 mod icp;
 mod kabsch;
 mod linearized;
+mod map;
 mod odometry;
 mod ransac;
 mod types;
 
 pub use error::RegisterError;
 pub use grid::{GICP_EPSILON, PrepareConfig, PreparedScan};
-pub use icp::{IcpConfig, IcpMethod, register};
+pub use icp::{IcpConfig, IcpMethod, register, register_to_map};
 pub use kabsch::{COINCIDENT_SPREAD_M, COLLINEAR_RATIO, kabsch};
 pub use linearized::{LinearizedConfig, linearized};
+pub use map::{VoxelMap, VoxelMapConfig};
 pub use odometry::{AdaptiveThreshold, IcpOdometry, IcpOdometryConfig, OdometryStep, PreparedInput};
 pub use ransac::{RansacConfig, RansacEstimate, ransac};
 pub use types::{Degeneracy, Mkp, Registration};

@@ -1,5 +1,6 @@
 //! Streaming odometry around [`register`]: each scan is prepared once as the source of its pair; the target is
-//! a small local map, the last [`IcpOdometryConfig::local_map_scans`] scans (thinned, carried into the previous
+//! the persistent voxel map [`IcpOdometryConfig::voxel_map`] when set ([`VoxelMap`], kept across scans), else a
+//! small local map, the last [`IcpOdometryConfig::local_map_scans`] scans (thinned, carried into the previous
 //! scan's frame with the estimated motions), or just the previous scan when that is 1 (scan-to-scan); the
 //! initial guess is constant velocity (or a caller's estimate, for the hybrid); the search distance and kernel
 //! adapt to how well the motion model has predicted so far (as in KISS-ICP, Vizzo et al.). On the first pair,
@@ -9,7 +10,8 @@
 use nalgebra::Isometry3;
 
 use crate::grid::{PrepareConfig, PreparedScan};
-use crate::icp::{IcpConfig, IcpMethod, register};
+use crate::icp::{IcpConfig, IcpMethod, register, register_to_map};
+use crate::map::{VoxelMap, VoxelMapConfig, thin};
 use crate::{RegisterError, Registration, Result};
 
 /// KISS-ICP's adaptive threshold: σ = RMS of past motion-model deviations larger than `min_motion_m`
@@ -69,7 +71,11 @@ pub struct IcpOdometryConfig {
     /// Undo the motion during a sweep of a spinning LiDAR with constant velocity, taking each point's time from
     /// its azimuth (the sweep starting and ending behind the sensor, as on KITTI's HDL-64E); off by default.
     pub deskew: bool,
-    /// Register each scan against the union of this many previous scans, carried into the latest scan's frame
+    /// Register each scan against a persistent voxel map of everything seen within its pruning distance, updated
+    /// with every registered scan; `None`: against the window of the last [`Self::local_map_scans`] scans (and
+    /// then only those two settings below apply).
+    pub voxel_map: Option<VoxelMapConfig>,
+    /// Without [`Self::voxel_map`]: register each scan against the union of this many previous scans, carried into the latest scan's frame
     /// with the estimated motion (a small local map, as KISS-ICP keeps); 1 = plain scan-to-scan.
     pub local_map_scans: usize,
     /// Each scan enters the local map thinned to one point per voxel of this edge, metres (bounds the cost of
@@ -96,6 +102,7 @@ impl Default for IcpOdometryConfig {
             min_correspondence_m: 0.5,
             max_correspondence_m: 1.0,
             deskew: false,
+            voxel_map: Some(VoxelMapConfig::default()),
             local_map_scans: 5,
             local_map_voxel_m: 0.3,
             start_method: Some(IcpMethod::Gicp),
@@ -119,7 +126,8 @@ pub struct OdometryStep {
 #[derive(Debug, Clone)]
 pub struct PreparedInput {
     scan: PreparedScan,
-    /// Range-filtered points for the local map (thinned), when the map is on.
+    /// Range-filtered points for the local map (thinned for the window; the voxel map thins them itself), when a
+    /// map is on.
     kept: Option<Vec<[f32; 3]>>,
     /// The local map as the pair's target (built from the scans before this one), when the map is on.
     map_target: Option<PreparedScan>,
@@ -137,23 +145,35 @@ pub struct IcpOdometry {
     threshold: AdaptiveThreshold,
     /// Range-filtered points of the last `local_map_scans` scans, each in the latest scan's frame (newest last).
     map: std::collections::VecDeque<Vec<[f32; 3]>>,
+    /// The persistent voxel map, when [`IcpOdometryConfig::voxel_map`] is set.
+    voxel_map: Option<VoxelMap>,
+    /// Pose of the latest scan in the voxel map's frame (the first scan's).
+    map_from_prev: Isometry3<f64>,
     /// Scans taken so far (ties a [`PreparedInput`] to the state it was prepared from).
     scans_seen: u64,
 }
 
 impl IcpOdometry {
-    /// A tracker that has seen no scan.
-    pub fn new(config: IcpOdometryConfig) -> Self {
+    /// A tracker that has seen no scan; an error for invalid voxel map settings.
+    pub fn new(config: IcpOdometryConfig) -> Result<Self> {
         let threshold =
             AdaptiveThreshold::new(config.initial_sigma_m, config.min_motion_m, config.model_range_m);
-        Self {
+        let voxel_map = config.voxel_map.clone().map(VoxelMap::new).transpose()?;
+        Ok(Self {
             config,
             prev: None,
             last_motion: Isometry3::identity(),
             threshold,
             map: std::collections::VecDeque::new(),
+            voxel_map,
+            map_from_prev: Isometry3::identity(),
             scans_seen: 0,
-        }
+        })
+    }
+
+    /// The persistent voxel map, when the tracker keeps one.
+    pub fn voxel_map(&self) -> Option<&VoxelMap> {
+        self.voxel_map.as_ref()
     }
 
     /// The settings.
@@ -207,7 +227,8 @@ impl IcpOdometry {
             let q = pose * nalgebra::Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
             [q.x as f32, q.y as f32, q.z as f32]
         });
-        let use_map = self.config.local_map_scans > 1;
+        let use_voxel_map = self.voxel_map.is_some();
+        let use_map = use_voxel_map || self.config.local_map_scans > 1;
         let (scan, kept) = if use_map {
             let prep = &self.config.prepare;
             let (min2, max2) = (prep.min_range_m.powi(2), prep.max_range_m.powi(2));
@@ -218,11 +239,21 @@ impl IcpOdometry {
                 })
                 .collect();
             let scan = PreparedScan::new(kept.iter().copied(), prep)?;
-            (scan, Some(thin(&kept, self.config.local_map_voxel_m)?))
+            if use_voxel_map {
+                (scan, Some(kept))
+            } else {
+                let voxel_m = self.config.local_map_voxel_m;
+                if !(voxel_m.is_finite() && voxel_m > 0.0) {
+                    return Err(RegisterError::InvalidInput(format!(
+                        "local map voxel must be > 0 m, got {voxel_m}"
+                    )));
+                }
+                (scan, Some(thin(&kept, voxel_m)))
+            }
         } else {
             (PreparedScan::new(points, &self.config.prepare)?, None)
         };
-        let map_target = if use_map && self.map.len() > 1 {
+        let map_target = if !use_voxel_map && use_map && self.map.len() > 1 {
             Some(PreparedScan::target_only(self.map.iter().flatten().copied(), &self.config.prepare)?)
         } else {
             None
@@ -247,7 +278,12 @@ impl IcpOdometry {
         self.scans_seen += 1;
         let Some(prev_scan) = self.prev.replace(scan) else {
             if let Some(kept) = kept {
-                self.map.push_back(kept);
+                match self.voxel_map.as_mut() {
+                    Some(map) => {
+                        map.insert(&kept, &self.map_from_prev);
+                    }
+                    None => self.map.push_back(kept),
+                }
             }
             return Ok(None);
         };
@@ -256,6 +292,16 @@ impl IcpOdometry {
         let first_pair = self.scans_seen == 2;
         // The target: the previous scan, or the local map of the last scans in the previous scan's frame.
         let prev = map_target.unwrap_or(prev_scan);
+        let (voxel_map, map_from_prev) = (self.voxel_map.as_ref(), self.map_from_prev);
+        // One registration from a guess of `next_from_prev`: against the previous scan / window, or against the
+        // voxel map (whose frame is the first scan's), the result brought back to `next_from_prev`.
+        let register = |guess: &Isometry3<f64>, icp: &IcpConfig| match voxel_map {
+            None => register(&prev, next, guess, icp),
+            Some(map) => register_to_map(map, next, &(guess * map_from_prev.inverse()), icp).map(|mut reg| {
+                reg.next_from_prev *= map_from_prev;
+                reg
+            }),
+        };
         let predicted = self.last_motion;
         let cv_sigma = self.threshold.sigma_m();
         let config = &self.config;
@@ -274,24 +320,24 @@ impl IcpOdometry {
                         // No estimate from the start stage is not fatal: the configured cost starts from the
                         // prediction as usual.
                         let start = IcpConfig { method, ..icp.clone() };
-                        register(&prev, next, &predicted, &start).map_or(predicted, |reg| reg.next_from_prev)
+                        register(&predicted, &start).map_or(predicted, |reg| reg.next_from_prev)
                     }
                     _ => predicted,
                 };
-                register(&prev, next, &start, &icp)
+                register(&start, &icp)
             }
             Some((g, sigma)) => {
                 // Never search tighter than the motion model's own uncertainty: until σ has settled (first
                 // pairs) a wrong guess must still be recoverable.
                 let icp = icp_for(sigma.max(cv_sigma));
-                let from_guess = register(&prev, next, &g, &icp);
+                let from_guess = register(&g, &icp);
                 // A caller's guess can be wrong (bad matches): when it disagrees with constant velocity by more
                 // than half the search distance, also start from constant velocity and keep the result with the
                 // lower RMS residual (match counts favour zero motion: a LiDAR's ground rings move with it).
                 let apart =
                     (g.inverse() * predicted).translation.vector.norm() > icp.max_correspondence_m * 0.5;
                 if apart {
-                    let from_cv = register(&prev, next, &predicted, &icp);
+                    let from_cv = register(&predicted, &icp);
                     match (from_guess, from_cv) {
                         (Ok(a), Ok(b)) => {
                             if b.rmse_m < a.rmse_m {
@@ -317,7 +363,12 @@ impl IcpOdometry {
             Err(_) => predicted,
         };
         self.last_motion = motion;
-        if let Some(kept) = kept {
+        if let (Some(map), Some(kept)) = (self.voxel_map.as_mut(), kept.as_ref()) {
+            let map_from_next = self.map_from_prev * motion.inverse();
+            map.insert(kept, &map_from_next);
+            map.prune(&map_from_next.translation.vector);
+            self.map_from_prev = map_from_next;
+        } else if let Some(kept) = kept {
             let m = motion.cast::<f32>();
             for pts in &mut self.map {
                 for p in pts.iter_mut() {
@@ -337,24 +388,6 @@ impl IcpOdometry {
     pub fn push(&mut self, points: impl IntoIterator<Item = [f32; 3]>) -> Result<Option<OdometryStep>> {
         self.push_with_guess(points, None)
     }
-}
-
-/// One point (the first) per voxel of edge `voxel_m`.
-fn thin(points: &[[f32; 3]], voxel_m: f32) -> Result<Vec<[f32; 3]>> {
-    if !(voxel_m.is_finite() && voxel_m > 0.0) {
-        return Err(RegisterError::InvalidInput(format!("local map voxel must be > 0 m, got {voxel_m}")));
-    }
-    let inv = 1.0 / voxel_m;
-    let mut seen: crate::grid::KeyMap<()> = crate::grid::KeyMap::default();
-    seen.reserve(points.len() / 2);
-    Ok(points
-        .iter()
-        .filter(|p| {
-            let c = crate::grid::cell_of(&nalgebra::Vector3::new(p[0], p[1], p[2]), inv);
-            seen.insert(crate::grid::pack(c[0], c[1], c[2]), ()).is_none()
-        })
-        .copied()
-        .collect())
 }
 
 impl RegisterError {

@@ -39,7 +39,7 @@ fn streaming_odometry_on_sequence_04_is_accurate() {
     };
     let seq = lodo_kitti::Sequence::open(&dir, "04").unwrap();
     let gt = lodo_kitti::next_from_prev(&seq.lidar_poses().unwrap());
-    let mut odo = IcpOdometry::new(IcpOdometryConfig::default());
+    let mut odo = IcpOdometry::new(IcpOdometryConfig::default()).unwrap();
     let mut sum_t = 0.0;
     for i in 0..5 {
         if let Some(step) = odo.push(seq.scan(i).unwrap().xyz()).unwrap() {

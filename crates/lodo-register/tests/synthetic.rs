@@ -312,8 +312,9 @@ fn empty_scans_give_no_estimate() {
     assert!(matches!(e, RegisterError::TooFewMatches { .. }), "{e}");
 }
 
-/// Streaming odometry along the synthetic street (a gentle left curve at 1 m per scan) with and without the
-/// local map: both track the motion; the local map composes to a pose closer to the truth.
+/// Streaming odometry along the synthetic street (a gentle left curve at 1 m per scan) scan-to-scan, against
+/// the window of the last 5 scans and against the persistent voxel map: all track the motion; both maps compose
+/// to a pose closer to the truth than scan-to-scan.
 #[test]
 fn streaming_odometry_with_local_map_tracks_a_curve() {
     use lodo_register::{IcpOdometry, IcpOdometryConfig};
@@ -326,9 +327,11 @@ fn streaming_odometry_with_local_map_tracks_a_curve() {
             Some(cur)
         })
         .collect();
-    let drift = |local_map_scans: usize| {
-        let cfg = IcpOdometryConfig { local_map_scans, ..IcpOdometryConfig::default() };
-        let mut odo = IcpOdometry::new(cfg);
+    let drift = |local_map_scans: usize, voxel_map: bool| {
+        let base = IcpOdometryConfig::default();
+        let voxel_map = if voxel_map { base.voxel_map.clone() } else { None };
+        let cfg = IcpOdometryConfig { local_map_scans, voxel_map, ..base };
+        let mut odo = IcpOdometry::new(cfg).unwrap();
         let mut world_from_est = poses[0];
         for (i, p) in poses.iter().enumerate() {
             if let Some(s) = odo.push(view(&world, p, 0.01, 100 + i as u64)).unwrap() {
@@ -338,13 +341,21 @@ fn streaming_odometry_with_local_map_tracks_a_curve() {
         }
         err(&world_from_est, &poses[poses.len() - 1])
     };
-    let (t1, r1) = drift(1);
-    let (t5, r5) = drift(5);
-    eprintln!("t1 {t1} r1 {} t5 {t5} r5 {}", r1.to_degrees(), r5.to_degrees());
+    let (t1, r1) = drift(1, false);
+    let (t5, r5) = drift(5, false);
+    let (tv, rv) = drift(1, true);
+    eprintln!(
+        "t1 {t1} r1 {} t5 {t5} r5 {} voxel map t {tv} r {}",
+        r1.to_degrees(),
+        r5.to_degrees(),
+        rv.to_degrees()
+    );
     assert!(t1 < 0.2 && r1 < 0.3f64.to_radians(), "scan-to-scan: t {t1} r {}", r1.to_degrees());
     // Measured: 10 cm / 0.07° scan-to-scan, 0.4 cm / 0.03° with the map over these 7 m.
     assert!(t5 < 0.03 && r5 < 0.1f64.to_radians(), "local map: t {t5} r {}", r5.to_degrees());
     assert!(t5 < t1, "local map drifts more: {t5} vs {t1}");
+    assert!(tv < 0.03 && rv < 0.1f64.to_radians(), "voxel map: t {tv} r {}", rv.to_degrees());
+    assert!(tv < t1, "voxel map drifts more: {tv} vs {t1}");
 }
 
 /// A prepared scan belongs to the tracker state it was prepared from: pushing it out of turn is an error, not a
@@ -353,7 +364,7 @@ fn streaming_odometry_with_local_map_tracks_a_curve() {
 fn prepared_scans_must_be_pushed_in_turn() {
     use lodo_register::{IcpOdometry, IcpOdometryConfig};
     let world = street(31, false);
-    let mut odo = IcpOdometry::new(IcpOdometryConfig::default());
+    let mut odo = IcpOdometry::new(IcpOdometryConfig::default()).unwrap();
     let a = odo.prepare(view(&world, &Isometry3::identity(), 0.01, 1)).unwrap();
     let b = odo.prepare(view(&world, &Isometry3::translation(1.0, 0.0, 0.0), 0.01, 2)).unwrap();
     assert!(odo.push_prepared(a, None).unwrap().is_none()); // first scan

@@ -31,9 +31,9 @@ pub enum Method {
     Linearized,
     /// Scan-to-scan ICP, point to point.
     IcpPo2po,
-    /// ICP against a local map of the last scans, point to plane.
+    /// ICP against a local map (persistent voxel map, or the last scans: `--map`), point to plane.
     IcpPo2pl,
-    /// Generalized ICP against a local map of the last scans.
+    /// Generalized ICP against a local map (`--map`).
     Gicp,
     /// MKP RANSAC estimate as the initial guess of a short point-to-plane ICP.
     Hybrid,
@@ -42,6 +42,15 @@ pub enum Method {
     /// Baseline without any sensor: constant velocity at the mean ground-truth motion of `--prior-sequences`
     /// (the training sequences), the same motion for every pair.
     CvPrior,
+}
+
+/// The target of the ICP methods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MapKind {
+    /// A persistent voxel map, kept across scans (lodo-register `VoxelMap`).
+    Voxel,
+    /// The last `--local-map-scans` scans, rebuilt every scan.
+    Window,
 }
 
 /// Arguments of `lodo odometry`.
@@ -80,9 +89,14 @@ pub struct Args {
     /// Target voxel edge of the ICP methods, metres.
     #[arg(long)]
     voxel_m: Option<f32>,
-    /// Scans in the ICP methods' local map (1 = scan-to-scan). Default: 5, but 1 for icp-po2po (point-to-point
-    /// against the centroids of a multi-scan map is biased by the map's sampling: 6.7 → 19.7 cm on a simulated
-    /// sequence).
+    /// The ICP methods' target (icp-po2pl, gicp, hybrid): `voxel`, a persistent voxel map of everything seen
+    /// within 100 m, updated with every scan; or `window`, the last `--local-map-scans` scans. Default: voxel
+    /// (lower drift, docs/methods.md); for icp-po2po a window of 1 scan, scan to scan.
+    #[arg(long, value_enum)]
+    map: Option<MapKind>,
+    /// Scans in the window map (`--map window`; 1 = scan-to-scan). Default: 5, but 1 for icp-po2po
+    /// (point-to-point against the centroids of a multi-scan map is biased by the map's sampling: 6.7 → 19.7 cm
+    /// on a simulated sequence).
     #[arg(long)]
     local_map_scans: Option<usize>,
     /// MKP front-end preset (default or light) of the MKP methods and lodonet (use the preset its training data
@@ -225,7 +239,7 @@ impl Estimator for CachedLodonetEstimator {
     }
 }
 
-/// ICP (against a local map of the last scans) with a constant-velocity guess.
+/// ICP (against a local map, or scan to scan) with a constant-velocity guess.
 pub struct IcpEstimator {
     odometry: IcpOdometry,
 }
@@ -324,12 +338,19 @@ fn icp_config(method: IcpMethod, args: &Args) -> IcpOdometryConfig {
     if method == IcpMethod::PointToPoint {
         cfg.local_map_scans = 1;
     }
+    let map = args.map.unwrap_or(if method == IcpMethod::PointToPoint { MapKind::Window } else { MapKind::Voxel });
+    if map == MapKind::Window {
+        cfg.voxel_map = None;
+    }
     if let Some(n) = args.local_map_scans {
         cfg.local_map_scans = n.max(1);
     }
     if let Some(v) = args.voxel_m {
         cfg.prepare.target_voxel_m = v;
         cfg.prepare.source_voxel_m = 2.0 * v;
+        if let Some(vm) = cfg.voxel_map.as_mut() {
+            vm.voxel_m = v;
+        }
     }
     cfg
 }
@@ -347,7 +368,9 @@ fn check_options(args: &Args) -> Result<()> {
         Ok(())
     };
     given("--voxel-m", args.voxel_m.is_some(), uses_icp)?;
-    given("--local-map-scans", args.local_map_scans.is_some(), uses_icp)?;
+    given("--map", args.map.is_some(), uses_icp)?;
+    let window = args.map == Some(MapKind::Window) || (args.map.is_none() && args.method == Method::IcpPo2po);
+    given("--local-map-scans (with --map window)", args.local_map_scans.is_some(), uses_icp && window)?;
     given("--preset", args.preset.is_some(), uses_front_end)?;
     given(
         "--ransac-threshold-m",
@@ -419,13 +442,13 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
             Box::new(MkpEstimator { front_end: front_end()?, ransac, refit_linearized: true })
         }
         Method::IcpPo2po => {
-            Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::PointToPoint, args)) })
+            Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::PointToPoint, args))? })
         }
         Method::IcpPo2pl => {
-            Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::PointToPlane, args)) })
+            Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::PointToPlane, args))? })
         }
         Method::Gicp => {
-            Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::Gicp, args)) })
+            Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::Gicp, args))? })
         }
         Method::Lodonet | Method::CvPrior => anyhow::bail!("{:?} is built above", args.method),
         Method::Hybrid => {
@@ -434,7 +457,7 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
             Box::new(HybridEstimator {
                 front_end: front_end()?,
                 ransac,
-                odometry: IcpOdometry::new(cfg),
+                odometry: IcpOdometry::new(cfg)?,
                 guess_sigma_m: 0.3,
             })
         }

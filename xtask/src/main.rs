@@ -12,6 +12,8 @@ use std::process::ExitCode;
 
 use anyhow::{Result, bail};
 
+mod compare;
+mod peer;
 mod pipeline;
 mod report;
 mod reproduce;
@@ -28,6 +30,9 @@ commands:
   demo [--quick|--tiny] [--out DIR]
                         the main job: simulate, preprocess, train, odometry, eval, report (see README)
   reproduce --kitti DIR the paper's protocol on real KITTI data
+  compare [--out DIR] [--frames N] [--window] [--kitti-mini DIR | --no-kitti-mini]
+                        lodo's ICP methods beside the peer KISS-ICP (pip, into the cache) on the demo's test
+                        drive and kitti-mini, one table per dataset (out/compare/compare.md)
   preprocess|train|eval|odometry|simulate|inspect ARGS
                         build lodo (release) and run `lodo <command> ARGS` with the right environment
   bench [ARGS]          setup, then cargo bench --workspace ARGS
@@ -65,6 +70,7 @@ fn run(args: &[String]) -> Result<()> {
         }
         "demo" => pipeline::demo(rest),
         "reproduce" => pipeline::reproduce(rest),
+        "compare" => compare::compare(rest),
         "preprocess" | "train" | "eval" | "odometry" | "simulate" | "inspect" => {
             let env = setup::setup()?;
             let lodo = pipeline::build_lodo(&env)?;

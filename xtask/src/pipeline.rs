@@ -4,7 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 
-use crate::report;
+use crate::peer::{KISS_ICP_LABEL, KissIcp};
+use crate::report::{self, MethodCost};
 use crate::setup::{self, Env};
 use crate::stages::StageRunner;
 
@@ -21,11 +22,39 @@ pub fn build_lodo(env: &Env) -> Result<PathBuf> {
 }
 
 /// A simulated sequence of the demo.
-struct SimSequence {
-    id: u32,
-    style: &'static str,
-    frames: usize,
-    seed: u64,
+pub(crate) struct SimSequence {
+    pub(crate) id: u32,
+    pub(crate) style: &'static str,
+    pub(crate) frames: usize,
+    pub(crate) seed: u64,
+}
+
+/// The demo's test sequence 10 (suburban world, seed 10, 1600 frames, about 1.3 km), which `cargo xtask compare`
+/// measures on too.
+pub(crate) const DEMO_TEST_SEQUENCE: SimSequence =
+    SimSequence { id: 10, style: "suburban", frames: 1600, seed: 10 };
+
+/// Simulate `s` into `data` as stage `simulate-XX`.
+pub(crate) fn simulate_stage(
+    stages: &mut StageRunner,
+    env: &Env,
+    lodo: &std::path::Path,
+    data: &std::path::Path,
+    s: &SimSequence,
+) -> Result<()> {
+    let mut cmd = env.command(lodo);
+    cmd.arg("simulate").arg("--out").arg(data);
+    cmd.args(["--sequences", "1", "--first-sequence-id", &s.id.to_string()]);
+    cmd.args([
+        "--frames",
+        &s.frames.to_string(),
+        "--seed",
+        &s.seed.to_string(),
+        "--style",
+        s.style,
+        "--force",
+    ]);
+    stages.run(&format!("simulate-{}", s.name()), cmd)
 }
 
 /// How much the demo does.
@@ -50,7 +79,7 @@ impl DemoSize {
 }
 
 impl SimSequence {
-    fn name(&self) -> String {
+    pub(crate) fn name(&self) -> String {
         format!("{:02}", self.id)
     }
 }
@@ -80,7 +109,7 @@ impl DemoPlan {
             SimSequence { id: 2, style: "urban", frames: train_frames, seed: 3 },
         ];
         let val = SimSequence { id: 3, style: "highway", frames: val_frames, seed: 4 };
-        let test = SimSequence { id: 10, style: "suburban", frames: test_frames, seed: 10 };
+        let test = SimSequence { frames: test_frames, ..DEMO_TEST_SEQUENCE };
         Self { out, train, val, test, train_minutes: minutes }
     }
 
@@ -126,19 +155,7 @@ pub fn demo(args: &[String]) -> Result<()> {
     let mut stages = StageRunner::new(&plan.out.join("stages"))?;
 
     for s in plan.all() {
-        let mut cmd = env.command(&lodo);
-        cmd.arg("simulate").arg("--out").arg(&data);
-        cmd.args(["--sequences", "1", "--first-sequence-id", &s.id.to_string()]);
-        cmd.args([
-            "--frames",
-            &s.frames.to_string(),
-            "--seed",
-            &s.seed.to_string(),
-            "--style",
-            s.style,
-            "--force",
-        ]);
-        stages.run(&format!("simulate-{}", s.name()), cmd)?;
+        simulate_stage(&mut stages, &env, &lodo, &data, s)?;
     }
 
     let train_ids: Vec<String> = plan.train.iter().map(SimSequence::name).collect();
@@ -176,9 +193,27 @@ pub fn demo(args: &[String]) -> Result<()> {
         stages.run(&format!("odometry-{method}"), cmd)?;
     }
 
+    // The peer, KISS-ICP, when it can be installed (`--tiny`: only when it already is, so CI never needs it).
+    let peer = if size == DemoSize::Tiny {
+        KissIcp::installed().ok_or_else(|| anyhow::anyhow!("not installed (--tiny installs nothing)"))
+    } else {
+        KissIcp::ensure()
+    };
+    let mut labels: Vec<&str> = DEMO_METHODS.to_vec();
+    match peer {
+        Ok(peer) => {
+            let dir = results.join(KISS_ICP_LABEL);
+            let cmd =
+                peer.command(&data, &plan.test.name(), &dir.join(format!("{}.txt", plan.test.name())), false);
+            stages.run(&format!("odometry-{KISS_ICP_LABEL}"), cmd)?;
+            labels.push(KISS_ICP_LABEL);
+        }
+        Err(err) => eprintln!("xtask: demo: skipping the peer KISS-ICP: {err:#}"),
+    }
+
     let mut cmd = env.command(&lodo);
     cmd.arg("eval").arg("--kitti").arg(&data).arg("--sequences").arg(plan.test.name());
-    for method in DEMO_METHODS {
+    for method in &labels {
         cmd.arg("--results").arg(results.join(method)).arg("--label").arg(method);
     }
     cmd.arg("--out").arg(&report_dir);
@@ -190,7 +225,15 @@ pub fn demo(args: &[String]) -> Result<()> {
         .all()
         .map(|s| format!("sequence {} ({}, {} frames): seed {}", s.name(), s.style, s.frames, s.seed))
         .collect();
-    let page = report::write_demo_report(&report_dir, &stages.records, &seeds, size.flag())?;
+    let costs: Vec<MethodCost> = labels
+        .iter()
+        .map(|m| {
+            let mut cost = MethodCost::new(m, plan.test.frames);
+            cost.add(stages.records.iter().find(|r| r.name == format!("odometry-{m}")));
+            cost
+        })
+        .collect();
+    let page = report::write_demo_report(&report_dir, &stages.records, &costs, &seeds, size.flag())?;
     eprintln!("xtask: demo finished; report: {}", page.display());
     println!("{}", page.display());
     Ok(())

@@ -7,6 +7,80 @@ use anyhow::{Context, Result};
 
 use crate::stages::StageRecord;
 
+/// What one method's runs cost: frames processed, wall time and the largest peak memory of its stages.
+#[derive(Debug, Clone)]
+pub struct MethodCost {
+    /// The method's label in `lodo eval`.
+    pub label: String,
+    /// Frames its stages processed.
+    pub frames: usize,
+    /// Wall time of its stages, seconds (`None` when a stage was reused from an earlier run).
+    pub wall_s: Option<f64>,
+    /// Largest peak resident memory of its stages, MiB.
+    pub peak_rss_mib: f64,
+}
+
+impl MethodCost {
+    /// Nothing run yet for `label`, over `frames` frames in all.
+    pub fn new(label: &str, frames: usize) -> Self {
+        Self { label: label.to_string(), frames, wall_s: Some(0.0), peak_rss_mib: 0.0 }
+    }
+    /// Add one stage of the method (`None`, or a reused stage: the speed is unknown for this run).
+    pub fn add(&mut self, record: Option<&StageRecord>) {
+        match record {
+            Some(r) if !r.reused => {
+                self.wall_s = self.wall_s.map(|w| w + r.wall_s);
+                self.peak_rss_mib = self.peak_rss_mib.max(r.peak_rss_mib);
+            }
+            Some(r) => {
+                self.wall_s = None;
+                self.peak_rss_mib = self.peak_rss_mib.max(r.peak_rss_mib);
+            }
+            None => self.wall_s = None,
+        }
+    }
+    fn frames_per_s(&self) -> Option<f64> {
+        self.wall_s.filter(|w| *w > 0.0).map(|w| self.frames as f64 / w)
+    }
+}
+
+/// One table, methods as rows, from `lodo eval`'s metrics.json (figures pooled over its sequences): drift,
+/// frame-to-frame error, ATE, and each method's frames/s and peak memory from `costs` (rows in `costs` order;
+/// a method without a cost entry gets "–").
+pub fn methods_table(metrics: &Path, costs: &[MethodCost]) -> Result<String> {
+    let text = std::fs::read_to_string(metrics).with_context(|| format!("reading {}", metrics.display()))?;
+    let json: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", metrics.display()))?;
+    let methods: Vec<String> = json["methods"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|m| m.as_str().map(String::from)).collect())
+        .unwrap_or_default();
+    let mut md = String::new();
+    writeln!(
+        md,
+        "| method | t_rel [%] | r_rel [deg/100 m] | frame-to-frame t mean / median [cm] | r mean [deg] | \
+         ATE RMSE [m] | frames/s | peak memory [MiB] |"
+    )?;
+    writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|")?;
+    for m in &methods {
+        let p = &json["pooled"][m];
+        let cost = costs.iter().find(|c| &c.label == m);
+        let fps = cost.and_then(MethodCost::frames_per_s).map_or("–".into(), |f| format!("{f:.1}"));
+        let mib = cost.map_or("–".into(), |c| format!("{:.0}", c.peak_rss_mib));
+        writeln!(
+            md,
+            "| {m} | {} | {} | {} / {} | {} | {} | {fps} | {mib} |",
+            fmt(&p["t_rel_pct"], 2),
+            fmt(&p["r_rel_deg_per_100m"], 3),
+            fmt(&p["rpe"]["t_mean_cm"], 2),
+            fmt(&p["rpe"]["t_median_cm"], 2),
+            fmt(&p["rpe"]["r_mean_deg"], 3),
+            fmt(&p["ate"]["rmse_m"], 2)
+        )?;
+    }
+    Ok(md)
+}
+
 /// A one-line description of this machine (CPU model, cores, memory).
 pub fn machine_description() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
@@ -46,6 +120,7 @@ fn sorted_pngs(dir: &Path) -> Vec<PathBuf> {
 pub fn write_demo_report(
     report_dir: &Path,
     stages: &[StageRecord],
+    costs: &[MethodCost],
     seeds: &[String],
     flag: &str,
 ) -> Result<PathBuf> {
@@ -62,9 +137,19 @@ pub fn write_demo_report(
          training. KITTI odometry metrics: t_rel in %, r_rel in deg/100 m, over 100–800 m segments.\n"
     )?;
     let metrics = report_dir.join("metrics.json");
+    match methods_table(&metrics, costs) {
+        Ok(t) => writeln!(
+            md,
+            "## At a glance\n\nOne row per method, pooled over the test sequences (`{}` is the peer, KISS-ICP, \
+             when it could be installed). frames/s = frames over the method's stage wall time, start-up and scan \
+             reading included (\"–\": stage reused from an earlier run).\n\n{t}",
+            crate::peer::KISS_ICP_LABEL
+        )?,
+        Err(err) => writeln!(md, "## At a glance\n\n(no table: {err:#})\n")?,
+    }
     match results_tables(&metrics) {
-        Ok(t) => writeln!(md, "## Results\n\n{t}")?,
-        Err(err) => writeln!(md, "## Results\n\n(no results table: {err:#})\n")?,
+        Ok(t) => writeln!(md, "## Results per sequence\n\n{t}")?,
+        Err(err) => writeln!(md, "## Results per sequence\n\n(no results table: {err:#})\n")?,
     }
     let pngs = sorted_pngs(&report_dir.join("plots"));
     if !pngs.is_empty() {
@@ -190,7 +275,7 @@ pub fn results_tables(metrics: &Path) -> Result<String> {
     Ok(md)
 }
 
-fn write_atomic(path: &Path, text: &str) -> Result<()> {
+pub(crate) fn write_atomic(path: &Path, text: &str) -> Result<()> {
     let tmp = path.with_extension("tmp");
     std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))

@@ -254,7 +254,7 @@ fn env_for_install(install: &Path) -> Env {
     Env { libtorch, library_path }
 }
 
-fn find_python() -> Result<PathBuf> {
+pub(crate) fn find_python() -> Result<PathBuf> {
     for candidate in ["python3", "python"] {
         let ok = Command::new(candidate)
             .args(["-m", "pip", "--version"])

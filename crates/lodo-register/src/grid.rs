@@ -491,7 +491,9 @@ impl PreparedScan {
     #[inline]
     pub(crate) fn nearest(&self, q: &Vector3<f32>, max_dist: f32) -> Option<(f32, u32)> {
         nearest_in_buckets(q, max_dist, self.inv_bucket, |key| {
-            self.buckets.get(&key).map(|&(start, len)| &self.bucket_items[start as usize..(start + len) as usize])
+            self.buckets
+                .get(&key)
+                .map(|&(start, len)| &self.bucket_items[start as usize..(start + len) as usize])
         })
     }
 }

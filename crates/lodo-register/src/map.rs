@@ -52,7 +52,11 @@ impl Default for VoxelMapConfig {
 impl VoxelMapConfig {
     fn check(&self) -> Result<()> {
         let ok = |v: f32| v.is_finite() && v > 0.0;
-        if ok(self.voxel_m) && ok(self.max_distance_m) && ok(self.insert_voxel_m) && self.max_points_per_voxel > 0 {
+        if ok(self.voxel_m)
+            && ok(self.max_distance_m)
+            && ok(self.insert_voxel_m)
+            && self.max_points_per_voxel > 0
+        {
             Ok(())
         } else {
             Err(RegisterError::InvalidInput(format!("bad voxel map settings: {self:?}")))
@@ -247,8 +251,7 @@ impl VoxelMap {
     }
 
     fn add_voxel(&mut self, key: [i32; 3]) -> u32 {
-        let voxel =
-            Voxel { key, moments: Moments::default(), geometry: OnceLock::new(), changed: false };
+        let voxel = Voxel { key, moments: Moments::default(), geometry: OnceLock::new(), changed: false };
         let slot = match self.free.pop() {
             Some(slot) => {
                 self.voxels[slot as usize] = Some(voxel);
@@ -349,7 +352,11 @@ mod tests {
                 let p = match i % 4 {
                     0 | 1 => [a, b, -1.7 + noise],
                     2 => [a, 6.0 + noise, b.abs() * 0.2],
-                    _ => [rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0), rng.random_range(-1.0..2.0)],
+                    _ => [
+                        rng.random_range(-3.0..3.0),
+                        rng.random_range(-3.0..3.0),
+                        rng.random_range(-1.0..2.0),
+                    ],
                 };
                 [p[0] + center[0], p[1] + center[1], p[2] + center[2]]
             })
@@ -405,7 +412,8 @@ mod tests {
     /// A voxel takes at most `max_points_per_voxel` points, the first ones; the rest are refused.
     #[test]
     fn voxels_are_capped() {
-        let config = VoxelMapConfig { max_points_per_voxel: 20, insert_voxel_m: 1e-4, ..VoxelMapConfig::default() };
+        let config =
+            VoxelMapConfig { max_points_per_voxel: 20, insert_voxel_m: 1e-4, ..VoxelMapConfig::default() };
         let mut map = VoxelMap::new(config).unwrap();
         let pts: Vec<[f32; 3]> = (0..50).map(|i| [0.1 + 0.005 * i as f32, 0.2, 0.3]).collect();
         assert_eq!(map.insert(&pts, &Isometry3::identity()), 20);

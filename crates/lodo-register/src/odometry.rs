@@ -297,10 +297,12 @@ impl IcpOdometry {
         // voxel map (whose frame is the first scan's), the result brought back to `next_from_prev`.
         let register = |guess: &Isometry3<f64>, icp: &IcpConfig| match voxel_map {
             None => register(&prev, next, guess, icp),
-            Some(map) => register_to_map(map, next, &(guess * map_from_prev.inverse()), icp).map(|mut reg| {
-                reg.next_from_prev *= map_from_prev;
-                reg
-            }),
+            Some(map) => {
+                register_to_map(map, next, &(guess * map_from_prev.inverse()), icp).map(|mut reg| {
+                    reg.next_from_prev *= map_from_prev;
+                    reg
+                })
+            }
         };
         let predicted = self.last_motion;
         let cv_sigma = self.threshold.sigma_m();

@@ -338,7 +338,8 @@ fn icp_config(method: IcpMethod, args: &Args) -> IcpOdometryConfig {
     if method == IcpMethod::PointToPoint {
         cfg.local_map_scans = 1;
     }
-    let map = args.map.unwrap_or(if method == IcpMethod::PointToPoint { MapKind::Window } else { MapKind::Voxel });
+    let map =
+        args.map.unwrap_or(if method == IcpMethod::PointToPoint { MapKind::Window } else { MapKind::Voxel });
     if map == MapKind::Window {
         cfg.voxel_map = None;
     }

@@ -17,13 +17,6 @@ use crate::stages::StageRunner;
 const METHODS: [(&str, &str, &[&str]); 3] =
     [("icp-po2pl", "icp-po2pl", &[]), ("gicp", "gicp", &[]), ("hybrid", "hybrid", &[])];
 
-/// With `--window`: the same methods against the window of the last scans instead of the voxel map.
-const WINDOW_METHODS: [(&str, &str, &[&str]); 3] = [
-    ("icp-po2pl-window", "icp-po2pl", &["--map", "window"]),
-    ("gicp-window", "gicp", &["--map", "window"]),
-    ("hybrid-window", "hybrid", &["--map", "window"]),
-];
-
 /// One dataset of the comparison.
 struct Dataset {
     name: &'static str,
@@ -39,11 +32,10 @@ fn frames_of(root: &Path, sequence: &str) -> Result<usize> {
     Ok(entries.filter_map(|e| e.ok()).filter(|e| e.path().extension().is_some_and(|x| x == "bin")).count())
 }
 
-/// `cargo xtask compare [--out DIR] [--frames N] [--window] [--kitti-mini DIR | --no-kitti-mini]`.
+/// `cargo xtask compare [--out DIR] [--frames N] [--kitti-mini DIR | --no-kitti-mini]`.
 pub fn compare(args: &[String]) -> Result<()> {
     let mut out = crate::workspace_root().join("out").join("compare");
     let mut frames = DEMO_TEST_SEQUENCE.frames;
-    let mut window = false;
     let mut kitti_mini: Option<PathBuf> =
         Some(crate::workspace_root().join("..").join("shared").join("data").join("kitti-mini"));
     if let Some(dir) = std::env::var_os("LODO_KITTI_MINI") {
@@ -56,14 +48,12 @@ pub fn compare(args: &[String]) -> Result<()> {
             "--frames" => {
                 frames = it.next().context("--frames needs a number")?.parse().context("--frames")?;
             }
-            "--window" => window = true,
             "--kitti-mini" => {
                 kitti_mini = Some(PathBuf::from(it.next().context("--kitti-mini needs a folder")?))
             }
             "--no-kitti-mini" => kitti_mini = None,
             other => bail!(
-                "unknown compare argument `{other}` (takes: --out DIR, --frames N, --window, --kitti-mini DIR, \
-                 --no-kitti-mini)"
+                "unknown compare argument `{other}` (takes: --out DIR, --frames N, --kitti-mini DIR, --no-kitti-mini)"
             ),
         }
     }
@@ -91,8 +81,7 @@ pub fn compare(args: &[String]) -> Result<()> {
             eprintln!("xtask: compare: kitti-mini not found (--kitti-mini DIR or LODO_KITTI_MINI); sim only")
         }
     }
-    let methods: Vec<(&str, &str, &[&str])> =
-        METHODS.iter().chain(if window { &WINDOW_METHODS[..] } else { &[] }).copied().collect();
+    let methods = METHODS;
 
     let mut sections = String::new();
     for ds in &datasets {

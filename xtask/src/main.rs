@@ -30,7 +30,7 @@ commands:
   demo [--quick|--tiny] [--out DIR]
                         the main job: simulate, preprocess, train, odometry, eval, report (see README)
   reproduce --kitti DIR the paper's protocol on real KITTI data
-  compare [--out DIR] [--frames N] [--window] [--kitti-mini DIR | --no-kitti-mini]
+  compare [--out DIR] [--frames N] [--kitti-mini DIR | --no-kitti-mini]
                         lodo's ICP methods beside the peer KISS-ICP (pip, into the cache) on the demo's test
                         drive and kitti-mini, one table per dataset (out/compare/compare.md)
   preprocess|train|eval|odometry|simulate|inspect ARGS

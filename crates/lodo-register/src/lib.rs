@@ -7,7 +7,7 @@
 //! * On whole scans: [`PreparedScan`] (range filter, voxel hash grid with normals and covariances, source
 //!   downsampling) and [`register`] (point-to-point, point-to-plane, GICP; Geman–McClure kernel;
 //!   degeneracy-aware steps). [`IcpOdometry`] streams scans with a constant-velocity guess and KISS-ICP's adaptive
-//!   threshold against a persistent [`VoxelMap`] (or a window of the last scans; [`register_to_map`]); the
+//!   threshold against a window of the last scans (or a persistent [`VoxelMap`], [`register_to_map`]); the
 //!   hybrid passes an MKP estimate as its initial guess.
 //!
 //! Every estimate is `next_from_prev: Isometry3<f64>` (maps points of frame i into frame i+1). When the data do

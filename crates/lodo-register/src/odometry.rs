@@ -1,7 +1,7 @@
 //! Streaming odometry around [`register`]: each scan is prepared once as the source of its pair; the target is
-//! the persistent voxel map [`IcpOdometryConfig::voxel_map`] when set ([`VoxelMap`], kept across scans), else a
-//! small local map, the last [`IcpOdometryConfig::local_map_scans`] scans (thinned, carried into the previous
-//! scan's frame with the estimated motions), or just the previous scan when that is 1 (scan-to-scan); the
+//! a small local map, the last [`IcpOdometryConfig::local_map_scans`] scans (thinned, carried into the previous
+//! scan's frame with the estimated motions), or just the previous scan when that is 1 (scan-to-scan), or the
+//! persistent voxel map [`IcpOdometryConfig::voxel_map`] when set ([`VoxelMap`], kept across scans); the
 //! initial guess is constant velocity (or a caller's estimate, for the hybrid); the search distance and kernel
 //! adapt to how well the motion model has predicted so far (as in KISS-ICP, Vizzo et al.). On the first pair,
 //! whose guess is no motion at all, a GICP start stage ([`IcpOdometryConfig::start_method`]) lets a sequence
@@ -72,8 +72,9 @@ pub struct IcpOdometryConfig {
     /// its azimuth (the sweep starting and ending behind the sensor, as on KITTI's HDL-64E); off by default.
     pub deskew: bool,
     /// Register each scan against a persistent voxel map of everything seen within its pruning distance, updated
-    /// with every registered scan; `None`: against the window of the last [`Self::local_map_scans`] scans (and
-    /// then only those two settings below apply).
+    /// with every registered scan; `None` (the default): against the window of the last
+    /// [`Self::local_map_scans`] scans (and then only those two settings below apply). Not the default because
+    /// it loses the demo's simulated test drive after 25 frames (docs/methods.md), where the window does not.
     pub voxel_map: Option<VoxelMapConfig>,
     /// Without [`Self::voxel_map`]: register each scan against the union of this many previous scans, carried into the latest scan's frame
     /// with the estimated motion (a small local map, as KISS-ICP keeps); 1 = plain scan-to-scan.
@@ -102,7 +103,7 @@ impl Default for IcpOdometryConfig {
             min_correspondence_m: 0.5,
             max_correspondence_m: 1.0,
             deskew: false,
-            voxel_map: Some(VoxelMapConfig::default()),
+            voxel_map: None,
             local_map_scans: 5,
             local_map_voxel_m: 0.3,
             start_method: Some(IcpMethod::Gicp),

@@ -329,7 +329,7 @@ fn streaming_odometry_with_local_map_tracks_a_curve() {
         .collect();
     let drift = |local_map_scans: usize, voxel_map: bool| {
         let base = IcpOdometryConfig::default();
-        let voxel_map = if voxel_map { base.voxel_map.clone() } else { None };
+        let voxel_map = voxel_map.then(lodo_register::VoxelMapConfig::default);
         let cfg = IcpOdometryConfig { local_map_scans, voxel_map, ..base };
         let mut odo = IcpOdometry::new(cfg).unwrap();
         let mut world_from_est = poses[0];

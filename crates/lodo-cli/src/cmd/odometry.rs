@@ -31,7 +31,7 @@ pub enum Method {
     Linearized,
     /// Scan-to-scan ICP, point to point.
     IcpPo2po,
-    /// ICP against a local map (persistent voxel map, or the last scans: `--map`), point to plane.
+    /// ICP against a local map (the last scans, or a persistent voxel map: `--map`), point to plane.
     IcpPo2pl,
     /// Generalized ICP against a local map (`--map`).
     Gicp,
@@ -89,12 +89,12 @@ pub struct Args {
     /// Target voxel edge of the ICP methods, metres.
     #[arg(long)]
     voxel_m: Option<f32>,
-    /// The ICP methods' target (icp-po2pl, gicp, hybrid): `voxel`, a persistent voxel map of everything seen
-    /// within 100 m, updated with every scan; or `window`, the last `--local-map-scans` scans. Default: voxel
-    /// (lower drift, docs/methods.md); for icp-po2po a window of 1 scan, scan to scan.
+    /// The ICP methods' target: `window`, the last `--local-map-scans` scans (the default; for icp-po2po a
+    /// window of 1 scan, scan to scan), or `voxel`, a persistent voxel map of everything seen within 100 m,
+    /// updated with every scan (not the default: it loses the demo's simulated test drive, docs/methods.md).
     #[arg(long, value_enum)]
     map: Option<MapKind>,
-    /// Scans in the window map (`--map window`; 1 = scan-to-scan). Default: 5, but 1 for icp-po2po
+    /// Scans in the window map (not with `--map voxel`; 1 = scan-to-scan). Default: 5, but 1 for icp-po2po
     /// (point-to-point against the centroids of a multi-scan map is biased by the map's sampling: 6.7 → 19.7 cm
     /// on a simulated sequence).
     #[arg(long)]
@@ -370,8 +370,11 @@ fn check_options(args: &Args) -> Result<()> {
     };
     given("--voxel-m", args.voxel_m.is_some(), uses_icp)?;
     given("--map", args.map.is_some(), uses_icp)?;
-    let window = args.map == Some(MapKind::Window) || (args.map.is_none() && args.method == Method::IcpPo2po);
-    given("--local-map-scans (with --map window)", args.local_map_scans.is_some(), uses_icp && window)?;
+    given(
+        "--local-map-scans (not with --map voxel)",
+        args.local_map_scans.is_some(),
+        uses_icp && args.map != Some(MapKind::Voxel),
+    )?;
     given("--preset", args.preset.is_some(), uses_front_end)?;
     given(
         "--ransac-threshold-m",

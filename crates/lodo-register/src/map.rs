@@ -368,8 +368,11 @@ mod tests {
         VoxelMapConfig { insert_voxel_m: 1e-4, max_points_per_voxel: 1_000_000, ..VoxelMapConfig::default() }
     }
 
-    /// Every live voxel: key → (point count, centroid, surface), with the surfaces computed (and cached).
-    fn snapshot(map: &VoxelMap) -> Vec<([i32; 3], u32, Vector3<f32>, Option<(Vector3<f32>, Matrix3<f32>)>)> {
+    /// A voxel as the tests compare it: key, point count, centroid, surface.
+    type VoxelState = ([i32; 3], u32, Vector3<f32>, Option<(Vector3<f32>, Matrix3<f32>)>);
+
+    /// Every live voxel, with the surfaces computed (and cached).
+    fn snapshot(map: &VoxelMap) -> Vec<VoxelState> {
         let mut out: Vec<_> = map
             .voxels
             .iter()

@@ -44,10 +44,8 @@ impl MethodCost {
     }
 }
 
-/// One table, methods as rows, from `lodo eval`'s metrics.json (figures pooled over its sequences): drift,
-/// frame-to-frame error, ATE, and each method's frames/s and peak memory from `costs` (rows in `costs` order;
-/// a method without a cost entry gets "–").
-pub fn methods_table(metrics: &Path, costs: &[MethodCost]) -> Result<String> {
+/// `lodo eval`'s metrics.json and its method labels, in order.
+fn read_metrics(metrics: &Path) -> Result<(serde_json::Value, Vec<String>)> {
     let text = std::fs::read_to_string(metrics).with_context(|| format!("reading {}", metrics.display()))?;
     let json: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("parsing {}", metrics.display()))?;
@@ -55,6 +53,14 @@ pub fn methods_table(metrics: &Path, costs: &[MethodCost]) -> Result<String> {
         .as_array()
         .map(|a| a.iter().filter_map(|m| m.as_str().map(String::from)).collect())
         .unwrap_or_default();
+    Ok((json, methods))
+}
+
+/// One table, methods as rows, from `lodo eval`'s metrics.json (figures pooled over its sequences): drift,
+/// frame-to-frame error, ATE, and each method's frames/s and peak memory from `costs` (rows in `costs` order;
+/// a method without a cost entry gets "–").
+pub fn methods_table(metrics: &Path, costs: &[MethodCost]) -> Result<String> {
+    let (json, methods) = read_metrics(metrics)?;
     let mut md = String::new();
     writeln!(
         md,
@@ -211,13 +217,7 @@ fn fmt(v: &serde_json::Value, digits: usize) -> String {
 /// Markdown tables from `lodo eval`'s metrics.json: Table-1-style drift per sequence and method, then the
 /// frame-to-frame error and ATE.
 pub fn results_tables(metrics: &Path) -> Result<String> {
-    let text = std::fs::read_to_string(metrics).with_context(|| format!("reading {}", metrics.display()))?;
-    let json: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", metrics.display()))?;
-    let methods: Vec<String> = json["methods"]
-        .as_array()
-        .map(|a| a.iter().filter_map(|m| m.as_str().map(String::from)).collect())
-        .unwrap_or_default();
+    let (json, methods) = read_metrics(metrics)?;
     let sequences = json["sequences"].as_array().cloned().unwrap_or_default();
     let mut md = String::new();
     writeln!(

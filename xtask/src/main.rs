@@ -12,6 +12,8 @@ use std::process::ExitCode;
 
 use anyhow::{Result, bail};
 
+mod compare;
+mod peer;
 mod pipeline;
 mod pretrain;
 mod report;
@@ -30,6 +32,9 @@ commands:
                         the main job: simulate, preprocess, train, odometry, eval, report (see README)
   reproduce --kitti DIR the paper's protocol on real KITTI data
   pretrain [--install]  the shipped LodoNet: a simulated corpus (lodo corpus) and training to convergence
+  compare [--out DIR] [--frames N] [--kitti-mini DIR | --no-kitti-mini]
+                        lodo's ICP methods beside the peer KISS-ICP (pip, into the cache) on the demo's test
+                        drive and kitti-mini, one table per dataset (out/compare/compare.md)
   preprocess|train|eval|odometry|simulate|inspect|corpus|mkp-floor ARGS
                         build lodo (release) and run `lodo <command> ARGS` with the right environment
   bench [ARGS]          setup, then cargo bench --workspace ARGS
@@ -68,6 +73,7 @@ fn run(args: &[String]) -> Result<()> {
         "demo" => pipeline::demo(rest),
         "reproduce" => pipeline::reproduce(rest),
         "pretrain" => pretrain::run(rest),
+        "compare" => compare::compare(rest),
         "preprocess" | "train" | "eval" | "odometry" | "simulate" | "inspect" | "corpus" | "mkp-floor" => {
             let env = setup::setup()?;
             let lodo = pipeline::build_lodo(&env)?;

@@ -31,9 +31,9 @@ pub enum Method {
     Linearized,
     /// Scan-to-scan ICP, point to point.
     IcpPo2po,
-    /// ICP against a local map of the last scans, point to plane.
+    /// ICP against a local map (the last scans, or a persistent voxel map: `--map`), point to plane.
     IcpPo2pl,
-    /// Generalized ICP against a local map of the last scans.
+    /// Generalized ICP against a local map (`--map`).
     Gicp,
     /// MKP RANSAC estimate as the initial guess of a short point-to-plane ICP.
     Hybrid,
@@ -46,6 +46,15 @@ pub enum Method {
     /// Baseline without any sensor: constant velocity at the mean ground-truth motion of `--prior-sequences`
     /// (the training sequences), the same motion for every pair.
     CvPrior,
+}
+
+/// The target of the ICP methods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MapKind {
+    /// A persistent voxel map, kept across scans (lodo-register `VoxelMap`).
+    Voxel,
+    /// The last `--local-map-scans` scans, rebuilt every scan.
+    Window,
 }
 
 /// Arguments of `lodo odometry`.
@@ -85,9 +94,14 @@ pub struct Args {
     /// Target voxel edge of the ICP methods, metres.
     #[arg(long)]
     voxel_m: Option<f32>,
-    /// Scans in the ICP methods' local map (1 = scan-to-scan). Default: 5, but 1 for icp-po2po (point-to-point
-    /// against the centroids of a multi-scan map is biased by the map's sampling: 6.7 → 19.7 cm on a simulated
-    /// sequence).
+    /// The ICP methods' target: `window`, the last `--local-map-scans` scans (the default; for icp-po2po a
+    /// window of 1 scan, scan to scan), or `voxel`, a persistent voxel map of everything seen within 100 m,
+    /// updated with every scan (not the default: it loses the demo's simulated test drive, docs/methods.md).
+    #[arg(long, value_enum)]
+    map: Option<MapKind>,
+    /// Scans in the window map (not with `--map voxel`; 1 = scan-to-scan). Default: 5, but 1 for icp-po2po
+    /// (point-to-point against the centroids of a multi-scan map is biased by the map's sampling: 6.7 → 19.7 cm
+    /// on a simulated sequence).
     #[arg(long)]
     local_map_scans: Option<usize>,
     /// MKP front-end preset (default or light) of the MKP methods and lodonet (use the preset its training data
@@ -280,7 +294,7 @@ impl Estimator for CachedLodonetEstimator {
     }
 }
 
-/// ICP (against a local map of the last scans) with a constant-velocity guess.
+/// ICP (against a local map, or scan to scan) with a constant-velocity guess.
 pub struct IcpEstimator {
     odometry: IcpOdometry,
 }
@@ -379,12 +393,20 @@ fn icp_config(method: IcpMethod, args: &Args) -> IcpOdometryConfig {
     if method == IcpMethod::PointToPoint {
         cfg.local_map_scans = 1;
     }
+    let map =
+        args.map.unwrap_or(if method == IcpMethod::PointToPoint { MapKind::Window } else { MapKind::Voxel });
+    if map == MapKind::Window {
+        cfg.voxel_map = None;
+    }
     if let Some(n) = args.local_map_scans {
         cfg.local_map_scans = n.max(1);
     }
     if let Some(v) = args.voxel_m {
         cfg.prepare.target_voxel_m = v;
         cfg.prepare.source_voxel_m = 2.0 * v;
+        if let Some(vm) = cfg.voxel_map.as_mut() {
+            vm.voxel_m = v;
+        }
     }
     cfg
 }
@@ -404,7 +426,12 @@ fn check_options(args: &Args) -> Result<()> {
         Ok(())
     };
     given("--voxel-m", args.voxel_m.is_some(), uses_icp)?;
-    given("--local-map-scans", args.local_map_scans.is_some(), uses_icp)?;
+    given("--map", args.map.is_some(), uses_icp)?;
+    given(
+        "--local-map-scans (not with --map voxel)",
+        args.local_map_scans.is_some(),
+        uses_icp && args.map != Some(MapKind::Voxel),
+    )?;
     given("--preset", args.preset.is_some(), uses_front_end)?;
     given("--vertical-slide", args.vertical_slide.is_some(), uses_front_end)?;
     given("--irls-kernel-m", args.irls_kernel_m.is_some(), args.method == Method::LodonetKabsch)?;
@@ -515,13 +542,13 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
             Box::new(MkpEstimator { front_end: front_end()?, ransac, refit_linearized: true })
         }
         Method::IcpPo2po => {
-            Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::PointToPoint, args)) })
+            Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::PointToPoint, args))? })
         }
         Method::IcpPo2pl => {
-            Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::PointToPlane, args)) })
+            Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::PointToPlane, args))? })
         }
         Method::Gicp => {
-            Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::Gicp, args)) })
+            Box::new(IcpEstimator { odometry: IcpOdometry::new(icp_config(IcpMethod::Gicp, args))? })
         }
         Method::Lodonet | Method::LodonetKabsch | Method::CvPrior => {
             anyhow::bail!("{:?} is built above", args.method)
@@ -532,7 +559,7 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
             Box::new(HybridEstimator {
                 front_end: front_end()?,
                 ransac,
-                odometry: IcpOdometry::new(cfg),
+                odometry: IcpOdometry::new(cfg)?,
                 guess_sigma_m: 0.3,
             })
         }

@@ -1,11 +1,12 @@
 use std::path::PathBuf;
 
 use lodo_kitti::KittiError;
+use lodo_metrics::MetricsError;
 
 /// Everything that can go wrong evaluating trajectories and writing a report.
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
-    /// Reading a pose file, or computing a metric on bad poses (the message names the pose).
+    /// Computing a metric on bad poses (the message names the pose).
     #[error("sequence {sequence}, {method}: {source}")]
     Metrics {
         /// Sequence name.
@@ -13,7 +14,7 @@ pub enum EvalError {
         /// Method label ("ground truth" when the problem is there).
         method: String,
         /// The underlying error.
-        source: KittiError,
+        source: MetricsError,
     },
     /// A pose file that could not be read.
     #[error("{source}")]

@@ -1,6 +1,6 @@
 //! Running the metrics over sequences × methods, and pooling per method.
 
-use lodo_kitti::metrics::{
+use lodo_metrics::{
     Ate, Drift, DriftBin, Rpe, SegmentError, SequenceMetrics, check_trajectory, drift_by_length,
     drift_by_speed, evaluate_sequence,
 };

@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use lodo_kitti::metrics::{Ate, DriftBin, Rpe};
+use lodo_metrics::{Ate, DriftBin, Rpe};
 use serde::Serialize;
 
 use crate::Evaluation;

@@ -1,4 +1,4 @@
-//! Odometry evaluation reports for lodo: runs the KITTI metrics of [`lodo_kitti::metrics`] over sequences ×
+//! Odometry evaluation reports for lodo: runs the KITTI metrics of [`lodo_metrics`] over sequences ×
 //! methods ([`evaluate`]), prints the results table in the layout of the paper's Table 1 ([`format_tables`]),
 //! writes `metrics.json` ([`metrics_json`]) and draws the devkit's plots as PNG and SVG ([`plots`]);
 //! [`write_report`] does all of it into one folder. [`load`] finds and reads pose files for the `lodo eval`
@@ -18,8 +18,8 @@
 //! Plots need a TrueType font found by fontconfig (Debian: `fonts-dejavu-core`); without one, [`write_report`]
 //! still writes the numbers and then returns [`EvalError::NoFont`].
 //!
-//! Architecture invariant: depends on `lodo-kitti` only among the lodo crates, and on neither OpenCV nor
-//! libtorch; `lodo-kitti` stays free of plotting and JSON.
+//! Architecture invariant: depends on `lodo-metrics` (the figures) and `lodo-kitti` (pose files) only among the
+//! lodo crates, and on neither OpenCV nor libtorch; those two stay free of plotting and JSON.
 
 mod error;
 mod eval;

@@ -8,7 +8,7 @@
 
 use std::path::{Path, PathBuf};
 
-use lodo_kitti::metrics::DriftBin;
+use lodo_metrics::DriftBin;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 

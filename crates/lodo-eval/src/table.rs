@@ -101,7 +101,7 @@ pub fn format_rpe_table(eval: &Evaluation) -> String {
     }
     let rule = "-".repeat(head1.chars().count().max(head2.chars().count()));
     let _ = writeln!(out, "{head1}\n{head2}\n{rule}");
-    let row = |rpe: Option<lodo_kitti::metrics::Rpe>, ate: Option<f64>| -> String {
+    let row = |rpe: Option<lodo_metrics::Rpe>, ate: Option<f64>| -> String {
         [
             rpe.map(|r| r.t_mean_cm),
             rpe.map(|r| r.t_median_cm),

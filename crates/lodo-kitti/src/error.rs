@@ -97,33 +97,6 @@ pub enum KittiError {
         /// Number of scans.
         len: usize,
     },
-    /// Two lists that must have the same length do not.
-    #[error("{what}: {left} vs {right} entries")]
-    LengthMismatch {
-        /// What was being combined.
-        what: &'static str,
-        /// Length of the first list.
-        left: usize,
-        /// Length of the second list.
-        right: usize,
-    },
-    /// A pose handed to the odometry metrics that cannot be evaluated: a non-finite number, or a rotation that is
-    /// not a unit quaternion / proper rotation.
-    #[error("{trajectory} pose {index}: {problem}")]
-    BadPose {
-        /// Which trajectory ("ground truth", "estimate").
-        trajectory: &'static str,
-        /// 0-based frame index.
-        index: usize,
-        /// What is wrong with it.
-        problem: String,
-    },
-    /// An empty trajectory handed to the odometry metrics.
-    #[error("{trajectory}: no poses to evaluate")]
-    EmptyTrajectory {
-        /// Which trajectory ("ground truth", "estimate").
-        trajectory: &'static str,
-    },
 }
 
 impl KittiError {

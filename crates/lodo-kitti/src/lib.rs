@@ -19,19 +19,22 @@
 //!
 //! Every error is a [`KittiError`] naming the file (and line, where there is one). Nothing here panics on input.
 //!
-//! [`metrics`] holds the KITTI odometry metrics, identical to the official devkit's t_rel / r_rel, plus
-//! frame-to-frame RPE and aligned ATE (reports and plots of them live in `lodo-eval`).
+//! The KITTI odometry metrics are not here: they are the `lodo-metrics` crate (poses in, figures out). [`metrics`]
+//! re-exports it under its old path, for code written before the split; new code uses `lodo_metrics` directly.
 //!
-//! Architecture invariant: this crate depends on no other lodo crate and on neither OpenCV nor libtorch.
+//! Architecture invariant: this crate depends on no other lodo crate but `lodo-metrics` (for that re-export
+//! only), and on neither OpenCV nor libtorch.
 
 mod calib;
 mod error;
 mod fsutil;
-pub mod metrics;
 mod poses;
 mod scan;
 mod sequence;
 pub mod testdata;
+
+/// The KITTI odometry metrics, moved to the `lodo-metrics` crate; this is its old path.
+pub use lodo_metrics as metrics;
 
 pub use calib::{Calibration, read_calibration};
 pub use error::KittiError;

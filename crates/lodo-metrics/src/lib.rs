@@ -1,8 +1,11 @@
 //! The KITTI odometry metrics, computed exactly as the official devkit (`evaluate_odometry.cpp`) computes them,
 //! plus frame-to-frame relative pose error (RPE) and absolute trajectory error (ATE) for short sequences.
 //!
+//! Poses in, figures out: every function takes trajectories as slices of `nalgebra::Isometry3<f64>`; nothing
+//! here reads or writes a file (pose-file I/O is `lodo-kitti`'s, reports and plots `lodo-eval`'s).
+//!
 //! All functions take poses in one consistent frame, as KITTI pose files hold them (`cam0_from_cam_i`, the camera
-//! frame of frame 0); the devkit evaluates camera-frame poses, so pass [`crate::read_poses`] output unchanged.
+//! frame of frame 0); the devkit evaluates camera-frame poses, so pass the poses of a KITTI pose file unchanged.
 //!
 //! - [`devkit`]: t_rel / r_rel over 100…800 m segments starting every 10 frames ([`segment_errors`]), pooled means
 //!   ([`Drift`]), and the devkit's per-length and per-speed breakdowns ([`drift_by_length`], [`drift_by_speed`]).
@@ -13,8 +16,30 @@
 //!
 //! [`evaluate_sequence`] runs all three on one sequence. Inputs are checked first ([`check_trajectories`]):
 //! different pose counts, empty trajectories, non-finite values and rotations that are not rotations are typed
-//! errors. Where a figure does not exist (no segment long enough, fewer than two poses) it is `None`, never NaN.
+//! errors ([`MetricsError`]). Where a figure does not exist (no segment long enough, fewer than two poses) it is
+//! `None`, never NaN.
+//!
+//! ```
+//! use lodo_metrics::evaluate_sequence;
+//! use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+//!
+//! // A 300 m straight drive along the camera's z axis, 1 m per frame; the estimate overshoots by 1 %.
+//! let drive = |step_m: f64| -> Vec<Isometry3<f64>> {
+//!     (0..301)
+//!         .map(|i| Isometry3::from_parts(Translation3::new(0.0, 0.0, step_m * i as f64), UnitQuaternion::identity()))
+//!         .collect()
+//! };
+//! let m = evaluate_sequence(&drive(1.0), &drive(1.01))?;
+//! let t_rel_pct = m.drift.t_rel_pct.expect("the path is longer than 100 m");
+//! assert!((t_rel_pct - 1.0).abs() < 0.02, "{t_rel_pct}");
+//! assert!(m.drift.r_rel_deg_per_100m.expect("segments") < 1e-9);
+//! # Ok::<(), lodo_metrics::MetricsError>(())
+//! ```
+//!
+//! Architecture invariant: depends on no other lodo crate (nalgebra and thiserror only), does no file I/O, and
+//! links neither OpenCV nor libtorch.
 
+mod error;
 pub mod ate;
 pub mod devkit;
 pub mod rpe;
@@ -29,7 +54,10 @@ pub use devkit::{
 };
 pub use rpe::{PairError, Rpe, frame_to_frame_errors};
 
-use crate::{KittiError, Result};
+pub use error::MetricsError;
+
+/// Result alias for this crate.
+pub type Result<T, E = MetricsError> = std::result::Result<T, E>;
 
 /// Largest accepted deviation of a pose quaternion's norm from 1. An `Isometry3` built by nalgebra's checked
 /// constructors is normalised to ~1e-15; a larger deviation means it was built unchecked from bad numbers.
@@ -38,17 +66,17 @@ const UNIT_QUATERNION_TOLERANCE: f64 = 1e-6;
 /// Check one trajectory: non-empty, every number finite, every rotation a unit quaternion.
 pub fn check_trajectory(trajectory: &'static str, poses: &[Isometry3<f64>]) -> Result<()> {
     if poses.is_empty() {
-        return Err(KittiError::EmptyTrajectory { trajectory });
+        return Err(MetricsError::EmptyTrajectory { trajectory });
     }
     for (index, p) in poses.iter().enumerate() {
         let q = p.rotation.as_ref().coords;
         let t = p.translation.vector;
         if !(q.iter().all(|v| v.is_finite()) && t.iter().all(|v| v.is_finite())) {
-            return Err(KittiError::BadPose { trajectory, index, problem: "non-finite value".into() });
+            return Err(MetricsError::BadPose { trajectory, index, problem: "non-finite value".into() });
         }
         let norm = q.norm();
         if (norm - 1.0).abs() > UNIT_QUATERNION_TOLERANCE {
-            return Err(KittiError::BadPose {
+            return Err(MetricsError::BadPose {
                 trajectory,
                 index,
                 problem: format!("rotation is not orthonormal (quaternion norm {norm:.6}, expected 1)"),
@@ -65,7 +93,7 @@ pub fn check_trajectories(gt: &[Isometry3<f64>], est: &[Isometry3<f64>]) -> Resu
     check_trajectory("ground truth", gt)?;
     check_trajectory("estimate", est)?;
     if gt.len() != est.len() {
-        return Err(KittiError::LengthMismatch {
+        return Err(MetricsError::LengthMismatch {
             what: "poses (ground truth vs estimate; the devkit needs one estimated pose per ground-truth pose)",
             left: gt.len(),
             right: est.len(),
@@ -117,7 +145,7 @@ pub fn evaluate_sequence(gt: &[Isometry3<f64>], est: &[Isometry3<f64>]) -> Resul
     let rpe = Rpe::from_pairs(&pair_errors);
     let (gt_from_est, ate_errors_m) = ate_errors(gt, est)?;
     let ate =
-        Ate::from_errors(&ate_errors_m).ok_or(KittiError::EmptyTrajectory { trajectory: "ground truth" })?;
+        Ate::from_errors(&ate_errors_m).ok_or(MetricsError::EmptyTrajectory { trajectory: "ground truth" })?;
     Ok(SequenceMetrics {
         frames: gt.len(),
         path_length_m,

@@ -3,9 +3,9 @@
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
-use super::check_trajectories;
-use super::rpe::mean_median_rmse;
-use crate::{KittiError, Result};
+use crate::check_trajectories;
+use crate::rpe::mean_median_rmse;
+use crate::{MetricsError, Result};
 
 /// Absolute trajectory error summary: of one sequence, or pooled over several (each aligned on its own).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,14 +38,14 @@ impl Ate {
 /// determined and one of the minimisers is returned (the residuals are the same for all of them).
 pub fn umeyama_rigid(src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> Result<Isometry3<f64>> {
     if src.len() != dst.len() {
-        return Err(KittiError::LengthMismatch {
+        return Err(MetricsError::LengthMismatch {
             what: "points to align (source vs target)",
             left: src.len(),
             right: dst.len(),
         });
     }
     if src.is_empty() {
-        return Err(KittiError::EmptyTrajectory { trajectory: "points to align" });
+        return Err(MetricsError::EmptyTrajectory { trajectory: "points to align" });
     }
     let n = src.len() as f64;
     let mu_s = src.iter().sum::<Vector3<f64>>() / n;
@@ -57,7 +57,7 @@ pub fn umeyama_rigid(src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> Result<Isome
     sigma /= n;
     let svd = sigma.svd(true, true);
     let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
-        return Err(KittiError::BadPose {
+        return Err(MetricsError::BadPose {
             trajectory: "points to align",
             index: 0,
             problem: "SVD failed".into(),
@@ -74,7 +74,7 @@ pub fn umeyama_rigid(src: &[Vector3<f64>], dst: &[Vector3<f64>]) -> Result<Isome
     if out.translation.vector.iter().chain(out.rotation.as_ref().coords.iter()).all(|v| v.is_finite()) {
         Ok(out)
     } else {
-        Err(KittiError::BadPose {
+        Err(MetricsError::BadPose {
             trajectory: "points to align",
             index: 0,
             problem: "alignment is not finite".into(),
@@ -99,5 +99,5 @@ pub fn ate_errors(gt: &[Isometry3<f64>], est: &[Isometry3<f64>]) -> Result<(Isom
 /// Absolute trajectory error of one sequence.
 pub fn ate(gt: &[Isometry3<f64>], est: &[Isometry3<f64>]) -> Result<Ate> {
     let (_, errors) = ate_errors(gt, est)?;
-    Ate::from_errors(&errors).ok_or(KittiError::EmptyTrajectory { trajectory: "ground truth" })
+    Ate::from_errors(&errors).ok_or(MetricsError::EmptyTrajectory { trajectory: "ground truth" })
 }

@@ -4,7 +4,7 @@
 
 use nalgebra::Isometry3;
 
-use super::{check_trajectories, rotation_angle_rad};
+use crate::{check_trajectories, rotation_angle_rad};
 use crate::Result;
 
 /// The error of one consecutive pair of frames.

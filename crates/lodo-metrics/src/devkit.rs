@@ -18,7 +18,7 @@
 
 use nalgebra::Isometry3;
 
-use super::check_trajectories;
+use crate::check_trajectories;
 use crate::Result;
 
 /// The devkit's segment lengths in metres.

@@ -5,7 +5,7 @@ use approx::assert_relative_eq;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 use super::*;
-use crate::KittiError;
+use crate::MetricsError;
 
 /// Camera-frame pose at `position` with heading `yaw_rad` about the camera's y axis (KITTI: y points down, the
 /// car drives along z).
@@ -266,34 +266,34 @@ fn bad_input_is_a_typed_error() {
     let short = straight(19, 1.0);
     assert!(matches!(
         evaluate_sequence(&gt, &short),
-        Err(KittiError::LengthMismatch { left: 20, right: 19, .. })
+        Err(MetricsError::LengthMismatch { left: 20, right: 19, .. })
     ));
     // Empty.
     assert!(matches!(
         evaluate_sequence(&[], &[]),
-        Err(KittiError::EmptyTrajectory { trajectory: "ground truth" })
+        Err(MetricsError::EmptyTrajectory { trajectory: "ground truth" })
     ));
     // Non-finite translation in the estimate.
     let mut nan = gt.clone();
     nan[7].translation.vector.y = f64::NAN;
     let err = evaluate_sequence(&gt, &nan).expect_err("NaN");
-    assert!(matches!(err, KittiError::BadPose { trajectory: "estimate", index: 7, .. }), "{err}");
+    assert!(matches!(err, MetricsError::BadPose { trajectory: "estimate", index: 7, .. }), "{err}");
     assert!(err.to_string().contains("non-finite"));
     let mut inf = gt.clone();
     inf[3].translation.vector.x = f64::INFINITY;
     assert!(matches!(
         segment_errors(&inf, &gt),
-        Err(KittiError::BadPose { trajectory: "ground truth", index: 3, .. })
+        Err(MetricsError::BadPose { trajectory: "ground truth", index: 3, .. })
     ));
     // A "rotation" that is not one: a quaternion of norm 2 smuggled in unchecked.
     let mut skew = gt.clone();
     skew[5].rotation = UnitQuaternion::new_unchecked(Quaternion::new(2.0, 0.0, 0.0, 0.0));
     let err = frame_to_frame_errors(&gt, &skew).expect_err("not a rotation");
-    assert!(matches!(err, KittiError::BadPose { index: 5, .. }));
+    assert!(matches!(err, MetricsError::BadPose { index: 5, .. }));
     assert!(err.to_string().contains("not orthonormal"), "{err}");
     // Alignment inputs.
-    assert!(matches!(umeyama_rigid(&[], &[]), Err(KittiError::EmptyTrajectory { .. })));
-    assert!(matches!(umeyama_rigid(&[Vector3::zeros()], &[]), Err(KittiError::LengthMismatch { .. })));
+    assert!(matches!(umeyama_rigid(&[], &[]), Err(MetricsError::EmptyTrajectory { .. })));
+    assert!(matches!(umeyama_rigid(&[Vector3::zeros()], &[]), Err(MetricsError::LengthMismatch { .. })));
 }
 
 #[test]

@@ -1,0 +1,217 @@
+//! Point clouds from anywhere, for lodo: one [`ScanSource`] over
+//!
+//! - a folder of scan files of one format, read in file-name order: KITTI `.bin` (float32 x, y, z, reflectance),
+//!   PCD (`.pcd`: `DATA ascii`, `binary` and `binary_compressed`, with the `pcd-rs` crate), or PLY (`.ply`: ASCII
+//!   and binary, with `ply-rs-bw`);
+//! - an MCAP file (a ROS 2 bag in MCAP storage) with `sensor_msgs/msg/PointCloud2` messages (CDR), one topic:
+//!   the one asked for, or the bag's only point-cloud topic ([`bag`]).
+//!
+//! Every cloud comes out as [`Cloud`]: points `[x, y, z, intensity]` as `f32` in the sensor frame (intensity 0
+//! when the file has none; fields named `intensity`, `reflectance` or `i` are taken, unscaled), and the
+//! acquisition time in seconds where the format has one (bag messages: `header.stamp`; files: none).
+//!
+//! Bad input is a [`PointCloudError`] naming the file (and, in a bag, the topic and message; in a text file the
+//! line where the parser names it), never a panic: truncated or corrupt PCD / PLY / MCAP, a bag without
+//! point clouds, a cloud without `x` / `y` / `z`, unsorted or duplicate message timestamps, an empty cloud.
+//! **Non-finite points** (NaN or infinite in a coordinate or the intensity, as organized clouds and drivers
+//! emit for missing returns) are dropped and counted ([`Cloud::dropped_non_finite`]), as `lodo-kitti` does for
+//! `.bin` scans; a cloud with no finite point left is [`PointCloudError::EmptyCloud`].
+//!
+//! ```no_run
+//! # fn main() -> Result<(), lodo_pointcloud::PointCloudError> {
+//! let source = lodo_pointcloud::ScanSource::open("drive.mcap".as_ref(), None)?;
+//! for i in 0..source.len() {
+//!     let cloud = source.read(i)?;
+//!     println!("{}: {} points at {:?} s", source.frame_name(i), cloud.len(), cloud.stamp_s);
+//! }
+//! # Ok(()) }
+//! ```
+//!
+//! Architecture invariant: depends on `lodo-kitti` only among lodo crates (its `.bin` reader), on neither OpenCV
+//! nor libtorch; it reads point clouds and nothing else (no poses, no calibration, no trajectories).
+
+pub mod bag;
+mod cloud;
+mod error;
+mod pcd;
+mod ply;
+
+use std::path::{Path, PathBuf};
+
+pub use bag::{Bag, decode_point_cloud2};
+pub use cloud::{Cloud, INTENSITY_NAMES};
+pub use error::PointCloudError;
+pub use pcd::{parse_pcd, read_pcd};
+pub use ply::{parse_ply, read_ply};
+
+/// Result alias for this crate.
+pub type Result<T, E = PointCloudError> = std::result::Result<T, E>;
+
+/// The file formats of a scan folder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FileFormat {
+    /// KITTI `.bin`: float32 x, y, z, reflectance per point, little-endian.
+    KittiBin,
+    /// PCL's `.pcd`.
+    Pcd,
+    /// `.ply`.
+    Ply,
+}
+
+impl FileFormat {
+    /// The format of a file name's extension (case-insensitive), if it is one of these.
+    pub fn from_path(path: &Path) -> Option<Self> {
+        let ext = path.extension()?.to_str()?.to_ascii_lowercase();
+        match ext.as_str() {
+            "bin" => Some(Self::KittiBin),
+            "pcd" => Some(Self::Pcd),
+            "ply" => Some(Self::Ply),
+            _ => None,
+        }
+    }
+    /// The extension, without the dot.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Self::KittiBin => "bin",
+            Self::Pcd => "pcd",
+            Self::Ply => "ply",
+        }
+    }
+}
+
+/// Read one scan file of any [`FileFormat`] (by its extension).
+pub fn read_file(path: &Path) -> Result<Cloud> {
+    match FileFormat::from_path(path) {
+        Some(FileFormat::KittiBin) => {
+            let scan = lodo_kitti::read_scan(path)?;
+            if scan.points.is_empty() {
+                return Err(PointCloudError::EmptyCloud {
+                    path: path.to_path_buf(),
+                    at: String::new(),
+                    dropped_non_finite: scan.dropped_non_finite,
+                });
+            }
+            Ok(Cloud { points: scan.points, dropped_non_finite: scan.dropped_non_finite, stamp_s: None })
+        }
+        Some(FileFormat::Pcd) => read_pcd(path),
+        Some(FileFormat::Ply) => read_ply(path),
+        None => Err(PointCloudError::NotASource { path: path.to_path_buf() }),
+    }
+}
+
+/// Where the clouds come from.
+#[derive(Debug)]
+enum Kind {
+    Folder { format: FileFormat, files: Vec<PathBuf> },
+    Bag(Bag),
+}
+
+/// A sequence of point clouds: a folder of scan files or one topic of a bag.
+#[derive(Debug)]
+pub struct ScanSource {
+    path: PathBuf,
+    kind: Kind,
+}
+
+impl ScanSource {
+    /// Open a folder of scan files (every `.bin`, `.pcd` or `.ply` file in it, one format, in name order; other
+    /// files are ignored) or an `.mcap` bag (`topic`: the PointCloud2 topic to read, else the only one).
+    /// A `topic` given for a folder is refused ([`PointCloudError::NotASource`] names the path).
+    pub fn open(path: &Path, topic: Option<&str>) -> Result<Self> {
+        if path.is_dir() {
+            if topic.is_some() {
+                return Err(PointCloudError::NotASource { path: path.to_path_buf() });
+            }
+            return Self::open_folder(path);
+        }
+        let is_mcap =
+            path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
+        if !is_mcap {
+            return Err(PointCloudError::NotASource { path: path.to_path_buf() });
+        }
+        Ok(Self { path: path.to_path_buf(), kind: Kind::Bag(Bag::open(path, topic)?) })
+    }
+
+    fn open_folder(dir: &Path) -> Result<Self> {
+        let mut files = Vec::new();
+        let mut format: Option<FileFormat> = None;
+        for entry in std::fs::read_dir(dir).map_err(|e| PointCloudError::io(dir, e))? {
+            let path = entry.map_err(|e| PointCloudError::io(dir, e))?.path();
+            let Some(f) = FileFormat::from_path(&path).filter(|_| path.is_file()) else { continue };
+            match format {
+                Some(g) if g != f => {
+                    return Err(PointCloudError::MixedFormats {
+                        dir: dir.to_path_buf(),
+                        first: g.extension().into(),
+                        second: f.extension().into(),
+                    });
+                }
+                _ => format = Some(f),
+            }
+            files.push(path);
+        }
+        let Some(format) = format else { return Err(PointCloudError::NoScans { dir: dir.to_path_buf() }) };
+        files.sort();
+        Ok(Self { path: dir.to_path_buf(), kind: Kind::Folder { format, files } })
+    }
+
+    /// The folder or bag.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+    /// Number of clouds.
+    pub fn len(&self) -> usize {
+        match &self.kind {
+            Kind::Folder { files, .. } => files.len(),
+            Kind::Bag(b) => b.len(),
+        }
+    }
+    /// True when there are no clouds (never for an opened source).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// What the source is, for messages: "folder of .pcd files", "bag topic /points".
+    pub fn describe(&self) -> String {
+        match &self.kind {
+            Kind::Folder { format, .. } => format!("folder of .{} files", format.extension()),
+            Kind::Bag(b) => format!("bag topic {}", b.topic()),
+        }
+    }
+    /// The bag topic read (`None` for a folder).
+    pub fn topic(&self) -> Option<&str> {
+        match &self.kind {
+            Kind::Folder { .. } => None,
+            Kind::Bag(b) => Some(b.topic()),
+        }
+    }
+    /// Timestamps of every cloud in seconds, strictly increasing, where the source has them (bags).
+    pub fn stamps_s(&self) -> Option<&[f64]> {
+        match &self.kind {
+            Kind::Folder { .. } => None,
+            Kind::Bag(b) => Some(b.stamps_s()),
+        }
+    }
+    /// A name for cloud `index` in messages: its file, or the bag, topic and message number.
+    pub fn frame_name(&self, index: usize) -> String {
+        match &self.kind {
+            Kind::Folder { files, .. } => {
+                files.get(index).map_or_else(|| format!("frame {index}"), |f| f.display().to_string())
+            }
+            Kind::Bag(b) => format!("{} {} message {index}", self.path.display(), b.topic()),
+        }
+    }
+    /// Read cloud `index`.
+    pub fn read(&self, index: usize) -> Result<Cloud> {
+        match &self.kind {
+            Kind::Folder { files, .. } => {
+                let file = files.get(index).ok_or(PointCloudError::OutOfRange {
+                    path: self.path.clone(),
+                    index,
+                    len: files.len(),
+                })?;
+                read_file(file)
+            }
+            Kind::Bag(b) => b.read(index),
+        }
+    }
+}

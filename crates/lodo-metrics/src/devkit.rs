@@ -18,8 +18,8 @@
 
 use nalgebra::Isometry3;
 
-use crate::check_trajectories;
 use crate::Result;
+use crate::check_trajectories;
 
 /// The devkit's segment lengths in metres.
 pub const SEGMENT_LENGTHS_M: [f64; 8] = [100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0];

@@ -40,6 +40,11 @@
 //! links neither OpenCV nor libtorch.
 
 mod error;
+
+/// The README's example, compiled and run as a doctest.
+#[doc = include_str!("../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeDoctests;
 pub mod ate;
 pub mod devkit;
 pub mod rpe;
@@ -144,8 +149,8 @@ pub fn evaluate_sequence(gt: &[Isometry3<f64>], est: &[Isometry3<f64>]) -> Resul
     let pair_errors = frame_to_frame_errors(gt, est)?;
     let rpe = Rpe::from_pairs(&pair_errors);
     let (gt_from_est, ate_errors_m) = ate_errors(gt, est)?;
-    let ate =
-        Ate::from_errors(&ate_errors_m).ok_or(MetricsError::EmptyTrajectory { trajectory: "ground truth" })?;
+    let ate = Ate::from_errors(&ate_errors_m)
+        .ok_or(MetricsError::EmptyTrajectory { trajectory: "ground truth" })?;
     Ok(SequenceMetrics {
         frames: gt.len(),
         path_length_m,

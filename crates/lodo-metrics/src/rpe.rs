@@ -4,8 +4,8 @@
 
 use nalgebra::Isometry3;
 
-use crate::{check_trajectories, rotation_angle_rad};
 use crate::Result;
+use crate::{check_trajectories, rotation_angle_rad};
 
 /// The error of one consecutive pair of frames.
 #[derive(Debug, Clone, Copy, PartialEq)]

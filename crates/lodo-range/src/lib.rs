@@ -20,6 +20,11 @@
 
 use std::f32::consts::PI;
 
+/// The README's example, compiled and run as a doctest.
+#[doc = include_str!("../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeDoctests;
+
 pub mod fastmath;
 mod ground;
 use fastmath::{floor_small, small_to_u32};

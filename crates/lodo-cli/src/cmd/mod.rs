@@ -5,6 +5,7 @@ pub mod eval;
 pub mod inspect;
 pub mod odometry;
 pub mod preprocess;
+pub mod scans;
 pub mod simulate;
 pub mod train;
 

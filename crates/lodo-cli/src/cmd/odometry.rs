@@ -1,9 +1,11 @@
-//! `lodo odometry --kitti DIR --sequence XX --method M --out poses.txt`: estimate a trajectory frame by frame.
+//! `lodo odometry --kitti DIR --sequence XX --method M --out poses.txt` (or `--scans FOLDER_OR_BAG [--topic NAME]`
+//! instead of `--kitti`/`--sequence`; `--format kitti|tum`): estimate a trajectory frame by frame.
 //!
 //! Each method is an [`Estimator`]: it gets every scan in order and returns, from the second scan on, the motion
 //! of the pair (previous, this) or why there is none. The driver here owns everything else: lazy reading,
-//! fallback to constant velocity when there is no estimate, composing and writing the trajectory (KITTI
-//! camera-frame format), the progress bar, the summary and the comparison with ground truth.
+//! fallback to constant velocity when there is no estimate, composing and writing the trajectory (KITTI or TUM
+//! format; KITTI camera frame for a KITTI sequence, the LiDAR frame for `--scans`, see [`super::scans`]), the
+//! progress bar, the summary and the comparison with ground truth.
 //!
 //! **Adding a method** (e.g. `lodonet`): add a variant to [`Method`], write a struct implementing [`Estimator`]
 //! (see [`MkpEstimator`] for one that uses the MKP front end), and add one arm to [`make_estimator`].
@@ -14,6 +16,8 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use lodo_kitti::{Scan, Sequence};
+
+use super::scans::{Scans, TrajectoryFormat, needs_kitti, write_trajectory};
 use lodo_mkp::{FrontEnd, FrontEndConfig};
 use lodo_register::geometry::relative_error;
 use lodo_register::{
@@ -48,15 +52,26 @@ pub enum Method {
 #[derive(clap::Args)]
 pub struct Args {
     /// Dataset root (holds `sequences/` and optionally `poses/`).
-    #[arg(long)]
-    kitti: PathBuf,
+    #[arg(long, requires = "sequence", required_unless_present = "scans")]
+    kitti: Option<PathBuf>,
     /// Sequence id, e.g. 07.
-    #[arg(long)]
-    sequence: String,
+    #[arg(long, requires = "kitti")]
+    sequence: Option<String>,
+    /// Scans from anywhere instead of a KITTI sequence: a folder of `.bin`, `.pcd` or `.ply` files (name order)
+    /// or an `.mcap` ROS 2 bag with sensor_msgs/msg/PointCloud2 messages. No calibration: the trajectory is
+    /// written in the LiDAR frame.
+    #[arg(long, conflicts_with_all = ["kitti", "sequence"])]
+    scans: Option<PathBuf>,
+    /// The PointCloud2 topic of a `--scans` bag (default: its only point-cloud topic).
+    #[arg(long, requires = "scans")]
+    topic: Option<String>,
+    /// Trajectory file format: `kitti` (3×4 row-major per line) or `tum` (`t x y z qx qy qz qw`).
+    #[arg(long, value_enum, default_value_t = TrajectoryFormat::Kitti)]
+    format: TrajectoryFormat,
     /// The method.
     #[arg(long, value_enum)]
     method: Method,
-    /// Output trajectory (KITTI pose format, camera frame of frame 0).
+    /// Output trajectory (`--format`; camera frame of frame 0 for a KITTI sequence, else LiDAR frame of frame 0).
     #[arg(long)]
     out: PathBuf,
     /// A trained model run folder (for network methods only).
@@ -374,17 +389,17 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
         let model = lodo_model::LodoNet::load(dir)
             .with_context(|| format!("loading the model in {}", dir.display()))?;
         if let Some(cache) = &args.mkp_cache {
-            let path = cache.join(format!("{}.safetensors", args.sequence));
+            let (kitti, sequence) = needs_kitti("--mkp-cache", args.kitti.as_ref(), args.sequence.as_ref())?;
+            let path = cache.join(format!("{sequence}.safetensors"));
             let data = lodo_mkp::SequenceDataset::read(&path)
                 .with_context(|| format!("reading the MKP cache {}", path.display()))?;
-            let seq = Sequence::open(&args.kitti, &args.sequence)
-                .with_context(|| format!("opening sequence {} of {}", args.sequence, args.kitti.display()))?;
+            let seq = Sequence::open(&kitti, &sequence)
+                .with_context(|| format!("opening sequence {sequence} of {}", kitti.display()))?;
             if data.n_pairs() + 1 != seq.len() {
                 anyhow::bail!(
-                    "{}: {} pairs, but sequence {} has {} scans (made from another dataset?)",
+                    "{}: {} pairs, but sequence {sequence} has {} scans (made from another dataset?)",
                     path.display(),
                     data.n_pairs(),
-                    args.sequence,
                     seq.len()
                 );
             }
@@ -404,7 +419,8 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
         anyhow::bail!("--mkp-cache is only used by lodonet");
     }
     if args.method == Method::CvPrior {
-        let next_from_prev = mean_motion(&args.kitti, &args.prior_sequences)?;
+        let (kitti, _) = needs_kitti("--method cv-prior", args.kitti.as_ref(), args.sequence.as_ref())?;
+        let next_from_prev = mean_motion(&kitti, &args.prior_sequences)?;
         return Ok(Box::new(ConstantMotion { next_from_prev, seen_first: false }));
     }
     if !args.prior_sequences.is_empty() {
@@ -443,8 +459,12 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
 
 /// Run `lodo odometry`.
 pub fn run(args: Args) -> Result<()> {
-    let seq = Sequence::open(&args.kitti, &args.sequence)
-        .with_context(|| format!("opening sequence {} of {}", args.sequence, args.kitti.display()))?;
+    let seq = Scans::open(
+        args.kitti.as_deref(),
+        args.sequence.as_deref(),
+        args.scans.as_deref(),
+        args.topic.as_deref(),
+    )?;
     let frames = args.max_frames.map_or(seq.len(), |m| m.min(seq.len()));
     let mut estimator = make_estimator(&args)?;
     let gt = seq.lidar_poses().map(|p| lodo_kitti::next_from_prev(&p[..frames]));
@@ -455,7 +475,7 @@ pub fn run(args: Args) -> Result<()> {
             .context("progress bar template")?
             .progress_chars("=> "),
     );
-    bar.set_prefix(format!("{:?} {}", args.method, args.sequence));
+    bar.set_prefix(format!("{:?} {}", args.method, seq.label()));
 
     let mut world_from_lidar = vec![Isometry3::identity()];
     let mut last_motion = Isometry3::identity();
@@ -467,7 +487,7 @@ pub fn run(args: Args) -> Result<()> {
     let started = Instant::now();
     for i in 0..frames {
         let t0 = Instant::now();
-        seq.scan_into(i, &mut scan)?;
+        seq.read_into(i, &mut scan)?;
         let t1 = Instant::now();
         let estimate = estimator.push(&scan).with_context(|| format!("frame {i}"))?;
         estimate_s += t1.elapsed().as_secs_f64();
@@ -508,14 +528,11 @@ pub fn run(args: Args) -> Result<()> {
     }
     bar.finish_and_clear();
     let wall_s = started.elapsed().as_secs_f64();
-    let cam = lodo_kitti::cam_poses_from_lidar(&world_from_lidar, &seq.calibration().cam_from_lidar);
-    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
-    }
-    lodo_kitti::write_poses(&args.out, &cam).with_context(|| format!("writing {}", args.out.display()))?;
+    let (out_poses, frame) = seq.output_poses(&world_from_lidar);
+    let note = write_trajectory(&args.out, args.format, &out_poses, seq.stamps_s())?;
 
     let pairs = frames.saturating_sub(1);
-    println!("method {:?}, sequence {}: {frames} frames, {pairs} pairs", args.method, args.sequence);
+    println!("method {:?}, {}: {frames} frames, {pairs} pairs", args.method, seq.label());
     println!(
         "  speed: {:.1} frames/s end to end ({:.1} frames/s excluding scan reading; {:.1} ms/frame reading)",
         frames as f64 / wall_s,
@@ -543,6 +560,9 @@ pub fn run(args: Args) -> Result<()> {
             errors.iter().map(|e| e.1.to_degrees()).sum::<f64>() / n
         );
     }
-    println!("  trajectory: {}", args.out.display());
+    println!("  trajectory: {} ({:?} format, {frame})", args.out.display(), args.format);
+    if let Some(note) = note {
+        println!("  note: {note}");
+    }
     Ok(())
 }

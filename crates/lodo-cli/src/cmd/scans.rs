@@ -1,0 +1,173 @@
+//! Where `lodo odometry` gets its scans (a KITTI sequence, or any folder / bag through `lodo-pointcloud`) and how
+//! it writes the trajectory (KITTI or TUM format).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use lodo_kitti::{Scan, Sequence};
+use lodo_pointcloud::ScanSource;
+use nalgebra::Isometry3;
+
+/// The frame period assumed when a source has no timestamps (KITTI's 10 Hz).
+pub const DEFAULT_PERIOD_S: f64 = 0.1;
+
+/// The scans of one run.
+pub enum Scans {
+    /// A KITTI-layout sequence (`--kitti DIR --sequence XX`): calibration, times and maybe ground truth.
+    Kitti(Sequence),
+    /// A folder of scan files or a bag (`--scans PATH [--topic NAME]`): no calibration, no ground truth.
+    Source(ScanSource),
+}
+
+impl Scans {
+    /// Open `--kitti DIR --sequence XX` or `--scans PATH [--topic NAME]` (clap makes sure one of them is given).
+    pub fn open(
+        kitti: Option<&Path>,
+        sequence: Option<&str>,
+        scans: Option<&Path>,
+        topic: Option<&str>,
+    ) -> Result<Self> {
+        if topic.is_some() && scans.is_none() {
+            anyhow::bail!("--topic is only used with --scans (a bag)");
+        }
+        match (kitti, sequence, scans) {
+            (Some(root), Some(id), None) => Ok(Self::Kitti(
+                Sequence::open(root, id)
+                    .with_context(|| format!("opening sequence {id} of {}", root.display()))?,
+            )),
+            (None, None, Some(path)) => Ok(Self::Source(
+                ScanSource::open(path, topic)
+                    .with_context(|| format!("opening the scans {}", path.display()))?,
+            )),
+            _ => anyhow::bail!("give either --kitti DIR --sequence XX or --scans PATH"),
+        }
+    }
+
+    /// A label for messages: the sequence id, or the folder / bag.
+    pub fn label(&self) -> String {
+        match self {
+            Self::Kitti(seq) => seq.id().to_string(),
+            Self::Source(src) => format!("{} ({})", src.path().display(), src.describe()),
+        }
+    }
+
+    /// Number of scans.
+    pub fn len(&self) -> usize {
+        match self {
+            Self::Kitti(seq) => seq.len(),
+            Self::Source(src) => src.len(),
+        }
+    }
+
+    /// Read scan `index` into `scan`.
+    pub fn read_into(&self, index: usize, scan: &mut Scan) -> Result<()> {
+        match self {
+            Self::Kitti(seq) => Ok(seq.scan_into(index, scan)?),
+            Self::Source(src) => {
+                let cloud = src.read(index)?;
+                scan.points = cloud.points;
+                scan.dropped_non_finite = cloud.dropped_non_finite;
+                Ok(())
+            }
+        }
+    }
+
+    /// Ground-truth LiDAR-frame poses (KITTI sequences with `poses/XX.txt` only).
+    pub fn lidar_poses(&self) -> Option<Vec<Isometry3<f64>>> {
+        match self {
+            Self::Kitti(seq) => seq.lidar_poses(),
+            Self::Source(_) => None,
+        }
+    }
+
+    /// Timestamps of the scans in seconds, where the source has them (`times.txt`, bag messages).
+    pub fn stamps_s(&self) -> Option<&[f64]> {
+        match self {
+            Self::Kitti(seq) => seq.times_s(),
+            Self::Source(src) => src.stamps_s(),
+        }
+    }
+
+    /// The trajectory in the frame it is written in: the KITTI camera frame when there is a calibration
+    /// (`cam0_from_cam_i`, what the devkit and evo read beside KITTI ground truth), else the sensor (LiDAR) frame
+    /// of the first scan as estimated (`lidar0_from_lidar_i`).
+    pub fn output_poses(&self, world_from_lidar: &[Isometry3<f64>]) -> (Vec<Isometry3<f64>>, &'static str) {
+        match self {
+            Self::Kitti(seq) => (
+                lodo_kitti::cam_poses_from_lidar(world_from_lidar, &seq.calibration().cam_from_lidar),
+                "KITTI camera frame of scan 0",
+            ),
+            Self::Source(_) => (world_from_lidar.to_vec(), "LiDAR frame of scan 0 (no calibration)"),
+        }
+    }
+}
+
+/// Trajectory file formats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum TrajectoryFormat {
+    /// KITTI pose file: 12 numbers per line, the 3×4 pose row-major.
+    #[default]
+    Kitti,
+    /// TUM RGB-D format: `t x y z qx qy qz qw` per line (t in seconds).
+    Tum,
+}
+
+/// One pose as a TUM line (no newline): `t x y z qx qy qz qw`.
+pub fn format_tum_line(stamp_s: f64, pose: &Isometry3<f64>) -> String {
+    let t = pose.translation.vector;
+    let q = pose.rotation.as_ref().coords; // [x, y, z, w]
+    format!(
+        "{stamp_s:.9} {:.9e} {:.9e} {:.9e} {:.9e} {:.9e} {:.9e} {:.9e}",
+        t.x, t.y, t.z, q.x, q.y, q.z, q.w
+    )
+}
+
+/// Write `poses` as `format` to `out`, atomically (a temp name, then renamed), creating its folder. TUM needs a
+/// time per pose: `stamps_s` when given, else `DEFAULT_PERIOD_S` × frame index (the returned note says so).
+pub fn write_trajectory(
+    out: &Path,
+    format: TrajectoryFormat,
+    poses: &[Isometry3<f64>],
+    stamps_s: Option<&[f64]>,
+) -> Result<Option<String>> {
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+    }
+    let mut note = None;
+    match format {
+        TrajectoryFormat::Kitti => {
+            lodo_kitti::write_poses(out, poses).with_context(|| format!("writing {}", out.display()))?
+        }
+        TrajectoryFormat::Tum => {
+            let stamps: Vec<f64> = match stamps_s {
+                Some(s) if s.len() >= poses.len() => s[..poses.len()].to_vec(),
+                _ => {
+                    note = Some(format!(
+                        "the scans have no timestamps: TUM times are {DEFAULT_PERIOD_S} s × frame index"
+                    ));
+                    (0..poses.len()).map(|i| i as f64 * DEFAULT_PERIOD_S).collect()
+                }
+            };
+            let mut text = String::new();
+            for (t, p) in stamps.iter().zip(poses) {
+                text.push_str(&format_tum_line(*t, p));
+                text.push('\n');
+            }
+            lodo_kitti::write_atomic(out, text.as_bytes())
+                .with_context(|| format!("writing {}", out.display()))?
+        }
+    }
+    Ok(note)
+}
+
+/// `PathBuf` helper for error messages of options that need a KITTI dataset.
+pub fn needs_kitti(
+    flag: &str,
+    kitti: Option<&PathBuf>,
+    sequence: Option<&String>,
+) -> Result<(PathBuf, String)> {
+    match (kitti, sequence) {
+        (Some(k), Some(s)) => Ok((k.clone(), s.clone())),
+        _ => anyhow::bail!("{flag} needs a KITTI dataset (--kitti DIR --sequence XX), not --scans"),
+    }
+}

@@ -7,6 +7,7 @@ pub mod floor;
 pub mod inspect;
 pub mod odometry;
 pub mod preprocess;
+pub mod scans;
 pub mod simulate;
 pub mod train;
 

@@ -14,7 +14,7 @@ pub const DEFAULT_PERIOD_S: f64 = 0.1;
 /// The scans of one run.
 pub enum Scans {
     /// A KITTI-layout sequence (`--kitti DIR --sequence XX`): calibration, times and maybe ground truth.
-    Kitti(Sequence),
+    Kitti(Box<Sequence>),
     /// A folder of scan files or a bag (`--scans PATH [--topic NAME]`): no calibration, no ground truth.
     Source(ScanSource),
 }
@@ -31,10 +31,10 @@ impl Scans {
             anyhow::bail!("--topic is only used with --scans (a bag)");
         }
         match (kitti, sequence, scans) {
-            (Some(root), Some(id), None) => Ok(Self::Kitti(
+            (Some(root), Some(id), None) => Ok(Self::Kitti(Box::new(
                 Sequence::open(root, id)
                     .with_context(|| format!("opening sequence {id} of {}", root.display()))?,
-            )),
+            ))),
             (None, None, Some(path)) => Ok(Self::Source(
                 ScanSource::open(path, topic)
                     .with_context(|| format!("opening the scans {}", path.display()))?,

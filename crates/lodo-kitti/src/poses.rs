@@ -81,3 +81,40 @@ pub fn cam_poses_from_lidar(
 pub fn next_from_prev(world_from_frame: &[Isometry3<f64>]) -> Vec<Isometry3<f64>> {
     world_from_frame.windows(2).map(|w| w[1].inverse() * w[0]).collect()
 }
+
+/// The inverse of [`next_from_prev`]: absolute poses `world_from_frame` (frame 0 = the world) from frame-to-frame
+/// motions, one more pose than motions.
+pub fn poses_from_motions(next_from_prev: &[Isometry3<f64>]) -> Vec<Isometry3<f64>> {
+    let mut poses = Vec::with_capacity(next_from_prev.len() + 1);
+    poses.push(Isometry3::identity());
+    for m in next_from_prev {
+        let last = poses[poses.len() - 1];
+        poses.push(last * m.inverse());
+    }
+    poses
+}
+
+#[cfg(test)]
+mod motion_tests {
+    use super::*;
+    use nalgebra::{Translation3, UnitQuaternion};
+
+    #[test]
+    fn poses_from_motions_inverts_next_from_prev() {
+        let poses: Vec<Isometry3<f64>> = (0..6)
+            .map(|i| {
+                let k = f64::from(i);
+                Isometry3::from_parts(
+                    Translation3::new(0.8 * k, 0.05 * k * k, -0.01 * k),
+                    UnitQuaternion::from_euler_angles(0.001 * k, -0.002 * k, 0.03 * k),
+                )
+            })
+            .collect();
+        let back = poses_from_motions(&next_from_prev(&poses));
+        assert_eq!(back.len(), poses.len());
+        for (a, b) in poses.iter().zip(&back) {
+            assert!((a.to_homogeneous() - b.to_homogeneous()).abs().max() < 1e-12);
+        }
+        assert_eq!(poses_from_motions(&[]), vec![Isometry3::identity()]);
+    }
+}

@@ -26,15 +26,6 @@ fn cpu_s() -> Option<f64> {
     Some(ticks / 100.0) // USER_HZ is 100 on Linux
 }
 
-fn compose(motions: &[Isometry3<f64>]) -> Vec<Isometry3<f64>> {
-    let mut poses = vec![Isometry3::identity()];
-    for m in motions {
-        let last = poses[poses.len() - 1];
-        poses.push(last * m.inverse());
-    }
-    poses
-}
-
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.len() < 3 {
@@ -84,7 +75,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let cv_prior = vec![prior; n];
 
-    let gt_poses = compose(&gt);
+    let gt_poses = lodo_kitti::poses_from_motions(&gt);
     println!(
         "test sequence {} ({} pairs, {:.0} real MKPs/pair); LodoNet fell back to constant velocity on {fallbacks} pairs; \
          inference {:.2} ms/pair wall, {} process CPU (all threads)",
@@ -103,7 +94,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ("cv-oracle (previous GT motion)", &cv_oracle),
         ("cv-prior (mean training motion)", &cv_prior),
     ] {
-        let poses = compose(motions);
+        let poses = lodo_kitti::poses_from_motions(motions);
         let m = evaluate_sequence(&gt_poses, &poses)?;
         let mut t: Vec<f64> = m.pair_errors.iter().map(|e| e.t_err_m).collect();
         t.sort_by(f64::total_cmp);

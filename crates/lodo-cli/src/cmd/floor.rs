@@ -68,15 +68,6 @@ struct Floor {
     dz_ahead_by_elevation: [Mean; ELEVATION_BINS_DEG.len()],
 }
 
-fn compose(motions: &[Isometry3<f64>]) -> Vec<Isometry3<f64>> {
-    let mut poses = vec![Isometry3::identity()];
-    for m in motions {
-        let last = poses[poses.len() - 1];
-        poses.push(last * m.inverse());
-    }
-    poses
-}
-
 fn floor(ds: &SequenceDataset, threshold_m: f32) -> Result<Floor> {
     let (Some(res), Some(gt)) = (ds.residual_m.as_ref(), ds.next_from_prev.as_ref()) else {
         bail!(
@@ -127,7 +118,8 @@ fn floor(ds: &SequenceDataset, threshold_m: f32) -> Result<Floor> {
         est.push(m);
     }
     let n = gt.len().max(1) as f64;
-    let metrics = evaluate_sequence(&compose(gt), &compose(&est))?;
+    let metrics =
+        evaluate_sequence(&lodo_kitti::poses_from_motions(gt), &lodo_kitti::poses_from_motions(&est))?;
     let k = metrics.pair_errors.len().max(1) as f64;
     Ok(Floor {
         pairs: gt.len(),

@@ -91,7 +91,7 @@ pub struct Args {
     /// `models/lodonet-sim`, trained on simulated data only (its MODEL_CARD.md has its figures).
     #[arg(long)]
     model: Option<PathBuf>,
-    /// lodonet only: take each pair's MKPs from this `lodo preprocess` cache (`DIR/XX.safetensors`, made with
+    /// Network methods only: take each pair's MKPs from this `lodo preprocess` cache (`DIR/XX.safetensors`, made with
     /// the same front-end preset) instead of running the front end again — the same rows, so the same
     /// trajectory, in a fraction of the time (for ablations over many models).
     #[arg(long)]

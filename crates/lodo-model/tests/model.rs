@@ -156,6 +156,15 @@ fn write_dataset(dir: &std::path::Path) {
     }
 }
 
+/// The two synthetic sequences of [`write_dataset`], written to a temporary folder and read back (the folder lives
+/// as long as the returned guard).
+fn dataset_on_disk() -> (tempfile::TempDir, Vec<lodo_model::data::MkpSequence>) {
+    let dir = tempfile::tempdir().unwrap();
+    write_dataset(dir.path());
+    let seqs = load_sequences(dir.path(), &["00".into(), "01".into()]).unwrap();
+    (dir, seqs)
+}
+
 #[test]
 fn tiny_batch_can_be_overfit() {
     let _rng = torch_rng();
@@ -182,9 +191,7 @@ fn tiny_batch_can_be_overfit() {
 #[test]
 fn training_is_deterministic_resumes_exactly_and_checkpoints_reload_bit_identically() {
     let _rng = torch_rng();
-    let data_dir = tempfile::tempdir().unwrap();
-    write_dataset(data_dir.path());
-    let seqs = load_sequences(data_dir.path(), &["00".into(), "01".into()]).unwrap();
+    let (_data_dir, seqs) = dataset_on_disk();
     let (tr, va) = seqs.split_at(1);
     let data = TrainData { train: tr, val: va };
     let mut c = tiny();
@@ -434,9 +441,7 @@ fn streaming_odometry_counts_fallbacks() {
 #[test]
 fn per_network_stopping_freezes_each_network_at_its_best_epoch_and_resumes_exactly() {
     let _rng = torch_rng();
-    let data_dir = tempfile::tempdir().unwrap();
-    write_dataset(data_dir.path());
-    let seqs = load_sequences(data_dir.path(), &["00".into(), "01".into()]).unwrap();
+    let (_data_dir, seqs) = dataset_on_disk();
     let (tr, va) = seqs.split_at(1);
     let data = TrainData { train: tr, val: va };
     let mut c = tiny();

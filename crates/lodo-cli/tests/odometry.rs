@@ -66,7 +66,7 @@ fn cv_prior_and_icp_on_a_simulated_pair_of_sequences() {
             "--voxel-m is not used",
         ),
         (vec!["--method", "icp-po2pl", "--preset", "light"], "--preset is not used"),
-        (vec!["--method", "mkp-ransac", "--local-map-scans", "3"], "--local-map-scans is not used"),
+        (vec!["--method", "mkp-ransac", "--local-map-scans", "3"], "is not used by MkpRansac"),
         (
             vec!["--method", "icp-po2pl", "--mkp-cache", "cache"],
             "--mkp-cache is only used by the network methods",

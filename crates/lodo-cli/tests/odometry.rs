@@ -57,6 +57,21 @@ fn cv_prior_and_icp_on_a_simulated_pair_of_sequences() {
     // ICP sees the scans, the prior does not: it must be far better than repeating another drive's mean motion.
     assert!(icp_cm < 5.0 && icp_cm < cv_cm, "icp {icp_cm} cm vs cv-prior {cv_cm} cm");
 
+    // `--map voxel` registers against the persistent voxel map: as accurate on six frames, and not the window's
+    // trajectory (until session 5 the flag was parsed but the window was used either way).
+    let voxel = lodo()
+        .args(["odometry", "--method", "icp-po2pl", "--map", "voxel", "--sequence", "01", "--kitti"])
+        .arg(&data)
+        .arg("--out")
+        .arg(dir.path().join("icp-voxel.txt"))
+        .output()
+        .unwrap();
+    assert!(voxel.status.success(), "{}", String::from_utf8_lossy(&voxel.stderr));
+    let voxel_cm = mean_error_cm(&String::from_utf8_lossy(&voxel.stdout));
+    assert!(voxel_cm < 5.0, "icp-po2pl --map voxel: {voxel_cm} cm");
+    let read = |name: &str| std::fs::read_to_string(dir.path().join(name)).unwrap();
+    assert_ne!(read("icp.txt"), read("icp-voxel.txt"), "--map voxel gave the window's trajectory");
+
     for (args, needle) in [
         (vec!["--method", "cv-prior"], "--prior-sequences"),
         (vec!["--method", "icp-po2pl", "--prior-sequences", "00"], "only used by cv-prior"),

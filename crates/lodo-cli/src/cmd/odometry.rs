@@ -21,8 +21,8 @@ use super::scans::{Scans, TrajectoryFormat, needs_kitti, write_trajectory};
 use lodo_mkp::{FrontEnd, FrontEndConfig};
 use lodo_register::geometry::relative_error;
 use lodo_register::{
-    IcpMethod, IcpOdometry, IcpOdometryConfig, LinearizedConfig, RansacConfig, Registration, linearized,
-    ransac,
+    IcpMethod, IcpOdometry, IcpOdometryConfig, LinearizedConfig, RansacConfig, Registration, VoxelMapConfig,
+    linearized, ransac,
 };
 use nalgebra::Isometry3;
 
@@ -408,11 +408,8 @@ fn icp_config(method: IcpMethod, args: &Args) -> IcpOdometryConfig {
     if method == IcpMethod::PointToPoint {
         cfg.local_map_scans = 1;
     }
-    let map =
-        args.map.unwrap_or(if method == IcpMethod::PointToPoint { MapKind::Window } else { MapKind::Voxel });
-    if map == MapKind::Window {
-        cfg.voxel_map = None;
-    }
+    let map = args.map.unwrap_or(MapKind::Window);
+    cfg.voxel_map = (map == MapKind::Voxel).then(VoxelMapConfig::default);
     if let Some(n) = args.local_map_scans {
         cfg.local_map_scans = n.max(1);
     }

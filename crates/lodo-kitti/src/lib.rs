@@ -43,7 +43,9 @@ pub use poses::{
     cam_poses_from_lidar, check_rotation, format_pose_line, lidar_poses_from_cam, next_from_prev,
     poses_from_motions, read_poses, write_poses,
 };
-pub use scan::{Scan, read_labels, read_scan, read_scan_into, write_labels, write_scan};
+pub use scan::{
+    KITTI_VERTICAL_OFFSET_DEG, Scan, read_labels, read_scan, read_scan_into, write_labels, write_scan,
+};
 pub use sequence::{Sequence, list_sequences};
 
 /// Result alias for this crate.

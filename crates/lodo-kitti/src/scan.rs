@@ -25,7 +25,31 @@ impl Scan {
     pub fn xyz(&self) -> impl ExactSizeIterator<Item = [f32; 3]> + '_ {
         self.points.iter().map(|p| [p[0], p[1], p[2]])
     }
+
+    /// Raise every point's elevation by `offset_rad` about the sensor (range and azimuth unchanged): the
+    /// correction of the HDL-64E intrinsic calibration error in KITTI's odometry scans, whose points lie about
+    /// [`KITTI_VERTICAL_OFFSET_DEG`] too low (Deschaud, IMLS-SLAM, ICRA 2018; KISS-ICP applies the same value to
+    /// KITTI). Points on the sensor's vertical axis are left as they are. Never for simulated scans: they have
+    /// no such error.
+    pub fn correct_vertical_angle(&mut self, offset_rad: f64) {
+        let (sin, cos) = offset_rad.sin_cos();
+        for p in &mut self.points {
+            let (x, y, z) = (f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+            let horizontal = x.hypot(y);
+            if horizontal <= f64::EPSILON {
+                continue;
+            }
+            // Rotate (horizontal, z) in the point's vertical plane: elevation + offset.
+            let (h, z) = (horizontal * cos - z * sin, horizontal * sin + z * cos);
+            let k = h / horizontal;
+            *p = [(x * k) as f32, (y * k) as f32, z as f32, p[3]];
+        }
+    }
 }
+
+/// The elevation error of KITTI's HDL-64E scans, degrees: their points lie this much too low
+/// ([`Scan::correct_vertical_angle`]).
+pub const KITTI_VERTICAL_OFFSET_DEG: f64 = 0.205;
 
 /// Read a KITTI `.bin` scan.
 pub fn read_scan(path: &Path) -> Result<Scan> {
@@ -95,4 +119,37 @@ pub fn read_labels(path: &Path, expected_points: Option<usize>) -> Result<Vec<u3
 pub fn write_labels(path: &Path, labels: &[u32]) -> Result<()> {
     let bytes: Vec<u8> = labels.iter().flat_map(|l| l.to_le_bytes()).collect();
     write_atomic(path, &bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn elevation_deg(p: &[f32; 4]) -> f64 {
+        f64::from(p[2]).atan2(f64::from(p[0]).hypot(f64::from(p[1]))).to_degrees()
+    }
+
+    /// The correction adds the offset to every elevation, keeps range and azimuth, and leaves points on the
+    /// vertical axis (no azimuth) alone.
+    #[test]
+    fn vertical_correction_raises_elevation_only() {
+        let points = vec![
+            [10.0, 0.0, 0.0, 0.5],
+            [-3.0, 4.0, -1.7, 0.1],
+            [20.0, -35.0, 2.0, 0.9],
+            [0.0, 0.0, 2.0, 0.3],
+        ];
+        let mut scan = Scan { points: points.clone(), dropped_non_finite: 0 };
+        scan.correct_vertical_angle(KITTI_VERTICAL_OFFSET_DEG.to_radians());
+        for (a, b) in points.iter().zip(&scan.points).take(3) {
+            let range = |p: &[f32; 4]| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+            assert!((range(a) - range(b)).abs() < 1e-4, "{a:?} -> {b:?}");
+            let azimuth = |p: &[f32; 4]| f64::from(p[1]).atan2(f64::from(p[0]));
+            assert!((azimuth(a) - azimuth(b)).abs() < 1e-6, "{a:?} -> {b:?}");
+            let d = elevation_deg(b) - elevation_deg(a);
+            assert!((d - KITTI_VERTICAL_OFFSET_DEG).abs() < 1e-4, "{a:?} -> {b:?}: {d}°");
+            assert_eq!(a[3], b[3]);
+        }
+        assert_eq!(scan.points[3], points[3]);
+    }
 }

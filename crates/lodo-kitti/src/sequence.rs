@@ -18,6 +18,8 @@ pub struct Sequence {
     times_s: Option<Vec<f64>>,
     poses_path: Option<PathBuf>,
     cam_poses: Option<Vec<Isometry3<f64>>>,
+    /// Elevation correction applied to every scan read, radians (0: none).
+    vertical_correction_rad: f64,
 }
 
 /// The sequence ids (folder names under `ROOT/sequences`) of a dataset, sorted.
@@ -129,7 +131,34 @@ impl Sequence {
             (None, None)
         };
 
-        Ok(Self { id: id.to_string(), dir, scan_paths, calibration, times_s, poses_path, cam_poses })
+        Ok(Self {
+            id: id.to_string(),
+            dir,
+            scan_paths,
+            calibration,
+            times_s,
+            poses_path,
+            cam_poses,
+            vertical_correction_rad: 0.0,
+        })
+    }
+
+    /// Apply [`Scan::correct_vertical_angle`] with this offset (radians) to every scan read from now on (for
+    /// real KITTI scans: [`crate::KITTI_VERTICAL_OFFSET_DEG`]); 0 turns it off.
+    pub fn set_vertical_correction_rad(&mut self, offset_rad: f64) {
+        self.vertical_correction_rad = offset_rad;
+    }
+
+    /// The elevation correction applied to the scans read, radians.
+    pub fn vertical_correction_rad(&self) -> f64 {
+        self.vertical_correction_rad
+    }
+
+    fn corrected(&self, mut scan: Scan) -> Scan {
+        if self.vertical_correction_rad != 0.0 {
+            scan.correct_vertical_angle(self.vertical_correction_rad);
+        }
+        scan
     }
 
     /// The sequence id ("00", "07", …).
@@ -178,15 +207,19 @@ impl Sequence {
     }
     /// Read scan `index`.
     pub fn scan(&self, index: usize) -> Result<Scan> {
-        read_scan(self.scan_path(index)?)
+        read_scan(self.scan_path(index)?).map(|s| self.corrected(s))
     }
     /// Read scan `index` into `scan`, reusing its allocation.
     pub fn scan_into(&self, index: usize, scan: &mut Scan) -> Result<()> {
-        read_scan_into(self.scan_path(index)?, scan)
+        read_scan_into(self.scan_path(index)?, scan)?;
+        if self.vertical_correction_rad != 0.0 {
+            scan.correct_vertical_angle(self.vertical_correction_rad);
+        }
+        Ok(())
     }
     /// Iterate over the scans lazily, one file read per step.
     pub fn scans(&self) -> impl ExactSizeIterator<Item = Result<Scan>> + '_ {
-        self.scan_paths.iter().map(|p| read_scan(p))
+        self.scan_paths.iter().map(|p| read_scan(p).map(|s| self.corrected(s)))
     }
     /// The SemanticKITTI label file of scan `index`, when it exists.
     pub fn labels_path(&self, index: usize) -> Option<PathBuf> {

@@ -1,7 +1,6 @@
 //! `lodo dataset --kitti DIR [--sequences 00,04]`: open every sequence, check it, print a summary.
 
 use anyhow::Result;
-use lodo_kitti::Sequence;
 
 /// Arguments of `lodo dataset`.
 #[derive(clap::Args)]
@@ -24,7 +23,7 @@ pub fn run(args: Args) -> Result<()> {
         "seq", "scans", "duration", "path [m]", "pts/scan", "non-finite"
     );
     for id in ids {
-        let seq = Sequence::open(&args.data.kitti, &id)?;
+        let seq = args.data.open(&id)?;
         let duration = seq.times_s().and_then(|t| t.last().copied()).map(|t| format!("{t:.1} s"));
         let path_m = seq.lidar_poses().map(|p| {
             p.windows(2).map(|w| (w[1].translation.vector - w[0].translation.vector).norm()).sum::<f64>()

@@ -132,6 +132,8 @@ pub struct Args {
     /// shipped LodoNet was trained on MKPs without it).
     #[arg(long)]
     vertical_slide: Option<bool>,
+    #[command(flatten)]
+    correction: super::KittiCorrection,
     /// Print one line per pair.
     #[arg(long)]
     verbose: bool,
@@ -496,8 +498,16 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
             let path = cache.join(format!("{sequence}.safetensors"));
             let data = lodo_mkp::SequenceDataset::read(&path)
                 .with_context(|| format!("reading the MKP cache {}", path.display()))?;
-            let seq = Sequence::open(&kitti, &sequence)
-                .with_context(|| format!("opening sequence {sequence} of {}", kitti.display()))?;
+            let seq = args.correction.open(&kitti, &sequence)?;
+            let cached_deg: f64 =
+                data.metadata.get("kitti_vertical_correction_deg").map_or(Ok(0.0), |v| v.parse())?;
+            let deg = args.correction.kitti_vertical_correction_deg;
+            if cached_deg != deg {
+                anyhow::bail!(
+                    "{}: made with --kitti-vertical-correction-deg {cached_deg}, but {deg} is asked for here",
+                    path.display()
+                );
+            }
             if data.n_pairs() + 1 != seq.len() {
                 anyhow::bail!(
                     "{}: {} pairs, but sequence {sequence} has {} scans (made from another dataset?)",
@@ -586,6 +596,7 @@ pub fn run(args: Args) -> Result<()> {
         args.sequence.as_deref(),
         args.scans.as_deref(),
         args.topic.as_deref(),
+        &args.correction,
     )?;
     let frames = args.max_frames.map_or(seq.len(), |m| m.min(seq.len()));
     let mut estimator = make_estimator(&args)?;

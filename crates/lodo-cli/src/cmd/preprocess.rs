@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use lodo_kitti::{Sequence, next_from_prev};
+use lodo_kitti::next_from_prev;
 use lodo_mkp::{
     DEFAULT_RESIDUAL_THRESHOLD_M, FrameFeatures, FrameProcessor, FrontEndConfig, PairResult, Preset,
     SequenceDataset, match_frames,
@@ -50,7 +50,7 @@ pub fn run(args: Args) -> Result<()> {
             println!("{id}: {} exists, skipped (use --force to recompute)", path.display());
             continue;
         }
-        let seq = Sequence::open(&args.data.kitti, &id)?;
+        let seq = args.data.open(&id)?;
         let gt = seq.lidar_poses().map(|p| next_from_prev(&p));
         let n = seq.len();
         let bar = ProgressBar::new(n as u64);
@@ -64,6 +64,10 @@ pub fn run(args: Args) -> Result<()> {
         dataset.metadata.insert("sequence".into(), id.clone());
         dataset.metadata.insert("preset".into(), preset.to_string());
         dataset.metadata.insert("config".into(), format!("{config:?}"));
+        dataset.metadata.insert(
+            "kitti_vertical_correction_deg".into(),
+            args.data.correction.kitti_vertical_correction_deg.to_string(),
+        );
         let mut prev: Option<FrameFeatures> = None;
         let (mut real, mut good, mut with_mkps) = (0usize, 0usize, 0usize);
         for chunk_start in (0..n).step_by(CHUNK) {

@@ -26,15 +26,16 @@ impl Scans {
         sequence: Option<&str>,
         scans: Option<&Path>,
         topic: Option<&str>,
+        correction: &super::KittiCorrection,
     ) -> Result<Self> {
         if topic.is_some() && scans.is_none() {
             anyhow::bail!("--topic is only used with --scans (a bag)");
         }
+        if scans.is_some() && correction.kitti_vertical_correction_deg != 0.0 {
+            anyhow::bail!("--kitti-vertical-correction-deg is only used with --kitti (KITTI sequences)");
+        }
         match (kitti, sequence, scans) {
-            (Some(root), Some(id), None) => Ok(Self::Kitti(Box::new(
-                Sequence::open(root, id)
-                    .with_context(|| format!("opening sequence {id} of {}", root.display()))?,
-            ))),
+            (Some(root), Some(id), None) => Ok(Self::Kitti(Box::new(correction.open(root, id)?))),
             (None, None, Some(path)) => Ok(Self::Source(
                 ScanSource::open(path, topic)
                     .with_context(|| format!("opening the scans {}", path.display()))?,

@@ -77,7 +77,11 @@ pub struct IcpOdometryConfig {
     /// it loses the demo's simulated test drive after 25 frames (docs/methods.md), where the window does not.
     pub voxel_map: Option<VoxelMapConfig>,
     /// Without [`Self::voxel_map`]: register each scan against the union of this many previous scans, carried into the latest scan's frame
-    /// with the estimated motion (a small local map, as KISS-ICP keeps); 1 = plain scan-to-scan.
+    /// with the estimated motion (a local map; KISS-ICP keeps a persistent one); 1 = plain scan-to-scan.
+    /// Default 20, chosen on the demo's simulated test drive (1600 frames, `icp-po2pl`, devkit drift): 5 scans
+    /// 0.79 % / 0.33 °/100 m, 10 0.43 / 0.18, 20 0.26 / 0.11, 30 0.19 / 0.08, 40 0.16 / 0.07, at 1, 0.92,
+    /// 0.71, 0.56 and 0.35 × the frames/s of 5 scans (the target grid is rebuilt from the whole window every
+    /// scan); 20 is the longest window that keeps `icp-po2pl` at twice KISS-ICP's frames/s (docs/methods.md).
     pub local_map_scans: usize,
     /// Each scan enters the local map thinned to one point per voxel of this edge, metres (bounds the cost of
     /// rebuilding the map's target grid every scan).
@@ -104,7 +108,7 @@ impl Default for IcpOdometryConfig {
             max_correspondence_m: 1.0,
             deskew: false,
             voxel_map: None,
-            local_map_scans: 5,
+            local_map_scans: 20,
             local_map_voxel_m: 0.3,
             start_method: Some(IcpMethod::Gicp),
         }

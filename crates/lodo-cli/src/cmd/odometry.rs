@@ -114,7 +114,7 @@ pub struct Args {
     /// updated with every scan (not the default: it loses the demo's simulated test drive, docs/methods.md).
     #[arg(long, value_enum)]
     map: Option<MapKind>,
-    /// Scans in the window map (not with `--map voxel`; 1 = scan-to-scan). Default: 5, but 1 for icp-po2po
+    /// Scans in the window map (not with `--map voxel`; 1 = scan-to-scan). Default: 20 (docs/methods.md), but 1 for icp-po2po
     /// (point-to-point against the centroids of a multi-scan map is biased by the map's sampling: 6.7 → 19.7 cm
     /// on a simulated sequence).
     #[arg(long)]

@@ -239,6 +239,7 @@ fn register_to(
         return Err(RegisterError::InvalidInput("non-finite initial guess".into()));
     }
     let mut pose = guess_next_from_prev.inverse(); // prev_from_next
+    pose.rotation.renormalize();
     let origin = if about_sensor { pose.translation.vector } else { Vector3::zeros() };
     let to_origin = Translation3::from(origin);
     let scale = next.mean_range_m;
@@ -267,6 +268,9 @@ fn register_to(
         } else {
             exp_increment(&delta) * pose
         };
+        // Products of unit quaternions drift off the unit sphere; a guess composed from a long chain of poses
+        // (the voxel map's frame) brings its own drift, which a non-unit rotation then scales into the map.
+        pose.rotation.renormalize_fast();
         let step = delta.fixed_rows::<3>(0).norm() * scale.max(1.0) + delta.fixed_rows::<3>(3).norm();
         if step < config.tolerance_m {
             converged = true;

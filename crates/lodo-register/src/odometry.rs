@@ -371,7 +371,11 @@ impl IcpOdometry {
         };
         self.last_motion = motion;
         if let (Some(map), Some(kept)) = (self.voxel_map.as_mut(), kept.as_ref()) {
-            let map_from_next = self.map_from_prev * motion.inverse();
+            let mut map_from_next = self.map_from_prev * motion.inverse();
+            // A pose composed scan after scan: keep its quaternion unit (unrenormalized, the error of each
+            // product feeds back through the next guess and grows threefold per scan: a 0.2 % scale of the
+            // map's rotations after 27 scans, which lost the track).
+            map_from_next.rotation.renormalize();
             map.insert(kept, &map_from_next);
             map.prune(&map_from_next.translation.vector);
             self.map_from_prev = map_from_next;

@@ -400,3 +400,32 @@ fn prepared_scans_must_be_pushed_in_turn() {
     let step = odo.push_prepared(c, None).unwrap().unwrap();
     assert!(step.estimate.is_ok(), "{:?}", step.estimate);
 }
+
+/// A persistent voxel map over 36 scans: every motion's rotation stays a unit quaternion and the track holds.
+/// The map's frame is a pose composed scan after scan, and the next guess is built from it: without
+/// renormalising, the quaternion's norm error grew threefold per scan (10⁻¹⁶ → 0.2 % by scan 27), a scale in
+/// every rotation that lost the demo's simulated drive at frame 25.
+#[test]
+fn voxel_map_poses_stay_rigid_over_many_scans() {
+    use lodo_register::{IcpOdometry, IcpOdometryConfig, VoxelMapConfig};
+    let world = street(41, false);
+    let step = motion(0.3, 0.0, [0.5, 0.01, 0.0]); // prev_from_next
+    let mut odo = IcpOdometry::new(IcpOdometryConfig {
+        voxel_map: Some(VoxelMapConfig::default()),
+        ..Default::default()
+    })
+    .unwrap();
+    let mut world_from_sensor = Isometry3::translation(-12.0, 0.0, 0.0);
+    let mut worst_norm_error = 0.0f64;
+    for i in 0..36 {
+        if let Some(s) = odo.push(view(&world, &world_from_sensor, 0.01, 500 + i)).unwrap() {
+            assert!(s.estimate.is_ok(), "scan {i}: {:?}", s.estimate);
+            worst_norm_error =
+                worst_norm_error.max((s.next_from_prev.rotation.into_inner().norm() - 1.0).abs());
+            let (t, r) = err(&s.next_from_prev, &step.inverse());
+            assert!(t < 0.05 && r < 0.1f64.to_radians(), "scan {i}: t {t} m, r {}°", r.to_degrees());
+        }
+        world_from_sensor *= step;
+    }
+    assert!(worst_norm_error < 1e-9, "a motion's quaternion is {worst_norm_error:e} off unit norm");
+}

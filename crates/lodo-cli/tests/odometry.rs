@@ -57,20 +57,25 @@ fn cv_prior_and_icp_on_a_simulated_pair_of_sequences() {
     // ICP sees the scans, the prior does not: it must be far better than repeating another drive's mean motion.
     assert!(icp_cm < 5.0 && icp_cm < cv_cm, "icp {icp_cm} cm vs cv-prior {cv_cm} cm");
 
-    // `--map voxel` registers against the persistent voxel map: as accurate on six frames, and not the window's
-    // trajectory (until session 5 the flag was parsed but the window was used either way).
-    let voxel = lodo()
-        .args(["odometry", "--method", "icp-po2pl", "--map", "voxel", "--sequence", "01", "--kitti"])
+    // The default target is the persistent voxel map; `--map window` is the window of the last scans: as
+    // accurate on six frames, and another trajectory (in session 4's merge `--map` was parsed but ignored).
+    let window = lodo()
+        .args(["odometry", "--method", "icp-po2pl", "--map", "window", "--local-map-scans", "3"])
+        .args(["--sequence", "01", "--kitti"])
         .arg(&data)
         .arg("--out")
-        .arg(dir.path().join("icp-voxel.txt"))
+        .arg(dir.path().join("icp-window.txt"))
         .output()
         .unwrap();
-    assert!(voxel.status.success(), "{}", String::from_utf8_lossy(&voxel.stderr));
-    let voxel_cm = mean_error_cm(&String::from_utf8_lossy(&voxel.stdout));
-    assert!(voxel_cm < 5.0, "icp-po2pl --map voxel: {voxel_cm} cm");
+    assert!(window.status.success(), "{}", String::from_utf8_lossy(&window.stderr));
+    let window_cm = mean_error_cm(&String::from_utf8_lossy(&window.stdout));
+    assert!(window_cm < 5.0, "icp-po2pl --map window: {window_cm} cm");
     let read = |name: &str| std::fs::read_to_string(dir.path().join(name)).unwrap();
-    assert_ne!(read("icp.txt"), read("icp-voxel.txt"), "--map voxel gave the window's trajectory");
+    assert_ne!(
+        read("icp.txt"),
+        read("icp-window.txt"),
+        "the default target is the window, not the voxel map"
+    );
 
     for (args, needle) in [
         (vec!["--method", "cv-prior"], "--prior-sequences"),
@@ -82,6 +87,7 @@ fn cv_prior_and_icp_on_a_simulated_pair_of_sequences() {
         ),
         (vec!["--method", "icp-po2pl", "--preset", "light"], "--preset is not used"),
         (vec!["--method", "mkp-ransac", "--local-map-scans", "3"], "is not used by MkpRansac"),
+        (vec!["--method", "icp-po2pl", "--local-map-scans", "3"], "only with the window map"),
         (
             vec!["--method", "icp-po2pl", "--mkp-cache", "cache"],
             "--mkp-cache is only used by the network methods",

@@ -72,9 +72,10 @@ pub struct IcpOdometryConfig {
     /// its azimuth (the sweep starting and ending behind the sensor, as on KITTI's HDL-64E); off by default.
     pub deskew: bool,
     /// Register each scan against a persistent voxel map of everything seen within its pruning distance, updated
-    /// with every registered scan; `None` (the default): against the window of the last
-    /// [`Self::local_map_scans`] scans (and then only those two settings below apply). Not the default because
-    /// it loses the demo's simulated test drive after 25 frames (docs/methods.md), where the window does not.
+    /// with every registered scan (the default); `None`: against the window of the last
+    /// [`Self::local_map_scans`] scans (and then only those two settings below apply). On the demo's simulated
+    /// test drive `icp-po2pl` drifts 0.10 % / 0.04 °/100 m with the map, 0.26 % / 0.11 with the 20-scan window
+    /// (docs/methods.md).
     pub voxel_map: Option<VoxelMapConfig>,
     /// Without [`Self::voxel_map`]: register each scan against the union of this many previous scans, carried into the latest scan's frame
     /// with the estimated motion (a local map; KISS-ICP keeps a persistent one); 1 = plain scan-to-scan.
@@ -107,7 +108,7 @@ impl Default for IcpOdometryConfig {
             min_correspondence_m: 0.5,
             max_correspondence_m: 1.0,
             deskew: false,
-            voxel_map: None,
+            voxel_map: Some(VoxelMapConfig::default()),
             local_map_scans: 20,
             local_map_voxel_m: 0.3,
             start_method: Some(IcpMethod::Gicp),

@@ -109,12 +109,14 @@ pub struct Args {
     /// Target voxel edge of the ICP methods, metres.
     #[arg(long)]
     voxel_m: Option<f32>,
-    /// The ICP methods' target: `window`, the last `--local-map-scans` scans (the default; for icp-po2po a
-    /// window of 1 scan, scan to scan), or `voxel`, a persistent voxel map of everything seen within 100 m,
-    /// updated with every scan (not the default: it loses the demo's simulated test drive, docs/methods.md).
+    /// The ICP methods' target: `voxel`, a persistent voxel map of everything seen within 100 m, updated with
+    /// every scan (the default of icp-po2pl, gicp and hybrid: on the demo's test drive it halves the drift of
+    /// the 20-scan window, docs/methods.md), or `window`, the last `--local-map-scans` scans rebuilt every scan
+    /// (icp-po2po's only target, with 1 scan: scan to scan).
     #[arg(long, value_enum)]
     map: Option<MapKind>,
-    /// Scans in the window map (not with `--map voxel`; 1 = scan-to-scan). Default: 20 (docs/methods.md), but 1 for icp-po2po
+    /// Scans in the window map (with `--map window`, and icp-po2po; 1 = scan-to-scan). Default: 20
+    /// (docs/methods.md), but 1 for icp-po2po
     /// (point-to-point against the centroids of a multi-scan map is biased by the map's sampling: 6.7 → 19.7 cm
     /// on a simulated sequence).
     #[arg(long)]
@@ -404,13 +406,19 @@ fn mean_motion(root: &std::path::Path, sequences: &[String]) -> Result<Isometry3
     ))
 }
 
+/// The ICP target a method uses: `--map`, else the persistent voxel map, but scan-to-scan (a window of 1) for
+/// point-to-point.
+fn map_kind(method: IcpMethod, map: Option<MapKind>) -> MapKind {
+    map.unwrap_or(if method == IcpMethod::PointToPoint { MapKind::Window } else { MapKind::Voxel })
+}
+
 fn icp_config(method: IcpMethod, args: &Args) -> IcpOdometryConfig {
     let mut cfg = IcpOdometryConfig::default();
     cfg.icp.method = method;
     if method == IcpMethod::PointToPoint {
         cfg.local_map_scans = 1;
     }
-    let map = args.map.unwrap_or(MapKind::Window);
+    let map = map_kind(method, args.map);
     cfg.voxel_map = (map == MapKind::Voxel).then(VoxelMapConfig::default);
     if let Some(n) = args.local_map_scans {
         cfg.local_map_scans = n.max(1);
@@ -441,10 +449,16 @@ fn check_options(args: &Args) -> Result<()> {
     };
     given("--voxel-m", args.voxel_m.is_some(), uses_icp)?;
     given("--map", args.map.is_some(), uses_icp)?;
+    let icp_method = match args.method {
+        Method::IcpPo2po => Some(IcpMethod::PointToPoint),
+        Method::Gicp => Some(IcpMethod::Gicp),
+        Method::IcpPo2pl | Method::Hybrid => Some(IcpMethod::PointToPlane),
+        _ => None,
+    };
     given(
-        "--local-map-scans (not with --map voxel)",
+        "--local-map-scans (only with the window map, --map window)",
         args.local_map_scans.is_some(),
-        uses_icp && args.map != Some(MapKind::Voxel),
+        icp_method.is_some_and(|m| map_kind(m, args.map) == MapKind::Window),
     )?;
     given("--preset", args.preset.is_some(), uses_front_end)?;
     given("--vertical-slide", args.vertical_slide.is_some(), uses_front_end)?;

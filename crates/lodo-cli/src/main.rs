@@ -8,7 +8,6 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod cmd;
-mod shipped;
 
 /// LiDAR odometry after LodoNet: range images, SIFT keypoint matching, PointNet regression.
 #[derive(Parser)]

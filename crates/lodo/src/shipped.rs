@@ -1,7 +1,8 @@
 //! The LodoNet model shipped in the repository (`models/lodonet-sim`, made by `cargo xtask pretrain --install`),
-//! embedded in the binary so that `lodo odometry --method lodonet` works on a fresh machine without training and
-//! without knowing where the repository is. Its model card (`models/lodonet-sim/MODEL_CARD.md`) says how it was
-//! trained and what it measures.
+//! embedded in this crate so that [`crate::Method::Lodonet`] and [`crate::Method::LodonetKabsch`] work without
+//! training and without knowing where the repository is ([`crate::ModelSource::Shipped`], the default). Its model
+//! card (`models/lodonet-sim/MODEL_CARD.md`) says how it was trained and what it measures: simulated HDL-64E data
+//! only.
 
 use std::path::Path;
 

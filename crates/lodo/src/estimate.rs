@@ -1,0 +1,235 @@
+//! One estimator per method: each gets every scan in order and returns, from the second scan on, the motion of
+//! the pair (previous, this) or why there is none. [`crate::Odometry`] owns the rest (input checks, fallback to
+//! constant velocity, composing poses).
+//!
+//! **Adding a method**: a variant of [`crate::Method`], a struct implementing [`Estimator`] (see
+//! [`MkpEstimator`] for one that uses the MKP front end), and one arm in [`crate::Odometry::new`].
+
+use lodo_mkp::FrontEnd;
+use lodo_register::{IcpOdometry, LinearizedConfig, RansacConfig, Registration, linearized, ransac};
+use nalgebra::Isometry3;
+
+use crate::{IrlsConfig, LodoError, NoEstimate, Result};
+
+/// What an estimator says about one pair.
+pub(crate) enum PairEstimate {
+    /// A motion.
+    Motion {
+        /// Maps points of the earlier scan's frame into the later scan's.
+        next_from_prev: Isometry3<f64>,
+        /// The solver found directions the data do not constrain (and kept its initial guess there).
+        degenerate: bool,
+    },
+    /// No motion, and why.
+    NoEstimate(NoEstimate),
+}
+
+impl PairEstimate {
+    fn no_estimate(label: &'static str, message: impl ToString) -> Self {
+        Self::NoEstimate(NoEstimate { label, message: message.to_string() })
+    }
+    fn motion(next_from_prev: Isometry3<f64>) -> Self {
+        Self::Motion { next_from_prev, degenerate: false }
+    }
+    fn registered(reg: &Registration) -> Self {
+        Self::Motion { next_from_prev: reg.next_from_prev, degenerate: reg.degeneracy.is_some() }
+    }
+    fn from_register(r: lodo_register::Result<Registration>) -> Result<Self> {
+        match r {
+            Ok(reg) => Ok(Self::registered(&reg)),
+            Err(e) if e.is_no_estimate() => Ok(Self::no_estimate(e.short_label(), &e)),
+            Err(e) => Err(e.into()),
+        }
+    }
+}
+
+/// One odometry method: gets every scan (`[x, y, z, intensity]`, checked finite and non-empty) in order.
+pub(crate) trait Estimator {
+    /// Process the next scan; `None` for the first scan, then the estimate of the pair (previous, this).
+    fn push(&mut self, points: &[[f32; 4]]) -> Result<Option<PairEstimate>>;
+}
+
+/// "No estimate" for a front-end pair without MKPs, with the front end's reason.
+fn no_mkps(pair: &lodo_mkp::PairResult) -> PairEstimate {
+    let reason = pair.no_estimate().map(|r| r.to_string()).unwrap_or_default();
+    PairEstimate::no_estimate("front end: no MKPs", reason)
+}
+
+fn xyz(points: &[[f32; 4]]) -> impl ExactSizeIterator<Item = [f32; 3]> + '_ {
+    points.iter().map(|p| [p[0], p[1], p[2]])
+}
+
+/// The MKP methods: the streaming SIFT front end, then RANSAC (+ Kabsch or the linearized system).
+pub(crate) struct MkpEstimator {
+    pub front_end: FrontEnd,
+    pub ransac: RansacConfig,
+    /// `Some`: refit the consensus set with the paper's linearized system.
+    pub linearized: Option<LinearizedConfig>,
+}
+
+impl Estimator for MkpEstimator {
+    fn push(&mut self, points: &[[f32; 4]]) -> Result<Option<PairEstimate>> {
+        let Some(pair) = self.front_end.push(points)? else { return Ok(None) };
+        let Some(mkps) = pair.mkps() else { return Ok(Some(no_mkps(&pair))) };
+        let est = match ransac(&mkps.rows, None, &self.ransac) {
+            Ok(est) => est,
+            Err(e) => return Ok(Some(PairEstimate::from_register(Err(e))?)),
+        };
+        let Some(linearized_config) = &self.linearized else {
+            return Ok(Some(PairEstimate::registered(&est.registration)));
+        };
+        // The paper's system on the consensus set (weights 1 for inliers, 0 for the rest).
+        let weights: Vec<f32> = est.inlier_mask.iter().map(|&m| if m { 1.0 } else { 0.0 }).collect();
+        Ok(Some(PairEstimate::from_register(linearized(&mkps.rows, Some(&weights), linearized_config))?))
+    }
+}
+
+/// How a network method turns MKP rows into a motion.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum NetSolver {
+    /// The paper's regressors on the selection's top k.
+    Regress,
+    /// The selection's top k, solved by [`lodo_register::irls_kabsch`] with the scores as prior weights.
+    Kabsch(IrlsConfig),
+}
+
+/// LodoNet: the MKP front end, then the trained networks (lodo-model). A pair without MKPs (or with fewer than
+/// the model's `min_mkps`) has no estimate: [`crate::Odometry`] falls back to constant velocity.
+pub(crate) struct LodonetEstimator {
+    pub front_end: FrontEnd,
+    pub model: lodo_model::LodoNet,
+    pub solver: NetSolver,
+}
+
+impl Estimator for LodonetEstimator {
+    fn push(&mut self, points: &[[f32; 4]]) -> Result<Option<PairEstimate>> {
+        let Some(pair) = self.front_end.push(points)? else { return Ok(None) };
+        let Some(mkps) = pair.mkps() else { return Ok(Some(no_mkps(&pair))) };
+        let rows = &mkps.rows[..mkps.rows.len().min(self.front_end.config().rows_per_pair)];
+        lodonet_estimate(&self.model, rows, self.solver).map(Some)
+    }
+}
+
+/// The network method's motion for one pair's MKP rows, or "no estimate" when there are too few.
+fn lodonet_estimate(
+    model: &lodo_model::LodoNet,
+    rows: &[[f32; 6]],
+    solver: NetSolver,
+) -> Result<PairEstimate> {
+    let too_few = |e| Ok(PairEstimate::no_estimate("lodonet: too few MKPs", e));
+    match solver {
+        NetSolver::Regress => match model.predict(rows, None) {
+            Ok(next_from_prev) => Ok(PairEstimate::motion(next_from_prev)),
+            Err(e @ lodo_model::ModelError::TooFewMkps { .. }) => too_few(e),
+            Err(e) => Err(e.into()),
+        },
+        NetSolver::Kabsch(irls) => {
+            let scores = match model.scores(rows, None) {
+                Ok(s) => s,
+                Err(e @ lodo_model::ModelError::TooFewMkps { .. }) => return too_few(e),
+                Err(e) => return Err(e.into()),
+            };
+            let mut order: Vec<usize> = (0..rows.len()).filter(|&i| scores[i] > 0.0).collect();
+            order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
+            order.truncate(model.config().model.selection.top_k);
+            let top: Vec<[f32; 6]> = order.iter().map(|&i| rows[i]).collect();
+            let weights: Vec<f32> = order.iter().map(|&i| scores[i]).collect();
+            PairEstimate::from_register(lodo_register::irls_kabsch(
+                &top,
+                Some(&weights),
+                irls.kernel_m,
+                irls.iterations,
+            ))
+        }
+    }
+}
+
+/// LodoNet on MKPs replayed from a `lodo preprocess` cache: the scans are not looked at.
+pub(crate) struct CachedLodonetEstimator {
+    pub data: lodo_mkp::SequenceDataset,
+    pub model: lodo_model::LodoNet,
+    pub solver: NetSolver,
+    pub pairs_done: usize,
+    pub seen_first: bool,
+}
+
+impl Estimator for CachedLodonetEstimator {
+    fn push(&mut self, _points: &[[f32; 4]]) -> Result<Option<PairEstimate>> {
+        if !std::mem::replace(&mut self.seen_first, true) {
+            return Ok(None);
+        }
+        let p = self.pairs_done;
+        self.pairs_done += 1;
+        match self.data.status.get(p) {
+            Some(lodo_mkp::PairStatus::Ok) => {}
+            Some(lodo_mkp::PairStatus::NoEstimate(tag)) => {
+                return Ok(Some(PairEstimate::no_estimate("front end: no MKPs", format!("cached: {tag}"))));
+            }
+            None => return Err(LodoError::CacheExhausted { pairs: self.data.n_pairs(), asked: p }),
+        }
+        lodonet_estimate(&self.model, &self.data.pair_rows(p), self.solver).map(Some)
+    }
+}
+
+fn icp_step(step: Option<lodo_register::OdometryStep>) -> Result<Option<PairEstimate>> {
+    match step {
+        None => Ok(None),
+        Some(s) => PairEstimate::from_register(s.estimate).map(Some),
+    }
+}
+
+/// ICP (against a local map, or scan to scan) with a constant-velocity guess.
+pub(crate) struct IcpEstimator {
+    pub odometry: IcpOdometry,
+}
+
+impl Estimator for IcpEstimator {
+    fn push(&mut self, points: &[[f32; 4]]) -> Result<Option<PairEstimate>> {
+        icp_step(self.odometry.push(xyz(points))?)
+    }
+}
+
+/// The hybrid: MKP estimate (RANSAC inliers as weights) as the initial guess of a short point-to-plane ICP;
+/// constant velocity when the MKPs give no estimate.
+pub(crate) struct HybridEstimator {
+    pub front_end: FrontEnd,
+    pub ransac: RansacConfig,
+    pub odometry: IcpOdometry,
+    /// σ assumed for the MKP guess (search 3σ, kernel σ/3), metres.
+    pub guess_sigma_m: f64,
+}
+
+impl Estimator for HybridEstimator {
+    fn push(&mut self, points: &[[f32; 4]]) -> Result<Option<PairEstimate>> {
+        // The SIFT front end with its RANSAC and the ICP's scan preparation (voxel grid, local map) do not depend
+        // on each other: run them side by side on the two cores, then register from the MKP guess.
+        let (front_end, ransac_config, sigma) = (&mut self.front_end, &self.ransac, self.guess_sigma_m);
+        let (guess, prepared) = rayon::join(
+            || -> Result<Option<(Isometry3<f64>, f64)>> {
+                Ok(front_end.push(points)?.and_then(|pair| {
+                    pair.mkps()
+                        .and_then(|m| ransac(&m.rows, None, ransac_config).ok())
+                        .map(|est| (est.registration.next_from_prev, sigma))
+                }))
+            },
+            || self.odometry.prepare(xyz(points)),
+        );
+        let guess = guess?;
+        icp_step(self.odometry.push_prepared(prepared?, guess)?)
+    }
+}
+
+/// `cv-prior`: the same motion for every pair, whatever the scans say.
+pub(crate) struct ConstantMotion {
+    pub next_from_prev: Isometry3<f64>,
+    pub seen_first: bool,
+}
+
+impl Estimator for ConstantMotion {
+    fn push(&mut self, _points: &[[f32; 4]]) -> Result<Option<PairEstimate>> {
+        if !std::mem::replace(&mut self.seen_first, true) {
+            return Ok(None);
+        }
+        Ok(Some(PairEstimate::motion(self.next_from_prev)))
+    }
+}

@@ -1,0 +1,146 @@
+//! The methods and their defaults.
+
+use lodo_mkp::{FrontEndConfig, Preset};
+use lodo_register::{IcpMethod, IcpOdometryConfig};
+
+// The variant docs are also the `lodo odometry --method` help (clap feature): they name the command's flags.
+/// The odometry methods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum Method {
+    /// SIFT MKPs (lodo-mkp front end) + RANSAC + Kabsch.
+    MkpRansac,
+    /// SIFT MKPs + RANSAC consensus + the paper's linearized system (§3.2), iterated.
+    Linearized,
+    /// Scan-to-scan ICP, point to point.
+    IcpPo2po,
+    /// ICP against a local map (the last scans, or a persistent voxel map: `--map`), point to plane.
+    IcpPo2pl,
+    /// Generalized ICP against a local map (`--map`).
+    Gicp,
+    /// MKP RANSAC estimate as the initial guess of a short point-to-plane ICP.
+    Hybrid,
+    /// LodoNet: SIFT MKPs + the trained selection / rotation / translation networks (--model RUN_DIR, default:
+    /// the shipped model).
+    Lodonet,
+    /// LodoNet's selection network, then a weighted Kabsch on its top-k MKPs with the scores as weights,
+    /// iteratively reweighted by a Geman–McClure kernel (`--irls-kernel-m`); no regressors (--model as lodonet).
+    LodonetKabsch,
+    /// Baseline without any sensor: constant velocity at the mean ground-truth motion of `--prior-sequences`
+    /// (the training sequences), the same motion for every pair.
+    CvPrior,
+}
+
+impl Method {
+    /// Every method, in the order above.
+    pub const ALL: [Method; 9] = [
+        Self::MkpRansac,
+        Self::Linearized,
+        Self::IcpPo2po,
+        Self::IcpPo2pl,
+        Self::Gicp,
+        Self::Hybrid,
+        Self::Lodonet,
+        Self::LodonetKabsch,
+        Self::CvPrior,
+    ];
+
+    /// The method's name on the command line (`mkp-ransac`, `icp-po2pl`, …; also [`std::fmt::Display`] and
+    /// [`std::str::FromStr`]).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::MkpRansac => "mkp-ransac",
+            Self::Linearized => "linearized",
+            Self::IcpPo2po => "icp-po2po",
+            Self::IcpPo2pl => "icp-po2pl",
+            Self::Gicp => "gicp",
+            Self::Hybrid => "hybrid",
+            Self::Lodonet => "lodonet",
+            Self::LodonetKabsch => "lodonet-kabsch",
+            Self::CvPrior => "cv-prior",
+        }
+    }
+
+    /// Runs the SIFT MKP front end ([`crate::OdometryConfig::front_end`]).
+    pub fn uses_front_end(self) -> bool {
+        matches!(
+            self,
+            Self::MkpRansac | Self::Linearized | Self::Hybrid | Self::Lodonet | Self::LodonetKabsch
+        )
+    }
+
+    /// Runs RANSAC on the MKPs ([`crate::OdometryConfig::ransac`]).
+    pub fn uses_ransac(self) -> bool {
+        matches!(self, Self::MkpRansac | Self::Linearized | Self::Hybrid)
+    }
+
+    /// Runs ICP odometry on the scans ([`crate::OdometryConfig::icp`]).
+    pub fn uses_icp(self) -> bool {
+        matches!(self, Self::IcpPo2po | Self::IcpPo2pl | Self::Gicp | Self::Hybrid)
+    }
+
+    /// Runs the trained networks ([`crate::OdometryConfig::model`]).
+    pub fn uses_model(self) -> bool {
+        matches!(self, Self::Lodonet | Self::LodonetKabsch)
+    }
+
+    /// The front-end preset the method uses unless told otherwise: the light one for the hybrid (its MKP
+    /// estimate only has to land ICP in the right basin; the ICP refines it), the default one for the others.
+    pub fn default_preset(self) -> Preset {
+        if self == Self::Hybrid { Preset::Light } else { Preset::Default }
+    }
+
+    /// Whether the method slides MKPs on steep surfaces to their frame-i height unless told otherwise
+    /// ([`FrontEndConfig::vertical_slide`]): only `lodonet-kabsch` (the shipped LodoNet was trained without it).
+    pub fn default_vertical_slide(self) -> bool {
+        self == Self::LodonetKabsch
+    }
+
+    /// The front end the method uses unless [`crate::OdometryConfig::front_end`] says otherwise
+    /// ([`Self::default_preset`] with [`Self::default_vertical_slide`]); `None` for methods without one.
+    pub fn default_front_end(self) -> Option<FrontEndConfig> {
+        self.uses_front_end().then(|| FrontEndConfig {
+            vertical_slide: self.default_vertical_slide(),
+            ..FrontEndConfig::preset(self.default_preset())
+        })
+    }
+
+    /// The ICP odometry the method uses unless [`crate::OdometryConfig::icp`] says otherwise; `None` for methods
+    /// without ICP. All of them register against the window of the last scans with a constant-velocity guess
+    /// (lodo-register's defaults) with their cost: icp-po2po against the last scan only (point-to-point
+    /// against the centroids of a multi-scan map is biased by the map's sampling), the hybrid point to plane
+    /// with at most 15 iterations (it starts from the MKP estimate).
+    pub fn default_icp(self) -> Option<IcpOdometryConfig> {
+        let method = match self {
+            Self::IcpPo2po => IcpMethod::PointToPoint,
+            Self::IcpPo2pl | Self::Hybrid => IcpMethod::PointToPlane,
+            Self::Gicp => IcpMethod::Gicp,
+            _ => return None,
+        };
+        let mut cfg = IcpOdometryConfig::default();
+        cfg.icp.method = method;
+        if method == IcpMethod::PointToPoint {
+            cfg.local_map_scans = 1;
+        }
+        if self == Self::Hybrid {
+            cfg.icp.max_iterations = 15;
+        }
+        Some(cfg)
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = crate::LodoError;
+    fn from_str(s: &str) -> crate::Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| crate::LodoError::UnknownMethod(s.to_string()))
+    }
+}

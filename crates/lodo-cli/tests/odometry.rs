@@ -133,3 +133,42 @@ fn large_motions_from_a_standing_start_on_real_frames() {
         assert!(cm < 10.0, "{method}: {cm} cm on 3.9 m motions");
     }
 }
+
+/// An empty `.bin` in a KITTI sequence is not an error for `lodo odometry`: the pairs it is part of have no
+/// estimate and fall back to constant velocity (the library refuses empty scans unless told to, `EmptyScans`).
+#[test]
+fn an_empty_scan_falls_back() {
+    let Some(mini) = lodo_kitti::testdata::kitti_mini_or_skip("an_empty_scan_falls_back") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let seq = root.join("sequences/04");
+    std::fs::create_dir_all(seq.join("velodyne")).unwrap();
+    std::fs::create_dir_all(root.join("poses")).unwrap();
+    let src = mini.join("sequences/04");
+    for f in ["calib.txt", "times.txt"] {
+        std::fs::copy(src.join(f), seq.join(f)).unwrap();
+    }
+    std::fs::copy(mini.join("poses/04.txt"), root.join("poses/04.txt")).unwrap();
+    for f in 0..10 {
+        let name = format!("velodyne/{f:06}.bin");
+        std::fs::copy(src.join(&name), seq.join(&name)).unwrap();
+    }
+    std::fs::write(seq.join("velodyne/000005.bin"), b"").unwrap();
+    // measured: icp-po2pl 1 pair without estimate ("empty scan"), mkp-ransac 2 ("front end: no MKPs")
+    for (method, needle) in [("icp-po2pl", "1 × empty scan"), ("mkp-ransac", "2 × front end: no MKPs")] {
+        let run = lodo()
+            .args(["odometry", "--method", method, "--sequence", "04", "--kitti"])
+            .arg(root)
+            .arg("--out")
+            .arg(root.join(format!("{method}.txt")))
+            .output()
+            .unwrap();
+        assert!(run.status.success(), "{method}: {}", String::from_utf8_lossy(&run.stderr));
+        let stdout = String::from_utf8_lossy(&run.stdout);
+        assert!(stdout.contains(needle), "{method}: {stdout}");
+        let poses = std::fs::read_to_string(root.join(format!("{method}.txt"))).unwrap();
+        assert_eq!(poses.lines().count(), 10);
+    }
+}

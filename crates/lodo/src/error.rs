@@ -6,7 +6,7 @@ use crate::Method;
 /// configuration, or an error of the stage crates (their own message, unchanged).
 #[derive(Debug, thiserror::Error)]
 pub enum LodoError {
-    /// A scan without points.
+    /// A scan without points (with [`crate::EmptyScans::Refuse`], the default).
     #[error("scan {frame}: no points")]
     EmptyScan {
         /// Index of the scan in the stream (0 = the first pushed).

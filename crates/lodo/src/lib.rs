@@ -169,6 +169,18 @@ impl Default for HybridConfig {
     }
 }
 
+/// What [`Odometry::push`] does with a scan without points.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum EmptyScans {
+    /// Refuse it: [`LodoError::EmptyScan`], the odometry unchanged (skip the scan or stop).
+    #[default]
+    Refuse,
+    /// Hand it to the method like any scan: the pairs it is part of have no estimate of their own (the previous
+    /// motion is repeated, [`Step::fell_back`]) and the stream goes on (what `lodo odometry` does with an empty
+    /// `.bin` file in a KITTI sequence).
+    FallBack,
+}
+
 /// Settings of every method; each method reads the fields it uses ([`Method::uses_front_end`], …) and ignores
 /// the others. `Default` gives each method its documented defaults.
 #[derive(Debug, Clone, Default)]
@@ -191,6 +203,8 @@ pub struct OdometryConfig {
     pub lodonet_kabsch: IrlsConfig,
     /// cv-prior's motion, repeated for every pair (required by cv-prior; see [`mean_motion`]).
     pub cv_prior_next_from_prev: Option<Isometry3<f64>>,
+    /// Scans without points: refused (the default) or passed on as pairs without estimate.
+    pub empty_scans: EmptyScans,
 }
 
 /// Why a pair has no estimate of its own (the step repeats the previous motion instead).
@@ -229,12 +243,13 @@ pub struct Step {
 
 /// Streaming odometry with one [`Method`]: push scans in order, get their poses.
 ///
-/// An input error ([`LodoError::EmptyScan`], [`LodoError::NonFinitePoint`], [`LodoError::BadTimestamp`])
+/// An input error ([`LodoError::EmptyScan`] unless [`OdometryConfig::empty_scans`] says otherwise, [`LodoError::NonFinitePoint`], [`LodoError::BadTimestamp`])
 /// leaves the odometry as it was: the scan may be skipped and the next one pushed. After any other error the
 /// method's state is undefined; start a new `Odometry`.
 pub struct Odometry {
     method: Method,
     estimator: Box<dyn Estimator>,
+    empty_scans: EmptyScans,
     frames: usize,
     last_stamp_s: Option<f64>,
     world_from_lidar: Isometry3<f64>,
@@ -327,7 +342,7 @@ impl Odometry {
                 Box::new(ConstantMotion { next_from_prev, seen_first: false })
             }
         };
-        Ok(Self::with_estimator(method, estimator))
+        Ok(Self::with_estimator(method, config, estimator))
     }
 
     /// A network method on MKPs replayed from a `lodo preprocess` cache (one sequence's
@@ -343,13 +358,14 @@ impl Odometry {
         let (model, solver) = network(method, config)?;
         let estimator =
             CachedLodonetEstimator { data: cache, model, solver, pairs_done: 0, seen_first: false };
-        Ok(Self::with_estimator(method, Box::new(estimator)))
+        Ok(Self::with_estimator(method, config, Box::new(estimator)))
     }
 
-    fn with_estimator(method: Method, estimator: Box<dyn Estimator>) -> Self {
+    fn with_estimator(method: Method, config: &OdometryConfig, estimator: Box<dyn Estimator>) -> Self {
         Self {
             method,
             estimator,
+            empty_scans: config.empty_scans,
             frames: 0,
             last_stamp_s: None,
             world_from_lidar: Isometry3::identity(),
@@ -375,6 +391,9 @@ impl Odometry {
     /// Process the next scan (`[x, y, z, intensity]` in the LiDAR frame, metres) taken at `stamp_s` seconds.
     pub fn push(&mut self, points: &[[f32; 4]], stamp_s: f64) -> Result<Step> {
         let frame = self.frames;
+        if points.is_empty() && self.empty_scans == EmptyScans::Refuse {
+            return Err(LodoError::EmptyScan { frame });
+        }
         check_input(frame, points, stamp_s, self.last_stamp_s)?;
         let estimate = self.estimator.push(points)?;
         self.frames += 1;
@@ -414,9 +433,6 @@ impl Odometry {
 }
 
 fn check_input(frame: usize, points: &[[f32; 4]], stamp_s: f64, prev_stamp_s: Option<f64>) -> Result<()> {
-    if points.is_empty() {
-        return Err(LodoError::EmptyScan { frame });
-    }
     if let Some((index, point)) = points.iter().enumerate().find(|(_, p)| !p.iter().all(|v| v.is_finite())) {
         return Err(LodoError::NonFinitePoint { frame, index, point: *point });
     }

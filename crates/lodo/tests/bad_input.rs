@@ -74,6 +74,22 @@ fn bad_input_is_a_typed_error_and_changes_nothing() {
 }
 
 #[test]
+fn empty_scans_can_fall_back() {
+    let good = scene();
+    let cfg = OdometryConfig { empty_scans: lodo::EmptyScans::FallBack, ..config() };
+    for method in Method::ALL {
+        let mut odometry = Odometry::new(method, &cfg).unwrap();
+        for (i, points) in [&good[..], &good[..], &[], &good[..]].into_iter().enumerate() {
+            let step = odometry.push(points, i as f64).unwrap_or_else(|e| panic!("{method}, scan {i}: {e}"));
+            if i == 2 && method != Method::CvPrior {
+                assert!(step.fell_back.is_some(), "{method}: {step:?}");
+            }
+        }
+        assert_eq!(odometry.frames(), 4);
+    }
+}
+
+#[test]
 fn a_few_points_never_panic() {
     for method in Method::ALL {
         let mut odometry = Odometry::new(method, &config()).unwrap();

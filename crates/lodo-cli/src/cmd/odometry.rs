@@ -190,6 +190,8 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
             .then(|| FrontEndConfig { vertical_slide, ..FrontEndConfig::preset(preset) }),
         ransac: RansacConfig { threshold_m: args.ransac_threshold_m, ..RansacConfig::default() },
         icp: icp_config(args),
+        // An empty `.bin` in a KITTI sequence: pairs without estimate, as before the library facade existed.
+        empty_scans: lodo::EmptyScans::FallBack,
         ..OdometryConfig::default()
     };
     if method.uses_model() {

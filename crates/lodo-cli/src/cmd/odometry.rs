@@ -283,8 +283,13 @@ pub fn run(args: Args) -> Result<()> {
     let mut degenerate = 0usize;
     let mut errors: Vec<(f64, f64)> = Vec::new();
     let mut scan = Scan::default();
-    // The scans' own times where there is one per scan, else KITTI's 10 Hz (the methods do not use them).
-    let stamps_s = seq.stamps_s().filter(|s| s.len() >= frames);
+    // The scans' own times where there is one per scan and they increase (the library refuses times out of
+    // order; `times.txt` is not checked when read), else KITTI's 10 Hz: the methods do not use them.
+    let stamps_s = seq.stamps_s().filter(|s| {
+        s.len() >= frames
+            && s[..frames].iter().all(|t| t.is_finite())
+            && s[..frames].windows(2).all(|w| w[0] < w[1])
+    });
     let (mut read_s, mut estimate_s) = (0.0, 0.0);
     let started = Instant::now();
     for i in 0..frames {

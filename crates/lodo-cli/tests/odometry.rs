@@ -19,6 +19,17 @@ fn simulate(out: &Path, id: &str, seed: &str) {
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
 }
 
+/// `lodo odometry --method METHOD` on sequence 04 of the dataset `root`, into `root/METHOD.txt`.
+fn odometry_04(root: &Path, method: &str) -> std::process::Output {
+    lodo()
+        .args(["odometry", "--method", method, "--sequence", "04", "--kitti"])
+        .arg(root)
+        .arg("--out")
+        .arg(root.join(format!("{method}.txt")))
+        .output()
+        .unwrap()
+}
+
 fn mean_error_cm(stdout: &str) -> f64 {
     let line =
         stdout.lines().find(|l| l.contains("frame-to-frame error")).unwrap_or_else(|| panic!("{stdout}"));
@@ -121,13 +132,7 @@ fn large_motions_from_a_standing_start_on_real_frames() {
     // Measured: hybrid 3.4 cm; icp-po2pl 3.4 cm and icp-po2po 4.9 cm through their GICP start stage (without
     // it 335 and 374 cm, stuck near the standing-start guess).
     for method in ["hybrid", "icp-po2pl", "icp-po2po"] {
-        let run = lodo()
-            .args(["odometry", "--method", method, "--sequence", "04", "--kitti"])
-            .arg(root)
-            .arg("--out")
-            .arg(root.join(format!("{method}.txt")))
-            .output()
-            .unwrap();
+        let run = odometry_04(root, method);
         assert!(run.status.success(), "{method}: {}", String::from_utf8_lossy(&run.stderr));
         let cm = mean_error_cm(&String::from_utf8_lossy(&run.stdout));
         assert!(cm < 10.0, "{method}: {cm} cm on 3.9 m motions");
@@ -158,13 +163,7 @@ fn an_empty_scan_falls_back() {
     std::fs::write(seq.join("velodyne/000005.bin"), b"").unwrap();
     // measured: icp-po2pl 1 pair without estimate ("empty scan"), mkp-ransac 2 ("front end: no MKPs")
     for (method, needle) in [("icp-po2pl", "1 × empty scan"), ("mkp-ransac", "2 × front end: no MKPs")] {
-        let run = lodo()
-            .args(["odometry", "--method", method, "--sequence", "04", "--kitti"])
-            .arg(root)
-            .arg("--out")
-            .arg(root.join(format!("{method}.txt")))
-            .output()
-            .unwrap();
+        let run = odometry_04(root, method);
         assert!(run.status.success(), "{method}: {}", String::from_utf8_lossy(&run.stderr));
         let stdout = String::from_utf8_lossy(&run.stdout);
         assert!(stdout.contains(needle), "{method}: {stdout}");

@@ -1,16 +1,28 @@
-//! Project a LiDAR scan into a 64 × 1024 range image and back.
+//! Project a LiDAR scan into a range image (64 × 1024 for the default HDL-64E) and back, and check that the scan
+//! fits the sensor.
 //!
 //! ```sh
 //! cargo run -p lodo-range --example project                 # a synthetic scan (a 20 m circular wall)
 //! cargo run -p lodo-range --example project -- scan.bin     # a KITTI .bin scan (float32 x, y, z, reflectance)
+//! cargo run -p lodo-range --example project -- --sensor vlp16 scan.bin   # another sensor model
 //! ```
 
-use lodo_range::{RangeConfig, RangeImage};
+use lodo_range::{RangeImage, Sensor};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let points: Vec<[f32; 4]> = match std::env::args().nth(1) {
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let sensor = match args.iter().position(|a| a == "--sensor") {
+        Some(k) if k + 1 < args.len() => {
+            let name = args.remove(k + 1);
+            args.remove(k);
+            Sensor::by_name(&name)?
+        }
+        Some(_) => return Err(format!("--sensor needs a name ({})", Sensor::names()).into()),
+        None => Sensor::default(),
+    };
+    let points: Vec<[f32; 4]> = match args.first() {
         Some(path) => {
-            let bytes = std::fs::read(&path)?;
+            let bytes = std::fs::read(path)?;
             if bytes.len() % 16 != 0 {
                 return Err(
                     format!("{path}: {} bytes is not a whole number of 16-byte points", bytes.len()).into()
@@ -28,9 +40,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         None => synthetic_wall(20.0),
     };
 
-    let cfg = RangeConfig::default();
+    let cfg = sensor.range_config();
     let mut image = RangeImage::new(cfg)?;
     let stats = image.project(&points)?;
+    println!("{} ({}): {} × {} image", sensor.name, sensor.model, cfg.height, cfg.width);
     println!(
         "{} points: {} pixels filled of {}, {} out of range, {} outside the field of view, {} behind a nearer point",
         stats.n_points,
@@ -45,6 +58,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "ranges {:.2}…{:.2} m (mean {:.2} m) on {} of {} rows",
         s.min_range_m, s.max_range_m, s.mean_range_m, s.rows_with_points, cfg.height
     );
+    match image.check_fit(&stats) {
+        Ok(()) => println!("fits the {}", sensor.model),
+        Err(e) => println!("{e}"),
+    }
 
     // Every valid pixel names the scan point it came from; back-projecting its range at the pixel centre lands
     // within a pixel's angular size of that point.

@@ -11,6 +11,9 @@
 //!   The vertical field of view is a sensor parameter ([`RangeConfig`]), never the scan's own extremes; points outside
 //!   it are dropped and counted, not clamped onto the border rows.
 //! - [`RangeConfig::pixel_ray`] / [`RangeConfig::back_project`] invert this at the pixel centre.
+//! - [`Sensor`]: LiDAR models as data (HDL-64E, VLP-16, VLP-32C, HDL-32E, OS1-64, OS1-128) and their range images
+//!   ([`Sensor::range_config`]); [`RangeImage::check_fit`] refuses a scan from another sensor
+//!   ([`RangeError::ScanDoesNotFit`]).
 //! - [`segment_ground`] labels ground pixels (per-column slope propagation, O(H·W), plus a near-ground height band).
 //!
 //! Architecture invariant: no OpenCV, no libtorch, no other lodo crate (not even `lodo-kitti`): downstream crates
@@ -26,9 +29,13 @@ use std::f32::consts::PI;
 pub struct ReadmeDoctests;
 
 pub mod fastmath;
+mod fit;
 mod ground;
+mod sensor;
 use fastmath::{floor_small, small_to_u32};
+pub use fit::{Misfit, ScanFit};
 pub use ground::{GroundConfig, segment_ground};
+pub use sensor::Sensor;
 
 /// Index value of a void pixel in [`RangeImage::index`].
 pub const VOID: u32 = u32::MAX;
@@ -42,6 +49,29 @@ pub enum RangeError {
     /// A scan with more points than a `u32` index can name.
     #[error("scan has {0} points; at most u32::MAX - 1 can be indexed")]
     TooManyPoints(usize),
+    /// A sensor name [`Sensor::by_name`] does not know.
+    #[error("unknown sensor {name:?} (known: {known})")]
+    UnknownSensor {
+        /// The name asked for.
+        name: String,
+        /// The names it knows, comma-separated.
+        known: String,
+    },
+    /// A scan that the configured sensor cannot have recorded ([`RangeImage::check_fit`]): projecting it would give
+    /// a silently bad image.
+    #[error(
+        "the scan does not fit the range image ({height} rows, vertical fov {fov_down_deg:.2}…{fov_up_deg:.2}°): {misfit}"
+    )]
+    ScanDoesNotFit {
+        /// Image rows.
+        height: usize,
+        /// Lower edge of the field of view, degrees.
+        fov_down_deg: f32,
+        /// Upper edge of the field of view, degrees.
+        fov_up_deg: f32,
+        /// What is wrong.
+        misfit: Misfit,
+    },
 }
 
 /// Sensor and image parameters of the spherical projection. Defaults: KITTI's Velodyne HDL-64E.
@@ -60,6 +90,12 @@ pub struct RangeConfig {
     pub min_range_m: f32,
     /// Points farther than this are dropped. Default 120 m (HDL-64E spec).
     pub max_range_m: f32,
+    /// Non-uniform rows: the elevation (degrees, top to bottom, one per row) at each row's centre; elevations
+    /// between two centres map linearly between them, and the image edges stay `fov_up_deg` / `fov_down_deg`.
+    /// `None` (the default): rows uniform over the field of view. See [`Sensor::range_config`].
+    pub row_elevations_deg: Option<&'static [f32]>,
+    /// The test [`RangeImage::check_fit`] applies (`None`, the default: none; the [`Sensor`] configs set it).
+    pub fit: Option<ScanFit>,
 }
 
 impl Default for RangeConfig {
@@ -71,6 +107,8 @@ impl Default for RangeConfig {
             fov_down_deg: -25.0,
             min_range_m: 1.0,
             max_range_m: 120.0,
+            row_elevations_deg: None,
+            fit: None,
         }
     }
 }
@@ -98,6 +136,16 @@ impl RangeConfig {
                 "range limits [{}, {}] m",
                 self.min_range_m, self.max_range_m
             )));
+        }
+        if let Some(t) = self.row_elevations_deg {
+            let inside = t.first().is_some_and(|&top| top < self.fov_up_deg)
+                && t.last().is_some_and(|&bottom| bottom > self.fov_down_deg);
+            if t.len() != self.height || !inside || !t.windows(2).all(|w| w[0] > w[1]) {
+                return Err(RangeError::InvalidConfig(format!(
+                    "row elevations: need {} strictly decreasing values inside the vertical fov, got {t:?}",
+                    self.height
+                )));
+            }
         }
         Ok(())
     }
@@ -134,7 +182,10 @@ impl RangeConfig {
         if u < 0.0 {
             u += self.width as f32;
         }
-        let v = (up - pitch) / (up - down) * self.height as f32;
+        let v = match self.row_elevations_deg {
+            None => (up - pitch) / (up - down) * self.height as f32,
+            Some(t) => table_row(t, self.fov_up_deg, self.fov_down_deg, pitch.to_degrees()),
+        };
         Some((u, v, range))
     }
 
@@ -143,7 +194,10 @@ impl RangeConfig {
     pub fn ray_angles(&self, u: f32, v: f32) -> (f32, f32) {
         let (up, down) = self.fov_rad();
         let yaw = PI * (1.0 - 2.0 * u / self.width as f32);
-        let pitch = up - v / self.height as f32 * (up - down);
+        let pitch = match self.row_elevations_deg {
+            None => up - v / self.height as f32 * (up - down),
+            Some(t) => table_pitch_deg(t, self.fov_up_deg, self.fov_down_deg, v).to_radians(),
+        };
         (yaw, pitch)
     }
 
@@ -160,6 +214,40 @@ impl RangeConfig {
         let d = self.pixel_ray(row, col);
         [d[0] * range_m, d[1] * range_m, d[2] * range_m]
     }
+}
+
+/// Knot `j` (0..=n+1) of a row table's piecewise-linear map: `(v, elevation_deg)`: the top edge, the n row
+/// centres, the bottom edge.
+fn table_knot(t: &[f32], up: f32, down: f32, j: usize) -> (f32, f32) {
+    if j == 0 {
+        (0.0, up)
+    } else if j > t.len() {
+        (t.len() as f32, down)
+    } else {
+        (j as f32 - 0.5, t[j - 1])
+    }
+}
+
+/// Continuous row `v` of elevation `pitch_deg` through a row table (see [`RangeConfig::row_elevations_deg`]);
+/// outside `[0, n)` beyond the field of view (linearly extended from the edge rows).
+fn table_row(t: &[f32], up: f32, down: f32, pitch_deg: f32) -> f32 {
+    let n = t.len();
+    // The last knot j with elevation >= pitch (knots decrease), clamped so the segment [j, j+1] exists.
+    let above = t.partition_point(|&e| e >= pitch_deg); // knots 1..=above have e >= pitch
+    let j = if pitch_deg > up { 0 } else { above.min(n) };
+    let (v0, e0) = table_knot(t, up, down, j);
+    let (v1, e1) = table_knot(t, up, down, j + 1);
+    v0 + (e0 - pitch_deg) / (e0 - e1) * (v1 - v0)
+}
+
+/// Elevation (degrees) at continuous row `v` through a row table: the inverse of [`table_row`].
+fn table_pitch_deg(t: &[f32], up: f32, down: f32, v: f32) -> f32 {
+    let n = t.len();
+    // Knot v's are 0, 0.5, 1.5, …, n − 0.5, n: segment j covers [v_j, v_{j+1}].
+    let j = if v < 0.5 { 0 } else { ((v - 0.5).floor() as usize + 1).min(n) };
+    let (v0, e0) = table_knot(t, up, down, j);
+    let (v1, e1) = table_knot(t, up, down, j + 1);
+    e0 + (v - v0) / (v1 - v0) * (e1 - e0)
 }
 
 /// `atan2(y, x)` by a degree-11 minimax polynomial: |error| < 1e-5 rad (a pixel of the default image is 6e-3 rad),
@@ -215,6 +303,8 @@ struct Geometry {
     wi: u32,
     min_r: f32,
     max_r: f32,
+    /// Row table (non-uniform rows), with the field of view in degrees.
+    table: Option<(&'static [f32], f32, f32)>,
 }
 
 impl Geometry {
@@ -228,6 +318,7 @@ impl Geometry {
             wi: cfg.width as u32,
             min_r: cfg.min_range_m,
             max_r: cfg.max_range_m,
+            table: cfg.row_elevations_deg.map(|t| (t, cfg.fov_up_deg, cfg.fov_down_deg)),
         }
     }
 
@@ -265,6 +356,29 @@ impl Geometry {
                 k
             };
             range[l] = r;
+        }
+        if let Some((t, up, down)) = self.table {
+            // Non-uniform rows: the row through the table, for the points that passed the range check (the loop
+            // above stays branch-free and vectorized for uniform rows).
+            for l in 0..n {
+                if code[l] == CODE_OUT_OF_RANGE {
+                    continue;
+                }
+                let (x, y, z) = (xs[l], ys[l], zs[l]);
+                let yaw = atan2_branchless(y, x);
+                let pitch = atan2_branchless(z, (x * x + y * y).sqrt());
+                let mut u = 0.5 * (1.0 - yaw / PI) * self.w;
+                u = if u >= self.w { u - self.w } else { u };
+                u = if u < 0.0 { u + self.w } else { u };
+                let v = table_row(t, up, down, pitch.to_degrees());
+                code[l] = if v >= 0.0 && v < self.h {
+                    let col = floor_small(u).min(self.w - 1.0);
+                    let row = floor_small(v).min(self.h - 1.0);
+                    small_to_u32(row) * self.wi + small_to_u32(col)
+                } else {
+                    CODE_OUT_OF_FOV
+                };
+            }
         }
     }
 }
@@ -642,7 +756,12 @@ mod tests {
             [10.0, 0.0, 10.0f32 * 3.0f32.to_radians().tan(), 0.0],
             [1e-3, 1e-3, -1e-3, 0.0],
         ]);
-        for cfg in [RangeConfig::default(), RangeConfig { width: 999, height: 37, ..Default::default() }] {
+        for cfg in [
+            RangeConfig::default(),
+            RangeConfig { width: 999, height: 37, ..Default::default() },
+            Sensor::VLP16.range_config(),
+            Sensor::VLP32C.range_config(),
+        ] {
             let mut img = RangeImage::new(cfg).expect("config");
             let st = img.project(&pts).expect("project");
             let (range, index, want) = project_reference(&cfg, &pts);
@@ -650,6 +769,73 @@ mod tests {
             assert_eq!(img.index, index);
             assert!(img.range_m.iter().zip(&range).all(|(a, b)| a.to_bits() == b.to_bits()));
         }
+    }
+
+    #[test]
+    fn row_table_maps_beams_to_row_centres_and_back() {
+        let cfg = Sensor::VLP32C.range_config();
+        let t = cfg.row_elevations_deg.expect("non-uniform");
+        for (row, &elev) in t.iter().enumerate() {
+            // The ray through a row's centre has the beam's elevation.
+            let (_, pitch) = cfg.ray_angles(0.5, row as f32 + 0.5);
+            assert_abs_diff_eq!(pitch.to_degrees(), elev, epsilon = 1e-4);
+        }
+        // Row edges: halfway between neighbouring beams, the image edges at the field of view.
+        for v in [0.0f32, 0.25, 3.0, 11.7, 31.5, 32.0] {
+            let pitch_deg = table_pitch_deg(t, cfg.fov_up_deg, cfg.fov_down_deg, v);
+            assert_abs_diff_eq!(table_row(t, cfg.fov_up_deg, cfg.fov_down_deg, pitch_deg), v, epsilon = 1e-4);
+        }
+        assert_abs_diff_eq!(table_pitch_deg(t, cfg.fov_up_deg, cfg.fov_down_deg, 1.0), (15.0 + 10.333) / 2.0);
+        assert!(table_row(t, cfg.fov_up_deg, cfg.fov_down_deg, cfg.fov_up_deg + 1.0) < 0.0);
+        assert!(table_row(t, cfg.fov_up_deg, cfg.fov_down_deg, cfg.fov_down_deg - 1.0) > 32.0);
+        // A table that does not match the rows is a config error.
+        let bad = RangeConfig { height: 31, ..cfg };
+        assert!(bad.validate().is_err());
+    }
+
+    #[test]
+    fn misfit_scans_are_errors_and_fitting_ones_are_not() {
+        // A synthetic 16-beam sensor inside a 20 m cylinder: the VLP-16's beams, 1800 firings.
+        let ring = |elevations: &[f32], firings: usize| -> Vec<[f32; 4]> {
+            let mut pts = Vec::new();
+            for &e in elevations {
+                let p = e.to_radians();
+                for k in 0..firings {
+                    let yaw = std::f32::consts::TAU * k as f32 / firings as f32;
+                    let r = 20.0 / p.cos();
+                    pts.push([r * p.cos() * yaw.cos(), r * p.cos() * yaw.sin(), r * p.sin(), 0.0]);
+                }
+            }
+            pts
+        };
+        let check = |sensor: Sensor, pts: &[[f32; 4]]| {
+            let mut img = RangeImage::new(sensor.range_config()).expect("config");
+            let stats = img.project(pts).expect("project");
+            img.check_fit(&stats)
+        };
+        let vlp16 = ring(Sensor::VLP16.elevations_deg, 1800);
+        assert_eq!(check(Sensor::VLP16, &vlp16), Ok(()));
+        let hdl64e = ring(Sensor::HDL64E.elevations_deg, 2083);
+        assert_eq!(check(Sensor::HDL64E, &hdl64e), Ok(()));
+        let misfit = |r: Result<(), RangeError>| match r {
+            Err(RangeError::ScanDoesNotFit { misfit, .. }) => misfit,
+            other => panic!("expected a misfit, got {other:?}"),
+        };
+        assert!(matches!(misfit(check(Sensor::VLP16, &hdl64e)), Misfit::OutsideFov { .. }));
+        assert!(matches!(misfit(check(Sensor::HDL64E, &vlp16)), Misfit::OutsideFov { .. }));
+        assert!(matches!(
+            misfit(check(Sensor::OS1_128, &ring(Sensor::OS1_64.elevations_deg, 1024))),
+            Misfit::TooFewRings { .. }
+        ));
+        assert!(matches!(
+            misfit(check(Sensor::OS1_64, &ring(Sensor::OS1_128.elevations_deg, 1024))),
+            Misfit::TooManyRings { .. }
+        ));
+        // No fit check configured, or too few points to judge: no error.
+        let mut img = RangeImage::new(RangeConfig::default()).expect("config");
+        let stats = img.project(&vlp16).expect("project");
+        assert_eq!(img.check_fit(&stats), Ok(()));
+        assert_eq!(check(Sensor::VLP16, &hdl64e[..1000]), Ok(()));
     }
 
     #[test]

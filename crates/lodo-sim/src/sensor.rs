@@ -1,7 +1,10 @@
 //! The LiDAR model: beam table, resolution, range limits, noise and return model, as data.
 //!
-//! Built-in sensors are JSON files in `crates/lodo-sim/sensors/` compiled into the crate; another LiDAR
-//! (VLP-16/32, OS1-64/128) is a new JSON file, not new code ([`SensorModel::from_json`] reads any such file).
+//! The HDL-64E is a JSON file in `crates/lodo-sim/sensors/` compiled into the crate (fitted to kitti-mini). The other
+//! built-in sensors (VLP-16, VLP-32C, HDL-32E, OS1-64, OS1-128) take their geometry — beam elevations, firings per
+//! revolution, range limits — from the data-sheet tables of [`lodo_range::Sensor`], and the rest (noise, detection,
+//! the KITTI car's hood and mount) from the HDL-64E model ([`SensorModel::from_geometry`]). Any other LiDAR is a new
+//! JSON file, not new code ([`SensorModel::from_json`] reads any such file).
 
 use serde::{Deserialize, Serialize};
 
@@ -135,16 +138,40 @@ fn one() -> f64 {
 const HDL64E_JSON: &str = include_str!("../sensors/hdl64e.json");
 
 impl SensorModel {
-    /// The names of the built-in sensors.
-    pub const BUILT_IN: [&'static str; 1] = ["hdl64e"];
+    /// The names of the built-in sensors (those of [`lodo_range::Sensor::ALL`]).
+    pub const BUILT_IN: [&'static str; 6] = ["hdl64e", "vlp16", "vlp32c", "hdl32e", "os1-64", "os1-128"];
 
-    /// A built-in sensor by name.
+    /// A built-in sensor by name: the fitted HDL-64E, or another model of [`lodo_range::Sensor`] through
+    /// [`SensorModel::from_geometry`].
     pub fn built_in(name: &str) -> Result<Self, SimError> {
-        match name {
-            "hdl64e" => Self::from_json(HDL64E_JSON, "built-in hdl64e"),
-            other => {
-                Err(SimError::UnknownSensor { name: other.to_string(), known: Self::BUILT_IN.join(", ") })
-            }
+        let unknown = || SimError::UnknownSensor { name: name.to_string(), known: Self::BUILT_IN.join(", ") };
+        let geometry = lodo_range::Sensor::by_name(name).map_err(|_| unknown())?;
+        let hdl64e = Self::from_json(HDL64E_JSON, "built-in hdl64e")?;
+        if geometry.name == "hdl64e" {
+            return Ok(hdl64e);
+        }
+        Ok(Self::from_geometry(&geometry, &hdl64e))
+    }
+
+    /// A sensor with the geometry of `geometry` (beam elevations, firings per revolution, rotation rate, range
+    /// limits) and everything else from `template` (noise, detection model, dropout, reflectance, the car's hood,
+    /// blocked sectors and mount). The template's per-beam tables (return rates, origin offsets) belong to its own
+    /// beams and are dropped: every beam returns alike and fires from the sensor centre.
+    pub fn from_geometry(geometry: &lodo_range::Sensor, template: &Self) -> Self {
+        Self {
+            name: geometry.name.to_string(),
+            description: format!(
+                "{}: geometry from lodo-range ({}); noise, detection, hood and mount of the built-in HDL-64E",
+                geometry.model, geometry.source
+            ),
+            elevations_deg: geometry.elevations_deg.iter().map(|&e| f64::from(e)).collect(),
+            azimuth_steps: geometry.firings_per_rev,
+            rotation_hz: f64::from(geometry.rotation_hz),
+            min_range_m: f64::from(geometry.min_range_m),
+            max_range_m: f64::from(geometry.max_range_m),
+            beam_return_rate: Vec::new(),
+            vertical_offsets_m: Vec::new(),
+            ..template.clone()
         }
     }
 
@@ -192,7 +219,7 @@ impl SensorModel {
 
     /// Load a sensor: a built-in name, or a path to a JSON file.
     pub fn load(name_or_path: &str) -> Result<Self, SimError> {
-        if Self::BUILT_IN.contains(&name_or_path) {
+        if lodo_range::Sensor::by_name(name_or_path).is_ok() {
             return Self::built_in(name_or_path);
         }
         let path = std::path::Path::new(name_or_path);
@@ -367,6 +394,25 @@ mod tests {
         bad.vertical_offsets_m.pop();
         assert!(bad.validate().is_err(), "one offset per beam");
         assert!(matches!(SensorModel::built_in("vlp7"), Err(SimError::UnknownSensor { .. })));
+    }
+
+    #[test]
+    fn built_in_models_take_the_range_tables() {
+        for name in SensorModel::BUILT_IN {
+            let s = SensorModel::built_in(name).expect("valid");
+            s.validate().expect("valid");
+            let g = lodo_range::Sensor::by_name(name).expect("known");
+            assert_eq!(s.name, g.name);
+            assert_eq!(s.beams(), g.beams(), "{name}");
+            assert!(s.elevations_deg.windows(2).all(|w| w[0] > w[1]), "{name}: top to bottom");
+            if name != "hdl64e" {
+                assert_eq!(s.azimuth_steps, g.firings_per_rev);
+                assert!(s.vertical_offsets_m.is_empty() && s.beam_return_rate.is_empty());
+            }
+        }
+        assert_eq!(SensorModel::load("vlp16").expect("built in").beams(), 16);
+        let err = SensorModel::load("vlp7").expect_err("unknown").to_string();
+        assert!(err.contains("vlp16") && err.contains("os1-128"), "{err}");
     }
 
     #[test]

@@ -23,7 +23,8 @@ pub struct Args {
     /// Master seed: same seed and arguments give byte-identical files.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Sensor: a built-in name (hdl64e) or a sensor .json file.
+    /// Sensor: a built-in name (hdl64e, vlp16, vlp32c, hdl32e, os1-64, os1-128; geometry from lodo-range's
+    /// data-sheet tables) or a sensor .json file.
     #[arg(long, default_value = "hdl64e")]
     sensor: String,
     /// World style: urban, suburban, highway, or mixed (sequence k gets urban/suburban/highway for k mod 3).

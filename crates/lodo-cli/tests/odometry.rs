@@ -133,3 +133,45 @@ fn large_motions_from_a_standing_start_on_real_frames() {
         assert!(cm < 10.0, "{method}: {cm} cm on 3.9 m motions");
     }
 }
+
+/// `--sensor`: a simulated VLP-16 drive runs through the front end with `--sensor vlp16`, and is refused with the
+/// fit error under the default HDL-64E; the ICP methods take no sensor; unknown names list the known ones.
+#[test]
+fn sensor_flag_selects_the_range_image_and_misfits_are_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("vlp16");
+    let sim = lodo()
+        .args([
+            "simulate", "--sensor", "vlp16", "--frames", "5", "--style", "suburban", "--seed", "4", "--out",
+        ])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(sim.status.success(), "{}", String::from_utf8_lossy(&sim.stderr));
+    let odometry = |args: &[&str]| {
+        lodo()
+            .args(["odometry", "--sequence", "00", "--kitti"])
+            .arg(&data)
+            .args(args)
+            .arg("--out")
+            .arg(dir.path().join("x.txt"))
+            .output()
+            .unwrap()
+    };
+    let ok = odometry(&["--method", "mkp-ransac", "--sensor", "vlp16"]);
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    assert!(mean_error_cm(&String::from_utf8_lossy(&ok.stdout)) < 20.0);
+    for (args, needle) in [
+        (vec!["--method", "mkp-ransac"], "does not fit the range image (64 rows"),
+        (vec!["--method", "icp-po2pl", "--sensor", "vlp16"], "--sensor is not used"),
+        (
+            vec!["--method", "hybrid", "--sensor", "vlp7"],
+            "known: hdl64e, vlp16, vlp32c, hdl32e, os1-64, os1-128",
+        ),
+    ] {
+        let run = odometry(&args);
+        assert!(!run.status.success(), "{args:?} should fail");
+        let err = String::from_utf8_lossy(&run.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}

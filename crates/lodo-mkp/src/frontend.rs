@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use lodo_depth::{Completed, DepthCompleter, DepthConfig, Equalizer};
 use lodo_keypoints::{Features, MatchConfig, SiftConfig, detect, match_features};
-use lodo_range::{GroundConfig, ProjectStats, RangeConfig, RangeImage, VOID, segment_ground};
+use lodo_range::{GroundConfig, ProjectStats, RangeImage, Sensor, VOID, segment_ground};
 
 use crate::mkps::{MkpInfo, Mkps, ROWS_PER_PAIR};
 use crate::{MkpError, Result};
@@ -74,8 +74,9 @@ impl GroundExclusion {
 /// Every parameter of the front end. See `docs/frontend.md` for how the defaults were chosen.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrontEndConfig {
-    /// Spherical projection.
-    pub range: RangeConfig,
+    /// Spherical projection: the sensor's range image ([`Sensor::range_config`]; default the HDL-64E's 64 × 1024,
+    /// with its fit check). Set it with [`FrontEndConfig::with_sensor`].
+    pub range: lodo_range::RangeConfig,
     /// Depth completion.
     pub depth: DepthConfig,
     /// Bins of the range histogram behind the 8-bit equalization.
@@ -111,7 +112,7 @@ impl FrontEndConfig {
     /// The parameters of a preset.
     pub fn preset(preset: Preset) -> Self {
         let base = Self {
-            range: RangeConfig::default(),
+            range: Sensor::default().range_config(),
             depth: DepthConfig::default(),
             hist_bins: 4096,
             sift: SiftConfig::default(),
@@ -141,6 +142,12 @@ impl FrontEndConfig {
                 ..base
             },
         }
+    }
+
+    /// This config for another sensor: its range image (rows, field of view, width, range limits and fit check,
+    /// [`Sensor::range_config`]); the other parameters unchanged (tuned on the HDL-64E's 64 × 1024 images).
+    pub fn with_sensor(self, sensor: &Sensor) -> Self {
+        Self { range: sensor.range_config(), ..self }
     }
 }
 
@@ -346,6 +353,8 @@ impl FrameProcessor {
         if project.is_empty() {
             return Ok(empty(FrameStatus::AllOutOfRange));
         }
+        // A scan from another sensor than the configured one is an error, not a silently bad image.
+        self.image.check_fit(&project)?;
         let t = Instant::now();
         self.completer.complete(&self.image, &mut self.completed)?;
         timing.complete_s = t.elapsed().as_secs_f64();
@@ -641,7 +650,7 @@ mod tests {
     #[test]
     fn column_tangents_are_vertical_on_walls_and_level_on_the_ground() {
         let pts = wall_and_ground();
-        let cfg = RangeConfig::default();
+        let cfg = lodo_range::RangeConfig::default();
         let mut image = RangeImage::new(cfg).unwrap();
         image.project(&pts).unwrap();
         let (mut wall, mut ground) = (0, 0);

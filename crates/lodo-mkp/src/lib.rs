@@ -31,7 +31,7 @@ pub use frontend::{
     NoEstimate, PairFrame, PairOutcome, PairResult, PairStats, Preset, match_frames,
 };
 pub use lodo_keypoints::opencv_single_threaded;
-pub use lodo_range::GroundConfig;
+pub use lodo_range::{GroundConfig, Sensor};
 pub use mkps::{DEFAULT_RESIDUAL_THRESHOLD_M, MkpInfo, Mkps, ROWS_PER_PAIR, residual_m};
 
 /// Result alias for this crate.

@@ -124,6 +124,10 @@ pub struct Args {
     /// the right basin (the ICP refines it).
     #[arg(long)]
     preset: Option<String>,
+    /// MKP methods and lodonet: the LiDAR that recorded the scans, for the range image (`lodo_range::Sensor`:
+    /// hdl64e, the default, vlp16, vlp32c, hdl32e, os1-64, os1-128). The ICP methods need none.
+    #[arg(long)]
+    sensor: Option<String>,
     /// lodonet-kabsch only: Geman–McClure kernel scale of the reweighted Kabsch, metres.
     #[arg(long)]
     irls_kernel_m: Option<f64>,
@@ -448,6 +452,7 @@ fn check_options(args: &Args) -> Result<()> {
         uses_icp && args.map != Some(MapKind::Voxel),
     )?;
     given("--preset", args.preset.is_some(), uses_front_end)?;
+    given("--sensor", args.sensor.is_some(), uses_front_end)?;
     given("--vertical-slide", args.vertical_slide.is_some(), uses_front_end)?;
     given("--irls-kernel-m", args.irls_kernel_m.is_some(), args.method == Method::LodonetKabsch)?;
     given(
@@ -469,7 +474,9 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
         None => lodo_mkp::Preset::Default,
     };
     let vertical_slide = args.vertical_slide.unwrap_or(args.method == Method::LodonetKabsch);
-    let front_end_config = FrontEndConfig { vertical_slide, ..FrontEndConfig::preset(preset) };
+    let sensor = lodo_mkp::Sensor::by_name(args.sensor.as_deref().unwrap_or("hdl64e"))?;
+    let front_end_config =
+        FrontEndConfig { vertical_slide, ..FrontEndConfig::preset(preset).with_sensor(&sensor) };
     let front_end = || FrontEnd::new(front_end_config).context("setting up the MKP front end");
     let net_solver = match args.method {
         Method::Lodonet => Some(NetSolver::Regress),
@@ -513,6 +520,11 @@ pub fn make_estimator(args: &Args) -> Result<Box<dyn Estimator>> {
                 && want != have
             {
                 anyhow::bail!("{}: made with the {have} preset, not {want}", path.display());
+            }
+            if let Some(have) = data.metadata.get("sensor")
+                && have != sensor.name
+            {
+                anyhow::bail!("{}: made for the {have} sensor, not {sensor}", path.display());
             }
             let cached_slide =
                 data.metadata.get("config").is_some_and(|c| c.contains("vertical_slide: true"));

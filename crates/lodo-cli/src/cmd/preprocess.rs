@@ -1,6 +1,6 @@
-//! `lodo preprocess --kitti DIR --sequences 00,04 --out CACHE_DIR [--preset default|light] [--force]`: run the
-//! front end over whole sequences (rayon across frames) and write one MKP dataset file per sequence
-//! (`CACHE_DIR/XX.safetensors`, see `lodo_mkp::dataset`).
+//! `lodo preprocess --kitti DIR --sequences 00,04 --out CACHE_DIR [--preset default|light] [--sensor NAME]
+//! [--force]`: run the front end over whole sequences (rayon across frames) and write one MKP dataset file per
+//! sequence (`CACHE_DIR/XX.safetensors`, see `lodo_mkp::dataset`).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -25,6 +25,10 @@ pub struct Args {
     /// Front-end parameter preset: default or light.
     #[arg(long, default_value = "default")]
     preset: String,
+    /// The LiDAR that recorded the scans, for the range image (rows, field of view; `lodo_range::Sensor`):
+    /// hdl64e, vlp16, vlp32c, hdl32e, os1-64 or os1-128.
+    #[arg(long, default_value = "hdl64e")]
+    sensor: String,
     /// Recompute sequences whose file already exists.
     #[arg(long)]
     force: bool,
@@ -40,7 +44,11 @@ const CHUNK: usize = 64;
 /// Run `lodo preprocess`.
 pub fn run(args: Args) -> Result<()> {
     let preset: Preset = args.preset.parse()?;
-    let config = FrontEndConfig { vertical_slide: args.vertical_slide, ..FrontEndConfig::preset(preset) };
+    let sensor = lodo_mkp::Sensor::by_name(&args.sensor)?;
+    let config = FrontEndConfig {
+        vertical_slide: args.vertical_slide,
+        ..FrontEndConfig::preset(preset).with_sensor(&sensor)
+    };
     let ids = args.data.ids()?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     lodo_mkp::opencv_single_threaded();
@@ -63,6 +71,7 @@ pub fn run(args: Args) -> Result<()> {
         let mut dataset = SequenceDataset::new(config.rows_per_pair, gt.is_some());
         dataset.metadata.insert("sequence".into(), id.clone());
         dataset.metadata.insert("preset".into(), preset.to_string());
+        dataset.metadata.insert("sensor".into(), sensor.name.to_string());
         dataset.metadata.insert("config".into(), format!("{config:?}"));
         let mut prev: Option<FrameFeatures> = None;
         let (mut real, mut good, mut with_mkps) = (0usize, 0usize, 0usize);

@@ -127,33 +127,26 @@ impl Sensor {
                  cycle 46.08 µs (2170 firings per revolution at 10 Hz, 0.166°), range 100 m",
     };
     /// Ouster OS1-64.
-    pub const OS1_64: Sensor = Sensor {
-        name: "os1-64",
-        model: "Ouster OS1-64",
-        elevations_deg: &OS1_64_ELEVATIONS,
-        firings_per_rev: 1024,
-        rotation_hz: 10.0,
-        min_range_m: 1.0,
-        max_range_m: 120.0,
-        image_width: 1024,
-        source: "OS1 Rev 7 data sheet: 64 channels, vertical FoV 42.4° (+21.2°…−21.2°, beams taken uniform), \
-                 512/1024/2048 columns at 10 Hz (1024x10 the default mode), range 120 m (80 % reflectivity, >90 % \
-                 detection)",
-    };
+    pub const OS1_64: Sensor = Self::os1("os1-64", "Ouster OS1-64", &OS1_64_ELEVATIONS);
     /// Ouster OS1-128.
-    pub const OS1_128: Sensor = Sensor {
-        name: "os1-128",
-        model: "Ouster OS1-128",
-        elevations_deg: &OS1_128_ELEVATIONS,
-        firings_per_rev: 1024,
-        rotation_hz: 10.0,
-        min_range_m: 1.0,
-        max_range_m: 120.0,
-        image_width: 1024,
-        source: "OS1 Rev 7 data sheet: 128 channels, vertical FoV 42.4° (+21.2°…−21.2°, beams taken uniform), \
-                 512/1024/2048 columns at 10 Hz (1024x10 the default mode), range 120 m (80 % reflectivity, >90 % \
-                 detection)",
-    };
+    pub const OS1_128: Sensor = Self::os1("os1-128", "Ouster OS1-128", &OS1_128_ELEVATIONS);
+
+    /// An Ouster OS1 (Rev 7) with these beams, in its default `1024x10` mode.
+    const fn os1(name: &'static str, model: &'static str, elevations_deg: &'static [f32]) -> Sensor {
+        Sensor {
+            name,
+            model,
+            elevations_deg,
+            firings_per_rev: 1024,
+            rotation_hz: 10.0,
+            min_range_m: 1.0,
+            max_range_m: 120.0,
+            image_width: 1024,
+            source: "OS1 Rev 7 data sheet: 64 or 128 channels, vertical FoV 42.4° (+21.2°…−21.2°, beams taken \
+                     uniform), 512/1024/2048 columns at 10 Hz (1024x10 the default mode), range 120 m (80 % \
+                     reflectivity, >90 % detection)",
+        }
+    }
 
     /// Every built-in model, the default first.
     pub const ALL: [Sensor; 6] =

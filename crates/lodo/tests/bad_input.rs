@@ -12,14 +12,16 @@ fn config() -> OdometryConfig {
     }
 }
 
-/// A small synthetic scene: a ring of walls 10–30 m away and a ground plane, `[x, y, z, intensity]`.
+/// A small synthetic scene: a ring of walls 10–30 m away and a ground plane, `[x, y, z, intensity]`, within the
+/// HDL-64E's vertical field of view (+2.3° at the top of the walls), which the front end checks.
 fn scene() -> Vec<[f32; 4]> {
     let mut points = Vec::new();
     for k in 0..3600 {
         let a = k as f32 * std::f32::consts::TAU / 3600.0;
         let r = 10.0 + 20.0 * (0.5 + 0.5 * (3.0 * a).sin());
+        let top = 0.04 * r;
         for z in 0..8 {
-            points.push([r * a.cos(), r * a.sin(), -1.7 + z as f32 * 0.5, 0.5]);
+            points.push([r * a.cos(), r * a.sin(), -1.7 + (top + 1.7) * z as f32 / 7.0, 0.5]);
         }
         let g = 4.0 + (k % 40) as f32 * 0.2;
         points.push([g * a.cos(), g * a.sin(), -1.73, 0.2]);

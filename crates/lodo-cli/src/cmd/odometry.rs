@@ -95,6 +95,10 @@ pub struct Args {
     /// the right basin (the ICP refines it).
     #[arg(long)]
     preset: Option<String>,
+    /// MKP methods and lodonet: the LiDAR that recorded the scans, for the range image (`lodo_range::Sensor`:
+    /// hdl64e, the default, vlp16, vlp32c, hdl32e, os1-64, os1-128). The ICP methods need none.
+    #[arg(long)]
+    sensor: Option<String>,
     /// lodonet-kabsch only: Geman–McClure kernel scale of the reweighted Kabsch, metres.
     #[arg(long)]
     irls_kernel_m: Option<f64>,
@@ -172,6 +176,7 @@ fn check_options(args: &Args) -> Result<()> {
         m.uses_icp() && map_kind(m, args.map) == MapKind::Window,
     )?;
     given("--preset", args.preset.is_some(), m.uses_front_end())?;
+    given("--sensor", args.sensor.is_some(), m.uses_front_end())?;
     given("--vertical-slide", args.vertical_slide.is_some(), m.uses_front_end())?;
     given("--irls-kernel-m", args.irls_kernel_m.is_some(), m == Method::LodonetKabsch)?;
     given(
@@ -193,10 +198,12 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
         None => method.default_preset(),
     };
     let vertical_slide = args.vertical_slide.unwrap_or(method.default_vertical_slide());
+    let sensor = lodo_mkp::Sensor::by_name(args.sensor.as_deref().unwrap_or("hdl64e"))?;
     let mut config = OdometryConfig {
-        front_end: method
-            .uses_front_end()
-            .then(|| FrontEndConfig { vertical_slide, ..FrontEndConfig::preset(preset) }),
+        front_end: method.uses_front_end().then(|| FrontEndConfig {
+            vertical_slide,
+            ..FrontEndConfig::preset(preset).with_sensor(&sensor)
+        }),
         ransac: RansacConfig { threshold_m: args.ransac_threshold_m, ..RansacConfig::default() },
         icp: icp_config(args),
         // An empty `.bin` in a KITTI sequence: pairs without estimate, as before the library facade existed.
@@ -247,6 +254,11 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
             && want != have
         {
             anyhow::bail!("{}: made with the {have} preset, not {want}", path.display());
+        }
+        if let Some(have) = data.metadata.get("sensor")
+            && have != sensor.name
+        {
+            anyhow::bail!("{}: made for the {have} sensor, not {sensor}", path.display());
         }
         let cached_slide = data.metadata.get("config").is_some_and(|c| c.contains("vertical_slide: true"));
         if cached_slide != vertical_slide {

@@ -1,7 +1,8 @@
 //! Streaming odometry around [`register`]: each scan is prepared once as the source of its pair; the target is
-//! a small local map, the last [`IcpOdometryConfig::local_map_scans`] scans (thinned, carried into the previous
-//! scan's frame with the estimated motions), or just the previous scan when that is 1 (scan-to-scan), or the
-//! persistent voxel map [`IcpOdometryConfig::voxel_map`] when set ([`VoxelMap`], kept across scans); the
+//! the persistent voxel map [`IcpOdometryConfig::voxel_map`] (the default; [`VoxelMap`], kept across scans in
+//! the first scan's frame), or without it a window, the last [`IcpOdometryConfig::local_map_scans`] scans
+//! (thinned, carried into the previous scan's frame with the estimated motions), or just the previous scan when
+//! that is 1 (scan-to-scan); the
 //! initial guess is constant velocity (or a caller's estimate, for the hybrid); the search distance and kernel
 //! adapt to how well the motion model has predicted so far (as in KISS-ICP, Vizzo et al.). On the first pair,
 //! whose guess is no motion at all, a GICP start stage ([`IcpOdometryConfig::start_method`]) lets a sequence
@@ -82,7 +83,7 @@ pub struct IcpOdometryConfig {
     /// Default 20, chosen on the demo's simulated test drive (1600 frames, `icp-po2pl`, devkit drift): 5 scans
     /// 0.79 % / 0.33 °/100 m, 10 0.43 / 0.18, 20 0.26 / 0.11, 30 0.19 / 0.08, 40 0.16 / 0.07, at 1, 0.92,
     /// 0.71, 0.56 and 0.35 × the frames/s of 5 scans (the target grid is rebuilt from the whole window every
-    /// scan); 20 is the longest window that keeps `icp-po2pl` at twice KISS-ICP's frames/s (docs/methods.md).
+    /// scan); 20 keeps 71 % of the 5-scan window's speed (docs/methods.md).
     pub local_map_scans: usize,
     /// Each scan enters the local map thinned to one point per voxel of this edge, metres (bounds the cost of
     /// rebuilding the map's target grid every scan).

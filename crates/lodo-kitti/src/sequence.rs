@@ -154,10 +154,14 @@ impl Sequence {
         self.vertical_correction_rad
     }
 
-    fn corrected(&self, mut scan: Scan) -> Scan {
+    fn correct(&self, scan: &mut Scan) {
         if self.vertical_correction_rad != 0.0 {
             scan.correct_vertical_angle(self.vertical_correction_rad);
         }
+    }
+
+    fn corrected(&self, mut scan: Scan) -> Scan {
+        self.correct(&mut scan);
         scan
     }
 
@@ -212,9 +216,7 @@ impl Sequence {
     /// Read scan `index` into `scan`, reusing its allocation.
     pub fn scan_into(&self, index: usize, scan: &mut Scan) -> Result<()> {
         read_scan_into(self.scan_path(index)?, scan)?;
-        if self.vertical_correction_rad != 0.0 {
-            scan.correct_vertical_angle(self.vertical_correction_rad);
-        }
+        self.correct(scan);
         Ok(())
     }
     /// Iterate over the scans lazily, one file read per step.

@@ -133,10 +133,13 @@ fn prior_motion(root: &std::path::Path, sequences: &[String]) -> Result<Isometry
         .with_context(|| format!("the prior sequences {} have no frame pairs", sequences.join(",")))
 }
 
-/// The ICP target a method uses: `--map`, else the persistent voxel map, but scan-to-scan (a window of 1) for
-/// icp-po2po.
+/// The ICP target a method uses: `--map`, else the library's default for it ([`Method::default_icp`]: the
+/// persistent voxel map, but scan-to-scan, a window of 1, for icp-po2po).
 fn map_kind(method: Method, map: Option<MapKind>) -> MapKind {
-    map.unwrap_or(if method == Method::IcpPo2po { MapKind::Window } else { MapKind::Voxel })
+    map.unwrap_or_else(|| match method.default_icp() {
+        Some(icp) if icp.voxel_map.is_some() => MapKind::Voxel,
+        _ => MapKind::Window,
+    })
 }
 
 /// The method's ICP odometry with `--map`, `--local-map-scans` and `--voxel-m` applied.

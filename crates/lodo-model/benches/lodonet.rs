@@ -11,8 +11,12 @@ use tch::Tensor;
 
 fn inference(c: &mut Criterion) {
     tch::set_num_threads(1);
-    for preset in ["fast", "paper"] {
-        let config = LodoConfig::preset(preset).expect("preset");
+    for preset in ["fast", "paper", "fast-geometry-prior"] {
+        let mut config = LodoConfig::preset(preset.trim_end_matches("-geometry-prior")).expect("preset");
+        if preset.ends_with("-geometry-prior") {
+            config.model.geometry_prior = Some(lodo_model::config::GeometryPriorConfig::default());
+            config.model.translation_after_rotation = true;
+        }
         tch::manual_seed(1);
         let nets = Networks::new(&config.model);
         let seq = synthetic_sequence(&SyntheticSpec { pairs: 1, rows: 1000, ..Default::default() });

@@ -41,6 +41,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut est, mut fallbacks, mut infer_s) = (Vec::with_capacity(n), 0usize, 0.0f64);
     let cpu0 = cpu_s();
     let mut last = Isometry3::identity();
+    let mut prior_only = Vec::new();
     for p in 0..n {
         let rows: Vec<[f32; 6]> =
             test.pair_mkps(p).chunks_exact(6).map(|r| std::array::from_fn(|j| r[j])).collect();
@@ -57,6 +58,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         infer_s += t0.elapsed().as_secs_f64();
         last = m;
         est.push(m);
+        if model.config().model.geometry_prior.is_some() {
+            // The geometric solve the correction starts from (`lodonet-kabsch` with this model's selection).
+            let nets = model.networks();
+            let r = tch::Tensor::from_slice(test.pair_mkps(p)).view([1, -1, 6]);
+            let k = tch::Tensor::from_slice(test.pair_mask(p)).view([1, -1]).to_kind(tch::Kind::Float);
+            let solved = nets.priors(&nets.top_k(&r, &k))?.and_then(|v| v.into_iter().next());
+            prior_only.push(solved.unwrap_or(last));
+        }
     }
     let cpu_ms = cpu0.zip(cpu_s()).map(|(a, b)| (b - a) / n.max(1) as f64 * 1e3);
     let mut cv_oracle = vec![Isometry3::identity()];
@@ -86,14 +95,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         cpu_ms.map_or("n/a".to_string(), |c| format!("{c:.2} ms/pair"))
     );
     println!(
-        "| method | t_rel (%) | r_rel (°/100 m) | segments | mean t_err (cm) | median t_err (cm) | mean r_err (°) |"
+        "| method | t_rel (%) | r_rel (°/100 m) | segments | mean t_err (cm) | median t_err (cm) | mean r_err (°) | \
+         bias roll / pitch / yaw (°) |"
     );
-    println!("|---|---|---|---|---|---|---|");
-    for (name, motions) in [
-        ("lodonet", &est),
+    println!("|---|---|---|---|---|---|---|---|");
+    let mut rows = vec![("lodonet", &est)];
+    if !prior_only.is_empty() {
+        rows.push(("its geometry prior alone", &prior_only));
+    }
+    rows.extend([
         ("cv-oracle (previous GT motion)", &cv_oracle),
         ("cv-prior (mean training motion)", &cv_prior),
-    ] {
+    ]);
+    for (name, motions) in rows {
+        let bias = motions
+            .iter()
+            .zip(&gt)
+            .map(|(e, g)| (e.rotation * g.rotation.inverse()).scaled_axis())
+            .sum::<Vector3<f64>>()
+            / n.max(1) as f64;
         let poses = lodo_kitti::poses_from_motions(motions);
         let m = evaluate_sequence(&gt_poses, &poses)?;
         let mut t: Vec<f64> = m.pair_errors.iter().map(|e| e.t_err_m).collect();
@@ -101,13 +121,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let k = t.len().max(1) as f64;
         let fmt = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{v:.2}"));
         println!(
-            "| {name} | {} | {} | {} | {:.1} | {:.1} | {:.3} |",
+            "| {name} | {} | {} | {} | {:.2} | {:.2} | {:.3} | {:+.4} / {:+.4} / {:+.4} |",
             fmt(m.drift.t_rel_pct),
             fmt(m.drift.r_rel_deg_per_100m),
             m.drift.segments,
             t.iter().sum::<f64>() / k * 100.0,
             t.get(t.len() / 2).copied().unwrap_or(0.0) * 100.0,
-            m.pair_errors.iter().map(|e| e.r_err_rad.to_degrees()).sum::<f64>() / k
+            m.pair_errors.iter().map(|e| e.r_err_rad.to_degrees()).sum::<f64>() / k,
+            bias.x.to_degrees(),
+            bias.y.to_degrees(),
+            bias.z.to_degrees()
         );
     }
     Ok(())

@@ -97,6 +97,66 @@ pub struct ModelConfig {
     pub translation: RegressorConfig,
     /// Pairs with fewer real MKP rows than this are not given to the networks (the caller falls back).
     pub min_mkps: usize,
+    /// The translation module sees the frame-i points turned by the rotation module's prediction,
+    /// `(R̂·p, q)`, so that `q − R̂·p ≈ t` for every inlier (the rotation's lever arm is taken out before the
+    /// translation is regressed). `false` (the paper): both modules see the same rows. Missing in older
+    /// `config.json` files (= `false`).
+    #[serde(default)]
+    pub translation_after_rotation: bool,
+    /// Regress a correction of a geometric solve instead of the whole motion. `None` (the paper): the regressors
+    /// predict `next_from_prev` from the selected rows. `Some`: the selected rows are first solved by a weighted
+    /// Kabsch with the selection scores as prior weights and an IRLS kernel (`lodo_register::irls_kabsch`, the
+    /// solve of `lodonet-kabsch`), giving `T₀`; the regressors see `(T₀·p, q)` and predict the residual motion
+    /// `ΔT` with `q ≈ ΔT·T₀·p`; the estimate is `ΔT·T₀`. Missing in older `config.json` files (= `None`).
+    #[serde(default)]
+    pub geometry_prior: Option<GeometryPriorConfig>,
+}
+
+/// The geometric solve under [`ModelConfig::geometry_prior`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GeometryPriorConfig {
+    /// Geman–McClure kernel scale of the IRLS reweighting (metres; `lodonet-kabsch`'s default 0.05 m).
+    pub kernel_m: f64,
+    /// IRLS iterations after the first weighted solve.
+    pub iterations: usize,
+}
+
+impl Default for GeometryPriorConfig {
+    fn default() -> Self {
+        Self { kernel_m: 0.05, iterations: 10 }
+    }
+}
+
+/// The training loss of the rotation module.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RotationLoss {
+    /// Squared Euclidean distance of the quaternion vector parts (normalised by `rotation.output_scale`).
+    #[default]
+    L2,
+    /// The geodesic angle between the predicted and the true rotation, `θ = 2·atan2(|v_rel|, |w_rel|)` of the
+    /// relative quaternion, divided by `2·rotation.output_scale` (so it is ≈ the L1 distance of the vector parts
+    /// near identity, in the same units as `L2`'s root).
+    Geodesic,
+}
+
+/// A loss on the transformed MKPs (training only): the mean squared residual `|R̂·p + t̂ − q|²` over the
+/// selected rows labelled inliers, divided by `scale_m²`, times `weight`, added to the two regressors' losses and
+/// back-propagated into both (the rotation's error is weighted by each MKP's lever arm, as in the geometry).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PointLossConfig {
+    /// Weight against the rotation and translation losses.
+    pub weight: f64,
+    /// Residual scale (metres): a residual of this size costs `weight`.
+    pub scale_m: f64,
+}
+
+impl Default for PointLossConfig {
+    fn default() -> Self {
+        Self { weight: 1.0, scale_m: 0.1 }
+    }
 }
 
 /// Optimisation settings.
@@ -126,6 +186,14 @@ pub struct TrainConfig {
     /// epoch (lowest rotation + translation loss), no freezing. Missing in older `config.json` files (= `None`).
     #[serde(default)]
     pub patience: Option<usize>,
+    /// The rotation module's training loss (validation always reports the L2 loss, so runs stay comparable).
+    /// Missing in older `config.json` files (= `L2`).
+    #[serde(default)]
+    pub rotation_loss: RotationLoss,
+    /// A loss on the transformed MKPs, added to the regressors' losses. `None` (the paper): off. Missing in older
+    /// `config.json` files (= `None`).
+    #[serde(default)]
+    pub point_loss: Option<PointLossConfig>,
 }
 
 /// Exact motion augmentation (training only). A training pair is a set of rows `(p, q)` with `q ≈ T·p`,
@@ -265,6 +333,8 @@ impl Default for ModelConfig {
             rotation: RegressorConfig::paper_rotation(),
             translation: RegressorConfig::paper_translation(),
             min_mkps: 3,
+            translation_after_rotation: false,
+            geometry_prior: None,
         }
     }
 }
@@ -323,6 +393,8 @@ impl LodoConfig {
                 threads: 2,
                 motion_aug: Some(MotionAugConfig::default()),
                 patience: None,
+                rotation_loss: RotationLoss::L2,
+                point_loss: None,
             },
         }
     }
@@ -341,6 +413,8 @@ impl LodoConfig {
                 threads: 2,
                 motion_aug: None,
                 patience: None,
+                rotation_loss: RotationLoss::L2,
+                point_loss: None,
             },
         }
     }
@@ -453,6 +527,16 @@ impl LodoConfig {
         }
         if m.rotation.output_scale <= 0.0 || m.translation.output_scale <= 0.0 {
             return bad("output_scale must be positive".into());
+        }
+        if let Some(g) = &m.geometry_prior
+            && !(g.kernel_m.is_finite() && g.kernel_m > 0.0)
+        {
+            return bad(format!("geometry_prior.kernel_m {}: must be a positive length", g.kernel_m));
+        }
+        if let Some(p) = &self.train.point_loss
+            && !(p.weight.is_finite() && p.weight >= 0.0 && p.scale_m.is_finite() && p.scale_m > 0.0)
+        {
+            return bad("train.point_loss: weight must be >= 0 and scale_m positive".into());
         }
         Ok(())
     }

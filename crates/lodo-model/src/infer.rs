@@ -68,7 +68,7 @@ impl LodoNet {
     /// [`ModelError::TooFewMkps`] when fewer than `model.min_mkps` rows are real.
     pub fn predict(&self, rows: &[[f32; 6]], mask: Option<&[bool]>) -> Result<Isometry3<f64>> {
         let (t, mt) = self.input_tensors(rows, mask)?;
-        let out = Networks::motions(&self.nets.predict_batch(&t, &mt))?;
+        let out = Networks::motions(&self.nets.predict_batch(&t, &mt)?)?;
         out.into_iter().next().ok_or_else(|| ModelError::Input("empty prediction".into()))
     }
 
@@ -113,7 +113,7 @@ impl LodoNet {
                 "rows {rs:?} / mask {ms:?}: expected [B, N, 6] and [B, N]"
             )));
         }
-        let pred: BatchPrediction = self.nets.predict_batch(&rows.to_kind(tch::Kind::Float), mask);
+        let pred: BatchPrediction = self.nets.predict_batch(&rows.to_kind(tch::Kind::Float), mask)?;
         Networks::motions(&pred)
     }
 }

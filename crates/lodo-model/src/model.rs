@@ -3,10 +3,10 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use nalgebra::{Isometry3, Translation3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use tch::{Device, Kind, Tensor, nn, nn::ModuleT};
 
-use crate::config::ModelConfig;
+use crate::config::{GeometryPriorConfig, ModelConfig};
 use crate::nets::{RegressorNet, SelectionNet, encode_rows};
 use crate::quat::rotation_from_vector;
 use crate::{ModelError, Result};
@@ -35,20 +35,42 @@ pub struct Networks {
 /// Output of a batch prediction (physical units).
 #[derive(Debug)]
 pub struct BatchPrediction {
-    /// Quaternion vector parts `[B, 3]` (w ≥ 0 convention).
+    /// Quaternion vector parts `[B, 3]` (w ≥ 0 convention) of the regressed rotation (with a geometry prior:
+    /// of the correction `ΔT`).
     pub rotation_vec: Tensor,
-    /// Translations `[B, 3]` in metres.
+    /// Translations `[B, 3]` in metres (with a geometry prior: of the correction `ΔT`).
     pub translation_m: Tensor,
+    /// With [`ModelConfig::geometry_prior`]: the geometric solve `T₀` of every pair; the estimate is `ΔT·T₀`.
+    pub prior: Option<Vec<Isometry3<f64>>>,
+}
+
+/// The top-k rows of a batch: rows `[B, k, 6]`, mask `[B, k]` (1 = real) and selection scores `[B, k]`.
+#[derive(Debug)]
+pub struct TopK {
+    /// Selected rows.
+    pub rows: Tensor,
+    /// 1 for real rows, 0 for filler.
+    pub mask: Tensor,
+    /// Selection scores in [0, 1] (−1 on filler).
+    pub scores: Tensor,
+    /// Row indices into the batch's rows `[B, k]`.
+    pub index: Tensor,
 }
 
 impl Networks {
-    /// Fresh networks with random weights (seeded by the caller via `tch::manual_seed`).
+    /// Fresh networks with random weights (seeded by the caller via `tch::manual_seed`); with a geometry prior the
+    /// regressors' output layers start at zero.
     pub fn new(config: &ModelConfig) -> Self {
         let (selection_vs, rotation_vs, translation_vs) =
             (nn::VarStore::new(Device::Cpu), nn::VarStore::new(Device::Cpu), nn::VarStore::new(Device::Cpu));
         let selection = SelectionNet::new(&selection_vs.root(), &config.selection);
-        let rotation = RegressorNet::new(&rotation_vs.root(), &config.rotation);
-        let translation = RegressorNet::new(&translation_vs.root(), &config.translation);
+        let mut rotation = RegressorNet::new(&rotation_vs.root(), &config.rotation);
+        let mut translation = RegressorNet::new(&translation_vs.root(), &config.translation);
+        if config.geometry_prior.is_some() {
+            // A correction of the geometric solve starts as none: the untrained model is `lodonet-kabsch`.
+            rotation.zero_output();
+            translation.zero_output();
+        }
         Self {
             config: config.clone(),
             selection_vs,
@@ -163,46 +185,159 @@ impl Networks {
 
     /// Top-k rows by score (`k = min(top_k, N)`): `(rows [B, k, 6], mask [B, k])`, without gradients.
     pub fn select_top_k(&self, rows: &Tensor, mask: &Tensor) -> (Tensor, Tensor) {
+        let top = self.top_k(rows, mask);
+        (top.rows, top.mask)
+    }
+
+    /// Top-k rows by score with their scores and indices, without gradients.
+    pub fn top_k(&self, rows: &Tensor, mask: &Tensor) -> TopK {
         tch::no_grad(|| {
-            let n = rows.size()[1];
-            let k = (self.config.selection.top_k as i64).min(n);
-            let scores = self.scores(rows, mask, false);
-            let (_, idx) = scores.topk(k, 1, true, true);
-            let sel = rows.gather(1, &idx.unsqueeze(-1).expand([-1, -1, 6], false), false);
-            let sel_mask = mask.to_kind(Kind::Float).gather(1, &idx, false);
-            (sel, sel_mask)
+            top_k_of_scores(rows, mask, &self.scores(rows, mask, false), self.config.selection.top_k)
         })
     }
 
-    /// Rotation vector part and translation for already selected rows, in physical units.
-    pub fn regress(&self, sel: &Tensor, sel_mask: &Tensor, train: bool) -> BatchPrediction {
-        let x = self.encode(sel, sel_mask);
-        BatchPrediction {
-            rotation_vec: self.rotation.forward_t(&x, train) * self.config.rotation.output_scale,
-            translation_m: self.translation.forward_t(&x, train) * self.config.translation.output_scale,
+    /// With [`ModelConfig::geometry_prior`]: the geometric solve `T₀` of every pair of a top-k (`None` without).
+    pub fn priors(&self, top: &TopK) -> Result<Option<Vec<Isometry3<f64>>>> {
+        match &self.config.geometry_prior {
+            Some(g) => geometry_priors(top, g).map(Some),
+            None => Ok(None),
         }
     }
 
-    /// Full inference on a batch: selection, top-k, rotation, translation (no gradients).
-    pub fn predict_batch(&self, rows: &Tensor, mask: &Tensor) -> BatchPrediction {
+    /// The regressors' input rows for a top-k and its priors: the rows themselves, or `(T₀·p, q)`.
+    pub fn regressor_rows(rows: &Tensor, priors: Option<&[Isometry3<f64>]>) -> Tensor {
+        match priors {
+            Some(p) => transform_prev(rows, p),
+            None => rows.shallow_clone(),
+        }
+    }
+
+    /// Rotation vector part and translation of the regressors for their input rows (already moved by the
+    /// priors, see [`Networks::regressor_rows`]), in physical units. With
+    /// [`ModelConfig::translation_after_rotation`] the translation module sees the rows turned by the predicted
+    /// rotation (no gradient flows through that turn).
+    pub fn regress(&self, input: &Tensor, mask: &Tensor, train: bool) -> Result<(Tensor, Tensor)> {
+        let rotation_vec =
+            self.rotation.forward_t(&self.encode(input, mask), train) * self.config.rotation.output_scale;
+        let translation_m = self.regress_translation(input, mask, &rotation_vec, train)?;
+        Ok((rotation_vec, translation_m))
+    }
+
+    /// The translation module's output (metres) for input rows, given the rotation module's output for them.
+    pub fn regress_translation(
+        &self,
+        input: &Tensor,
+        mask: &Tensor,
+        rotation_vec: &Tensor,
+        train: bool,
+    ) -> Result<Tensor> {
+        let x = if self.config.translation_after_rotation {
+            let turns: Vec<Isometry3<f64>> = rotations_of(&rotation_vec.detach())?
+                .into_iter()
+                .map(|r| Isometry3::from_parts(Translation3::identity(), r))
+                .collect();
+            let turned = transform_prev(input, &turns);
+            self.encode(&turned, mask)
+        } else {
+            self.encode(input, mask)
+        };
+        Ok(self.translation.forward_t(&x, train) * self.config.translation.output_scale)
+    }
+
+    /// Full inference on a batch: selection, top-k, the geometry prior if configured, rotation, translation (no
+    /// gradients).
+    pub fn predict_batch(&self, rows: &Tensor, mask: &Tensor) -> Result<BatchPrediction> {
         tch::no_grad(|| {
-            let (sel, sel_mask) = self.select_top_k(rows, mask);
-            self.regress(&sel, &sel_mask, false)
+            let top = self.top_k(rows, mask);
+            let prior = self.priors(&top)?;
+            let input = Self::regressor_rows(&top.rows, prior.as_deref());
+            let (rotation_vec, translation_m) = self.regress(&input, &top.mask, false)?;
+            Ok(BatchPrediction { rotation_vec, translation_m, prior })
         })
     }
 
-    /// Motions (`next_from_prev`) from a batch prediction.
+    /// Motions (`next_from_prev`) from a batch prediction (`ΔT·T₀` with a geometry prior).
     pub fn motions(pred: &BatchPrediction) -> Result<Vec<Isometry3<f64>>> {
-        let r = Vec::<f32>::try_from(&pred.rotation_vec.to_kind(Kind::Float).flatten(0, -1))?;
+        let r = rotations_of(&pred.rotation_vec)?;
         let t = Vec::<f32>::try_from(&pred.translation_m.to_kind(Kind::Float).flatten(0, -1))?;
-        Ok(r.chunks_exact(3)
+        let mut out: Vec<Isometry3<f64>> = r
+            .iter()
             .zip(t.chunks_exact(3))
-            .map(|(r, t)| {
-                let rot = rotation_from_vector([r[0], r[1], r[2]].map(f64::from));
-                Isometry3::from_parts(Translation3::new(t[0].into(), t[1].into(), t[2].into()), rot)
-            })
-            .collect())
+            .map(|(r, t)| Isometry3::from_parts(Translation3::new(t[0].into(), t[1].into(), t[2].into()), *r))
+            .collect();
+        if let Some(prior) = &pred.prior {
+            for (m, p) in out.iter_mut().zip(prior) {
+                *m *= p;
+            }
+        }
+        Ok(out)
     }
+}
+
+/// Top-k rows of a batch by given scores `[B, N]` (filler rows scored −1 come last).
+pub fn top_k_of_scores(rows: &Tensor, mask: &Tensor, scores: &Tensor, top_k: usize) -> TopK {
+    let n = rows.size()[1];
+    let k = (top_k as i64).min(n);
+    let (top_scores, index) = scores.topk(k, 1, true, true);
+    TopK {
+        rows: rows.gather(1, &index.unsqueeze(-1).expand([-1, -1, 6], false), false),
+        mask: mask.to_kind(Kind::Float).gather(1, &index, false),
+        scores: top_scores,
+        index,
+    }
+}
+
+/// Rotations from quaternion vector parts `[B, 3]` (w ≥ 0 convention).
+pub fn rotations_of(rotation_vec: &Tensor) -> Result<Vec<UnitQuaternion<f64>>> {
+    let r = Vec::<f32>::try_from(&rotation_vec.to_kind(Kind::Float).flatten(0, -1))?;
+    Ok(r.chunks_exact(3).map(|r| rotation_from_vector([r[0], r[1], r[2]].map(f64::from))).collect())
+}
+
+/// Move the frame-i points of rows `[B, N, 6]` by one rigid map per pair (`p ← T·p`, `q` unchanged).
+pub fn transform_prev(rows: &Tensor, maps: &[Isometry3<f64>]) -> Tensor {
+    let b = maps.len() as i64;
+    let mut rt = Vec::with_capacity(maps.len() * 9);
+    let mut tr = Vec::with_capacity(maps.len() * 3);
+    for m in maps {
+        // Row vectors: p' = p · Rᵀ + t; Rᵀ row by row.
+        let r = m.rotation.to_rotation_matrix();
+        for i in 0..3 {
+            for j in 0..3 {
+                rt.push(r[(j, i)] as f32);
+            }
+        }
+        tr.extend(m.translation.vector.iter().map(|&x| x as f32));
+    }
+    let rt = Tensor::from_slice(&rt).view([b, 3, 3]);
+    let tr = Tensor::from_slice(&tr).view([b, 1, 3]);
+    let p = rows.narrow(2, 0, 3).bmm(&rt) + tr;
+    Tensor::cat(&[p, rows.narrow(2, 3, 3)], 2)
+}
+
+/// The weighted, IRLS-reweighted Kabsch solve of every pair's real top-k rows, the scores as prior weights. A
+/// pair the solve cannot handle (fewer than three usable rows, a degenerate configuration) gets the identity.
+fn geometry_priors(top: &TopK, cfg: &GeometryPriorConfig) -> Result<Vec<Isometry3<f64>>> {
+    let rows = Vec::<f32>::try_from(&top.rows.to_kind(Kind::Float).flatten(0, -1))?;
+    let mask = Vec::<f32>::try_from(&top.mask.to_kind(Kind::Float).flatten(0, -1))?;
+    let scores = Vec::<f32>::try_from(&top.scores.to_kind(Kind::Float).flatten(0, -1))?;
+    let k = mask.len() / top.rows.size()[0].max(1) as usize;
+    let mut out = Vec::with_capacity(top.rows.size()[0] as usize);
+    let (mut mkps, mut weights) = (Vec::with_capacity(k), Vec::with_capacity(k));
+    for (b, m) in mask.chunks_exact(k.max(1)).enumerate() {
+        mkps.clear();
+        weights.clear();
+        for (i, &mi) in m.iter().enumerate() {
+            let j = b * k + i;
+            if mi > 0.5 {
+                let r = &rows[j * 6..j * 6 + 6];
+                mkps.push([r[0], r[1], r[2], r[3], r[4], r[5]]);
+                weights.push(scores[j].max(1e-3));
+            }
+        }
+        let solved = lodo_register::irls_kabsch(&mkps, Some(&weights), cfg.kernel_m, cfg.iterations);
+        out.push(solved.map(|r| r.next_from_prev).unwrap_or_else(|_| Isometry3::identity()));
+    }
+    Ok(out)
 }
 
 /// Read every tensor of a safetensors file, with errors naming the file.

@@ -150,6 +150,17 @@ impl RegressorNet {
     pub fn new(path: &nn::Path, cfg: &RegressorConfig) -> Self {
         Self::with_widths(path, &cfg.widths)
     }
+    /// Set the output layer's weights and bias to zero, so the module starts by predicting 0 (the identity
+    /// correction of a geometry prior); the gradients of the output layer are not zero, so it still learns.
+    pub fn zero_output(&mut self) {
+        tch::no_grad(|| {
+            let _ = self.out.ws.zero_();
+            if let Some(b) = &mut self.out.bs {
+                let _ = b.zero_();
+            }
+        });
+    }
+
     fn with_widths(path: &nn::Path, w: &PointNetWidths) -> Self {
         let global_w = pooled_width(w);
         let head = mlp(path, "head", global_w, &w.head);

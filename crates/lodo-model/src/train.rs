@@ -23,9 +23,10 @@ use serde::{Deserialize, Serialize};
 use tch::{Kind, Reduction, Tensor, nn::ModuleT};
 
 use crate::adam::Adam;
+use crate::config::RotationLoss;
 use crate::config::{LodoConfig, MotionAugConfig};
 use crate::data::MkpSequence;
-use crate::model::{MODULES, Networks, read_tensors, write_tensors};
+use crate::model::{BatchPrediction, MODULES, Networks, read_tensors, top_k_of_scores, write_tensors};
 use crate::quat::{vector_from_rotation, yaw};
 use crate::{ModelError, Result};
 
@@ -251,6 +252,61 @@ fn targets(motions: &[Isometry3<f64>], rot_scale: f64, trans_scale: f64) -> (Ten
     (Tensor::from_slice(&r).view([b, 3]), Tensor::from_slice(&t).view([b, 3]))
 }
 
+/// The regressors' targets: the motions themselves, or with geometry priors `T₀` the corrections `T·T₀⁻¹`.
+fn residual_motions(motions: &[Isometry3<f64>], priors: Option<&[Isometry3<f64>]>) -> Vec<Isometry3<f64>> {
+    match priors {
+        Some(p) => motions.iter().zip(p).map(|(m, p)| m * p.inverse()).collect(),
+        None => motions.to_vec(),
+    }
+}
+
+/// `w ≥ 0` of unit quaternions from their vector parts `[B, 3]`.
+fn quaternion_w(v: &Tensor) -> Tensor {
+    let n2 = v.square().sum_dim_intlist([1i64].as_slice(), true, Kind::Float);
+    (n2.neg() + 1.0).clamp_min(1e-12).sqrt()
+}
+
+/// Geodesic rotation loss: the mean angle (radians) between the rotations with quaternion vector parts `pred`
+/// and `target` (`[B, 3]`, physical units, w ≥ 0), `θ = 2·atan2(|v_rel|, |w_rel|)` of `conj(q_pred) ⊗ q_target`.
+pub fn geodesic_loss(pred: &Tensor, target: &Tensor) -> Tensor {
+    let (wp, wt) = (quaternion_w(pred), quaternion_w(target));
+    let w_rel = &wp * &wt + (pred * target).sum_dim_intlist([1i64].as_slice(), true, Kind::Float);
+    let v_rel = &wp * target - &wt * pred - pred.linalg_cross(target, 1);
+    let v_norm = (v_rel.square().sum_dim_intlist([1i64].as_slice(), true, Kind::Float) + 1e-14).sqrt();
+    (v_norm.atan2(&w_rel.abs()) * 2.0).mean(Kind::Float)
+}
+
+/// Rotation matrices `[B, 3, 3]` from quaternion vector parts `[B, 3]` (w ≥ 0), differentiable.
+pub fn rotation_matrices(v: &Tensor) -> Tensor {
+    let w = quaternion_w(v).squeeze_dim(1);
+    let (x, y, z) = (v.select(1, 0), v.select(1, 1), v.select(1, 2));
+    let one = Tensor::ones_like(&w);
+    let e = |a: Tensor| a * 2.0;
+    let rows = [
+        [&one - e(&y * &y + &z * &z), e(&x * &y - &z * &w), e(&x * &z + &y * &w)],
+        [e(&x * &y + &z * &w), &one - e(&x * &x + &z * &z), e(&y * &z - &x * &w)],
+        [e(&x * &z - &y * &w), e(&y * &z + &x * &w), &one - e(&x * &x + &y * &y)],
+    ];
+    let rows: Vec<Tensor> = rows.iter().map(|r| Tensor::stack(r, 1)).collect();
+    Tensor::stack(&rows, 1)
+}
+
+/// Loss on the transformed MKPs: the mean of `|R̂·p + t̂ − q|² / scale_m²` over the rows with `weight` 1 (rows
+/// `[B, N, 6]`, `weight` `[B, N]`; `rotation_vec` `[B, 3]` vector parts, `translation_m` `[B, 3]`).
+pub fn point_loss(
+    rows: &Tensor,
+    weight: &Tensor,
+    rotation_vec: &Tensor,
+    translation_m: &Tensor,
+    scale_m: f64,
+) -> Tensor {
+    let p = rows.narrow(2, 0, 3);
+    let q = rows.narrow(2, 3, 3);
+    let moved = p.bmm(&rotation_matrices(rotation_vec).transpose(1, 2)) + translation_m.unsqueeze(1);
+    let r2 = (moved - q).square().sum_dim_intlist([2i64].as_slice(), false, Kind::Float);
+    (r2 * weight).sum(Kind::Float) / weight.sum(Kind::Float).clamp_min(1.0) / (scale_m * scale_m)
+}
+
 /// Masked binary cross-entropy of selection logits against labels, mean over real rows.
 pub fn selection_loss(logits: &Tensor, labels: &Tensor, mask: &Tensor) -> Tensor {
     let bce = logits.binary_cross_entropy_with_logits::<Tensor>(labels, None, None, Reduction::None);
@@ -389,23 +445,25 @@ pub fn evaluate(nets: &Networks, seqs: &[MkpSequence], config: &LodoConfig) -> R
     let thr = config.model.selection.label_threshold_m;
     for chunk in refs.chunks(64) {
         let batch = make_batch(seqs, chunk, None, thr, &mut rng);
-        let (rt, tt) = targets(
-            &batch.motions,
-            config.model.rotation.output_scale,
-            config.model.translation.output_scale,
-        );
-        let (bce, pred, sel_mask, sel_labels) = tch::no_grad(|| {
+        let (bce, top, sel_labels) = tch::no_grad(|| {
             let x = nets.encode(&batch.rows, &batch.mask);
             let logits = nets.selection.forward_t(&x, false);
             let bce = selection_loss(&logits, &batch.labels, &batch.mask).double_value(&[]);
             let scores = logits.sigmoid() * &batch.mask + (&batch.mask - 1.0);
-            let k = (config.model.selection.top_k as i64).min(batch.rows.size()[1]);
-            let (_, idx) = scores.topk(k, 1, true, true);
-            let sel = batch.rows.gather(1, &idx.unsqueeze(-1).expand([-1, -1, 6], false), false);
-            let sel_mask = batch.mask.gather(1, &idx, false);
-            let sel_labels = batch.labels.gather(1, &idx, false);
-            (bce, nets.regress(&sel, &sel_mask, false), sel_mask, sel_labels)
+            let top = top_k_of_scores(&batch.rows, &batch.mask, &scores, config.model.selection.top_k);
+            let sel_labels = batch.labels.gather(1, &top.index, false);
+            (bce, top, sel_labels)
         });
+        let prior = nets.priors(&top)?;
+        let input = Networks::regressor_rows(&top.rows, prior.as_deref());
+        let (rotation_vec, translation_m) = tch::no_grad(|| nets.regress(&input, &top.mask, false))?;
+        let pred = BatchPrediction { rotation_vec, translation_m, prior };
+        let (rt, tt) = targets(
+            &residual_motions(&batch.motions, pred.prior.as_deref()),
+            config.model.rotation.output_scale,
+            config.model.translation.output_scale,
+        );
+        let sel_mask = top.mask;
         let c = chunk.len() as f64;
         rec.val_selection += bce * c;
         let rl = l2_loss(&(&pred.rotation_vec / config.model.rotation.output_scale), &rt).double_value(&[]);
@@ -745,36 +803,62 @@ fn train_step(
     } else {
         sub
     };
-    let (sel, sel_mask) = nets.select_top_k(&full.rows, &full.mask);
-    let (rt, tt) = targets(&full.motions, mc.rotation.output_scale, mc.translation.output_scale);
-    let mut rot_in = vec![sel.shallow_clone()];
+    let top = nets.top_k(&full.rows, &full.mask);
+    // Reading CPU tensors of a batch we built ourselves does not fail; train without the prior if it did.
+    let prior = nets.priors(&top).unwrap_or_default();
+    let input = Networks::regressor_rows(&top.rows, prior.as_deref());
+    let goal = residual_motions(&full.motions, prior.as_deref());
+    let (rt, tt) = targets(&goal, mc.rotation.output_scale, mc.translation.output_scale);
+    let mut rot_in = vec![input.shallow_clone()];
     let mut rot_tgt = vec![rt];
     if let Some(r) = mc.rotation.aug_ratio {
         for _ in 0..mc.rotation.aug_copies {
-            let (rows, tgt) = augment(&sel, &full.motions, r, mc.rotation.output_scale, rng);
+            let (rows, tgt) = augment(&input, &goal, r, mc.rotation.output_scale, rng);
             rot_in.push(rows);
             rot_tgt.push(tgt);
         }
     }
     let copies = rot_in.len() as i64;
     let rot_rows = Tensor::cat(&rot_in, 0);
-    let rot_mask = sel_mask.repeat([copies, 1]);
+    let rot_mask = top.mask.repeat([copies, 1]);
     let rot_tgt = Tensor::cat(&rot_tgt, 0);
-    let (mut rot_loss, mut trans_loss) = (0.0, 0.0);
+    if frozen[1] && frozen[2] {
+        return (sel_loss, 0.0, 0.0);
+    }
+    opts.rotation.zero_grad();
+    opts.translation.zero_grad();
+    let rs = mc.rotation.output_scale;
+    let rot_out = nets.rotation.forward_t(&nets.encode(&rot_rows, &rot_mask), !frozen[1]);
+    let rot_loss = match config.train.rotation_loss {
+        RotationLoss::L2 => l2_loss(&rot_out, &rot_tgt),
+        RotationLoss::Geodesic => geodesic_loss(&(&rot_out * rs), &(&rot_tgt * rs)) / (2.0 * rs),
+    };
+    let b = full.motions.len() as i64;
+    let rotation_vec = rot_out.narrow(0, 0, b) * rs;
+    let Ok(translation_m) = nets.regress_translation(&input, &top.mask, &rotation_vec, !frozen[2]) else {
+        return (sel_loss, 0.0, 0.0);
+    };
+    let trans_loss = l2_loss(&(&translation_m / mc.translation.output_scale), &tt);
+    let mut parts = Vec::with_capacity(3);
     if !frozen[1] {
-        opts.rotation.zero_grad();
-        let loss = l2_loss(&nets.rotation.forward_t(&nets.encode(&rot_rows, &rot_mask), true), &rot_tgt);
-        loss.backward();
-        opts.rotation.step();
-        rot_loss = loss.double_value(&[]);
+        parts.push(rot_loss.shallow_clone());
     }
     if !frozen[2] {
-        opts.translation.zero_grad();
-        let loss = l2_loss(&nets.translation.forward_t(&nets.encode(&sel, &sel_mask), true), &tt);
-        loss.backward();
-        opts.translation.step();
-        trans_loss = loss.double_value(&[]);
+        parts.push(trans_loss.shallow_clone());
     }
+    if let Some(pl) = &config.train.point_loss {
+        let inliers = full.labels.gather(1, &top.index, false) * &top.mask;
+        parts.push(point_loss(&input, &inliers, &rotation_vec, &translation_m, pl.scale_m) * pl.weight);
+    }
+    Tensor::stack(&parts, 0).sum(Kind::Float).backward();
+    if !frozen[1] {
+        opts.rotation.step();
+    }
+    if !frozen[2] {
+        opts.translation.step();
+    }
+    let value = |frozen: bool, loss: &Tensor| if frozen { 0.0 } else { loss.double_value(&[]) };
+    let (rot_loss, trans_loss) = (value(frozen[1], &rot_loss), value(frozen[2], &trans_loss));
     (sel_loss, rot_loss, trans_loss)
 }
 

@@ -5,11 +5,16 @@ use std::collections::HashMap;
 
 use approx::assert_relative_eq;
 use lodo_model::config::MotionAugConfig;
+use lodo_model::config::{GeometryPriorConfig, PointLossConfig, RotationLoss};
 use lodo_model::data::{SyntheticSpec, load_sequence, load_sequences, synthetic_sequence, write_sequence};
+use lodo_model::model::transform_prev;
 use lodo_model::model::{Networks, read_tensors, write_tensors};
 use lodo_model::nets::encode_rows;
 use lodo_model::quat::{rotation_from_vector, vector_from_rotation};
-use lodo_model::train::{Silent, TrainData, augment_motion, l2_loss, selection_loss, train};
+use lodo_model::train::{
+    Silent, TrainData, augment_motion, geodesic_loss, l2_loss, point_loss, rotation_matrices, selection_loss,
+    train,
+};
 use lodo_model::{LodoConfig, LodoNet, MkpFrontEnd, ModelError, MotionSource, Odometry};
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
@@ -107,8 +112,8 @@ fn shapes_and_masks() {
     let garbage = Tensor::randn([3, 64, 6], (Kind::Float, tch::Device::Cpu)) * 100.0;
     let keep = mask.unsqueeze(-1);
     let rows2 = &rows * &keep + garbage * (1.0 - &keep);
-    let a = nets.predict_batch(&rows, &mask);
-    let b = nets.predict_batch(&rows2, &mask);
+    let a = nets.predict_batch(&rows, &mask).unwrap();
+    let b = nets.predict_batch(&rows2, &mask).unwrap();
     assert!(a.rotation_vec.equal(&b.rotation_vec));
     assert!(a.translation_m.equal(&b.translation_m));
     let sa = nets.scores(&rows, &mask, false) * &mask;
@@ -244,8 +249,8 @@ fn training_is_deterministic_resumes_exactly_and_checkpoints_reload_bit_identica
     fresh.load_named(&wa, &a.path().join("best.safetensors")).unwrap();
     let r = Tensor::from_slice(seq.pair_mkps(0)).view([1, 64, 6]);
     let m = Tensor::from_slice(seq.pair_mask(0)).view([1, 64]).to_kind(Kind::Float);
-    let p1 = fresh.predict_batch(&r, &m);
-    let p2 = model.networks().predict_batch(&r, &m);
+    let p1 = fresh.predict_batch(&r, &m).unwrap();
+    let p2 = model.networks().predict_batch(&r, &m).unwrap();
     assert!(p1.rotation_vec.equal(&p2.rotation_vec) && p1.translation_m.equal(&p2.translation_m));
 }
 
@@ -508,4 +513,168 @@ fn per_network_stopping_freezes_each_network_at_its_best_epoch_and_resumes_exact
         Ok(_) => panic!("garbage weights were accepted"),
         Err(err) => assert!(err.to_string().contains("embedded"), "{err}"),
     }
+}
+
+/// The tensor pieces of the network-side options: the frame-i transform, the differentiable rotation matrices,
+/// the geodesic loss and the loss on transformed MKPs agree with nalgebra.
+#[test]
+fn geometry_helpers_agree_with_nalgebra() {
+    let rots = [
+        UnitQuaternion::from_euler_angles(0.01, -0.02, 0.04),
+        UnitQuaternion::from_euler_angles(-0.003, 0.001, -0.05),
+    ];
+    let isos: Vec<nalgebra::Isometry3<f64>> = rots
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(-1.2, 0.1 * i as f64, 0.02), *r)
+        })
+        .collect();
+    let pts = [[10.0f32, -3.0, -1.5], [-20.0, 7.0, 0.5]];
+    let mut rows = Vec::new();
+    for _ in 0..2 {
+        for p in pts {
+            rows.extend([p[0], p[1], p[2], 1.0, 2.0, 3.0]);
+        }
+    }
+    let rows_t = Tensor::from_slice(&rows).view([2, 2, 6]);
+    let moved = Vec::<f32>::try_from(&transform_prev(&rows_t, &isos).flatten(0, -1)).unwrap();
+    for (b, iso) in isos.iter().enumerate() {
+        for (i, p) in pts.iter().enumerate() {
+            let want = iso * Point3::new(p[0].into(), p[1].into(), p[2].into());
+            let got = &moved[(b * 2 + i) * 6..(b * 2 + i) * 6 + 6];
+            for k in 0..3 {
+                assert_relative_eq!(f64::from(got[k]), want[k], epsilon = 1e-4);
+            }
+            assert_eq!(&got[3..], &[1.0, 2.0, 3.0], "q must not move");
+        }
+    }
+    let vecs: Vec<f32> = rots.iter().flat_map(|r| vector_from_rotation(r).map(|x| x as f32)).collect();
+    let v = Tensor::from_slice(&vecs).view([2, 3]);
+    let m = Vec::<f32>::try_from(&rotation_matrices(&v).flatten(0, -1)).unwrap();
+    for (b, r) in rots.iter().enumerate() {
+        let want = r.to_rotation_matrix();
+        for i in 0..3 {
+            for j in 0..3 {
+                assert_relative_eq!(f64::from(m[b * 9 + i * 3 + j]), want[(i, j)], epsilon = 1e-6);
+            }
+        }
+    }
+    // Geodesic loss: the mean angle between the two rotations of each pair.
+    let other = [UnitQuaternion::identity(), UnitQuaternion::from_euler_angles(0.0, 0.0, -0.04)];
+    let ovecs: Vec<f32> = other.iter().flat_map(|r| vector_from_rotation(r).map(|x| x as f32)).collect();
+    let want = (rots[0].angle_to(&other[0]) + rots[1].angle_to(&other[1])) / 2.0;
+    let got = geodesic_loss(&v, &Tensor::from_slice(&ovecs).view([2, 3])).double_value(&[]);
+    assert_relative_eq!(got, want, max_relative = 1e-3);
+    assert!(geodesic_loss(&v, &v).double_value(&[]) < 1e-5);
+    // Loss on transformed MKPs: zero for rows with q = T·p, (d / scale)² for rows off by d.
+    let mut exact = Vec::new();
+    for (iso, r) in isos.iter().zip(&rots) {
+        assert_eq!(iso.rotation, *r);
+        for p in pts {
+            let q = iso * Point3::new(p[0].into(), p[1].into(), p[2].into());
+            exact.extend([p[0], p[1], p[2], q.x as f32, q.y as f32, q.z as f32 + 0.05]);
+        }
+    }
+    let exact = Tensor::from_slice(&exact).view([2, 2, 6]);
+    let t: Vec<f32> = isos.iter().flat_map(|i| i.translation.vector.iter().map(|&x| x as f32)).collect();
+    let t = Tensor::from_slice(&t).view([2, 3]);
+    let w = Tensor::ones([2, 2], (Kind::Float, tch::Device::Cpu));
+    assert_relative_eq!(point_loss(&exact, &w, &v, &t, 0.1).double_value(&[]), 0.25, max_relative = 1e-2);
+}
+
+/// With a geometry prior the estimate is the correction times the weighted IRLS Kabsch solve: on noise-free rows
+/// the solve alone is exact, and networks whose outputs are zeroed return it unchanged.
+#[test]
+fn geometry_prior_composes_the_correction_with_the_kabsch_solve() {
+    let _rng = torch_rng();
+    let mut c = tiny();
+    c.model.geometry_prior = Some(GeometryPriorConfig::default());
+    tch::manual_seed(3);
+    let nets = Networks::new(&c.model);
+    let seq = synthetic_sequence(&SyntheticSpec {
+        pairs: 3,
+        rows: 64,
+        noise_m: 0.0,
+        outlier_fraction: 0.0,
+        ..spec(3, 4)
+    });
+    let rows = Tensor::from_slice(&seq.mkps).view([3, 64, 6]);
+    let mask = Tensor::from_slice(&seq.mask).view([3, 64]).to_kind(Kind::Float);
+    let pred = nets.predict_batch(&rows, &mask).unwrap();
+    let prior = pred.prior.as_ref().unwrap();
+    for (p, gt) in prior.iter().zip(&seq.next_from_prev) {
+        let e = p.inverse() * gt;
+        assert!(e.translation.vector.norm() < 1e-4 && e.rotation.angle() < 1e-5, "prior off: {e}");
+    }
+    // Untrained, the regressors' output layers are zero: the model is its geometric solve.
+    for (m, p) in Networks::motions(&pred).unwrap().iter().zip(prior) {
+        assert_eq!(m, p);
+    }
+    let zero = lodo_model::model::BatchPrediction {
+        rotation_vec: pred.rotation_vec.zeros_like(),
+        translation_m: pred.translation_m.zeros_like(),
+        prior: pred.prior.clone(),
+    };
+    for (m, p) in Networks::motions(&zero).unwrap().iter().zip(prior) {
+        assert_eq!(m, p);
+    }
+    // The full estimate is the networks' correction applied after the prior.
+    let mut trained = Networks::new(&c.model);
+    tch::no_grad(|| {
+        for (_, mut t) in trained.named_weights() {
+            let _ = t.f_add_(&(t.randn_like() * 0.1));
+        }
+    });
+    let pred = trained.predict_batch(&rows, &mask).unwrap();
+    let corrected = Networks::motions(&pred).unwrap();
+    let its_prior = pred.prior.clone().unwrap();
+    let plain = Networks::motions(&lodo_model::model::BatchPrediction { prior: None, ..pred }).unwrap();
+    for ((m, d), p) in corrected.iter().zip(&plain).zip(&its_prior) {
+        assert_relative_eq!(m.to_homogeneous(), (d * p).to_homogeneous(), epsilon = 1e-12);
+    }
+}
+
+/// Every network-side option trains (finite losses, the translation learns) and a resumed run is exact.
+#[test]
+fn network_side_options_train_and_resume_exactly() {
+    let _rng = torch_rng();
+    let (_data_dir, seqs) = dataset_on_disk();
+    let (tr, va) = seqs.split_at(1);
+    let data = TrainData { train: tr, val: va };
+    let mut c = tiny();
+    c.train.epochs = 3;
+    c.model.geometry_prior = Some(GeometryPriorConfig::default());
+    c.model.translation_after_rotation = true;
+    c.train.rotation_loss = RotationLoss::Geodesic;
+    c.train.point_loss = Some(PointLossConfig::default());
+    let a = tempfile::tempdir().unwrap();
+    let sa = train(a.path(), &data, &c, &mut Silent).unwrap();
+    for r in &sa.history {
+        assert!(r.train_rotation.is_finite() && r.train_translation.is_finite() && r.val_t_err_m.is_finite());
+    }
+    let b = tempfile::tempdir().unwrap();
+    let mut c1 = c.clone();
+    c1.train.epochs = 1;
+    train(b.path(), &data, &c1, &mut Silent).unwrap();
+    train(b.path(), &data, &c, &mut Silent).unwrap();
+    let wa = read_tensors(&a.path().join("best.safetensors")).unwrap();
+    let wb = read_tensors(&b.path().join("best.safetensors")).unwrap();
+    for (k, t) in &wa {
+        assert!(t.equal(&wb[k]), "{k} differs between the uninterrupted and the resumed run");
+    }
+    // The options are stored in the run's config and come back with the model.
+    let model = LodoNet::load(a.path()).unwrap();
+    assert_eq!(model.config().model.geometry_prior, Some(GeometryPriorConfig::default()));
+    assert!(model.config().model.translation_after_rotation);
+    // A config.json written before these options existed still loads, with them off.
+    let mut old: serde_json::Value = serde_json::from_str(&LodoConfig::fast().to_json()).unwrap();
+    let obj = old["model"].as_object_mut().unwrap();
+    obj.remove("geometry_prior");
+    obj.remove("translation_after_rotation");
+    let t = old["train"].as_object_mut().unwrap();
+    t.remove("rotation_loss");
+    t.remove("point_loss");
+    let back: LodoConfig = serde_json::from_value(old).unwrap();
+    assert_eq!(back, LodoConfig::fast());
 }

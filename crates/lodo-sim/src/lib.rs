@@ -5,7 +5,8 @@
 //! - [`world`]: procedural streets from a seed in three [`Style`]s (dense urban grid, suburban houses and yards,
 //!   open road), with curbs, slopes, crossings, facades with windows, balconies and gaps, poles, signs, trees,
 //!   hedges, fences, parked cars, and moving cars, cyclists and pedestrians; the ego drives a vehicle-like
-//!   trajectory (0–15 m/s, turns at crossings, stops, pitch and roll).
+//!   trajectory (0–15 m/s, turns at crossings, stops, pitch and roll) on a random walk or on a KITTI-like test
+//!   drive ([`Route`]: 2+ km with many turns, a stop and a loop back past its start).
 //! - [`sensor`]: the LiDAR as data (beam table, firings per turn, range limits, noise, return model).
 //! - [`lidar`]: one sweep cast through a BVH ([`bvh`]) in parallel (rayon), motion-compensated as KITTI's
 //!   odometry scans are, or optionally with the rolling sweep of a real spinning sensor (each column fired from
@@ -44,7 +45,7 @@ use nalgebra::{Isometry3, Matrix3x4, Translation3, UnitQuaternion};
 pub use error::SimError;
 pub use lidar::{RenderBuffers, RenderedScan, SweepOptions, render_scan};
 pub use sensor::{BlockedSector, SensorModel, ZeroReflectance};
-pub use world::{World, WorldVariation, build_world, build_world_varied};
+pub use world::{Route, World, WorldVariation, build_world, build_world_varied};
 
 /// Result alias for this crate.
 pub type Result<T, E = SimError> = std::result::Result<T, E>;
@@ -116,6 +117,9 @@ pub struct SimConfig {
     pub seed: u64,
     /// World style per sequence.
     pub style: StyleChoice,
+    /// How the ego's route is planned (city styles; [`Route::KittiLike`] needs urban or suburban). Default: the
+    /// random walk.
+    pub route: Route,
     /// Rolling sweep: each column fired from its own pose, as a spinning LiDAR's raw scans are. Default: off, as
     /// in the KITTI odometry benchmark, whose scans were motion-compensated with the GPS/IMU ("this effect has
     /// been eliminated from this postprocessed data by compensating for the egomotion", KITTI devkit); KISS-ICP
@@ -201,6 +205,7 @@ impl SimConfig {
             frames,
             seed,
             style: StyleChoice::Mixed,
+            route: Route::RandomWalk,
             motion_skew: false,
             frame_period_s: 0.1,
             write_labels: true,
@@ -321,12 +326,14 @@ pub fn simulate_sequence(
         std::fs::create_dir_all(&labels_dir).map_err(io_err(&labels_dir))?;
     }
     let style = config.style.for_sequence(seq);
-    let world = build_world(
+    let variation = WorldVariation { route: config.route, ..WorldVariation::default() };
+    let world = build_world_varied(
         style,
         world_seed(config.seed, seq),
         config.frames,
         config.frame_period_s,
         &config.sensor,
+        &variation,
     )?;
     let build_s = t_start.elapsed().as_secs_f64();
     // Ground truth first: an interrupted run leaves fewer scans than poses, which the KITTI reader reports.

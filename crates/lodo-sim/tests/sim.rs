@@ -1,4 +1,5 @@
-//! Integration tests of lodo-sim: determinism, KITTI read-back, labels, long trajectories, bad settings.
+//! Integration tests of lodo-sim: determinism, KITTI read-back, labels, long trajectories, the KITTI-like route,
+//! bad settings.
 
 use std::path::Path;
 
@@ -6,8 +7,8 @@ use lodo_kitti::Sequence;
 use lodo_sim::material::class;
 use lodo_sim::stats::ScanStats;
 use lodo_sim::{
-    RenderBuffers, RenderedScan, SensorModel, SimConfig, SimError, Style, StyleChoice, SweepOptions,
-    build_world, render_scan, simulate_sequence,
+    RenderBuffers, RenderedScan, Route, SensorModel, SimConfig, SimError, Style, StyleChoice, SweepOptions,
+    WorldVariation, build_world, build_world_varied, render_scan, simulate_sequence,
 };
 
 /// A small sensor (16 beams, 1/8 of the firings) so tests stay fast.
@@ -307,4 +308,136 @@ fn points_of_an_offset_laser_lie_on_its_cone() {
     }
     assert!(checked[0] > 300 && checked[1] > 300, "{checked:?}");
     assert!(lifted > 50, "near points of the upper laser appear higher ({lifted})");
+}
+
+/// Figures of a drive, from its per-scan poses (10 Hz).
+#[derive(Debug)]
+struct DriveFigures {
+    length_m: f64,
+    max_step_m: f64,
+    first_step_m: f64,
+    /// Longest run of standing scans after the first 50 m, seconds.
+    longest_stop_s: f64,
+    stops: usize,
+    left_turns: usize,
+    right_turns: usize,
+    max_yaw_rate_deg_s: f64,
+    /// Closest approach to the start after 300 m driven, and where (distance driven).
+    loop_gap_m: f64,
+    loop_at_m: f64,
+}
+
+fn drive_figures(world: &lodo_sim::World, frames: usize) -> DriveFigures {
+    let (_, poses) = lodo_sim::sequence_poses(world, frames, 0.1);
+    let xy: Vec<[f64; 2]> = poses.iter().map(|p| [p.translation.vector.x, p.translation.vector.y]).collect();
+    let yaw: Vec<f64> = poses
+        .iter()
+        .map(|p| {
+            let r = p.rotation.to_rotation_matrix();
+            r[(1, 0)].atan2(r[(0, 0)])
+        })
+        .collect();
+    let steps: Vec<f64> = xy.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).collect();
+    let mut driven = vec![0.0];
+    for s in &steps {
+        driven.push(driven.last().unwrap() + s);
+    }
+    // Stops: runs of scans moving less than 5 mm, counted from 50 m on (the start from rest is not a stop).
+    let (mut run, mut longest, mut stops) = (0usize, 0usize, 0usize);
+    for (k, s) in steps.iter().enumerate() {
+        if *s < 0.005 && driven[k] > 50.0 {
+            run += 1;
+            if run == 20 {
+                stops += 1;
+            }
+            longest = longest.max(run);
+        } else {
+            run = 0;
+        }
+    }
+    // Turns: runs of scans turning faster than 0.5° per scan (gaps of up to 5 scans bridged), at least 45° in all.
+    let dyaw: Vec<f64> = yaw
+        .windows(2)
+        .map(|w| {
+            (w[1] - w[0] + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+        })
+        .collect();
+    let (mut left, mut right) = (0usize, 0usize);
+    let (mut acc, mut gap) = (0.0f64, 0usize);
+    for d in dyaw.iter().chain(std::iter::repeat_n(&0.0, 6)) {
+        if d.abs() > 0.5f64.to_radians() {
+            acc += d;
+            gap = 0;
+        } else {
+            gap += 1;
+            if gap > 5 && acc != 0.0 {
+                if acc > 45f64.to_radians() {
+                    left += 1;
+                } else if acc < -45f64.to_radians() {
+                    right += 1;
+                }
+                acc = 0.0;
+            }
+        }
+    }
+    let max_yaw_rate_deg_s = dyaw.iter().fold(0.0f64, |m, d| m.max(d.abs())).to_degrees() / 0.1;
+    let (mut loop_gap_m, mut loop_at_m) = (f64::INFINITY, f64::NAN);
+    for (k, p) in xy.iter().enumerate() {
+        let gap = p[0].hypot(p[1]);
+        if driven[k] > 300.0 && gap < loop_gap_m {
+            loop_gap_m = gap;
+            loop_at_m = driven[k];
+        }
+    }
+    DriveFigures {
+        length_m: *driven.last().unwrap(),
+        max_step_m: steps.iter().fold(0.0, |m: f64, s| m.max(*s)),
+        first_step_m: steps[0],
+        longest_stop_s: longest as f64 * 0.1,
+        stops,
+        left_turns: left,
+        right_turns: right,
+        max_yaw_rate_deg_s,
+        loop_gap_m,
+        loop_at_m,
+    }
+}
+
+#[test]
+fn the_kitti_like_route_is_long_turns_stops_and_loops_back_past_its_start() {
+    let sensor = SensorModel::hdl64e();
+    let variation = WorldVariation { route: Route::KittiLike, ..WorldVariation::default() };
+    // The demo's test drive (sequence 11 of seed 10, 2700 frames: 2.2 km) and two other worlds with 5 minutes of
+    // drive (how far they get depends on their stops: the urban one stops at 12 crossings).
+    let cases = [
+        (Style::Suburban, lodo_sim::world_seed(10, 11), 2700, 2000.0),
+        (Style::Suburban, 3, 3000, 1800.0),
+        (Style::Urban, 4, 3000, 1800.0),
+    ];
+    for (style, seed, frames, min_length_m) in cases {
+        let world = build_world_varied(style, seed, frames, 0.1, &sensor, &variation).expect("world");
+        let f = drive_figures(&world, frames);
+        eprintln!("{} seed {seed}: {f:?}", style.name());
+        let what = format!("{} seed {seed}: {f:?}", style.name());
+        assert!(f.length_m >= min_length_m, "at least {min_length_m} m: {what}");
+        assert!(f.max_step_m <= 1.4 + 1e-6, "at most 1.4 m per scan: {what}");
+        assert!(f.first_step_m < 0.05, "starts from rest: {what}");
+        assert!(f.stops >= 1 && f.longest_stop_s >= 3.5, "a full stop of a few seconds: {what}");
+        assert!(f.left_turns >= 3 && f.right_turns >= 3, "turns both ways: {what}");
+        assert!(f.left_turns + f.right_turns >= 10, "many turns: {what}");
+        assert!(f.max_yaw_rate_deg_s < 45.0, "yaw rates of a car in a city: {what}");
+        assert!(f.loop_gap_m < 5.0, "back past the start: {what}");
+        assert!(f.loop_at_m < f.length_m - 100.0, "the loop closes before the end: {what}");
+    }
+    // Deterministic for its seed.
+    let a = build_world_varied(Style::Suburban, 3, 300, 0.1, &sensor, &variation).expect("world");
+    let b = build_world_varied(Style::Suburban, 3, 300, 0.1, &sensor, &variation).expect("world");
+    assert_eq!(lodo_sim::sequence_poses(&a, 300, 0.1), lodo_sim::sequence_poses(&b, 300, 0.1));
+    // No street grid on the open road.
+    assert!(matches!(
+        build_world_varied(Style::Highway, 3, 100, 0.1, &sensor, &variation),
+        Err(SimError::BadConfig(_))
+    ));
+    assert_eq!(Route::parse("kitti-like").expect("parse"), Route::KittiLike);
+    assert!(Route::parse("figure-eight").is_err());
 }

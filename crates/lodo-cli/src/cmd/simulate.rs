@@ -1,4 +1,4 @@
-//! `lodo simulate --out DIR [--sequences N] [--frames F] [--seed S] [--sensor hdl64e] [--style ...]`: write
+//! `lodo simulate --out DIR [--sequences N] [--frames F] [--seed S] [--sensor hdl64e] [--style ...] [--route ...]`: write
 //! simulated KITTI-layout sequences with labels (see `lodo-sim` and docs/simulation.md).
 
 use std::path::PathBuf;
@@ -30,6 +30,10 @@ pub struct Args {
     /// World style: urban, suburban, highway, or mixed (sequence k gets urban/suburban/highway for k mod 3).
     #[arg(long, default_value = "mixed")]
     style: String,
+    /// Route of the ego in city styles: random-walk (default) or kitti-like (starts from rest, many turns, at
+    /// least one stop, loops back past its start, at most 1.4 m per scan; urban or suburban only).
+    #[arg(long, default_value = "random-walk")]
+    route: String,
     /// Number of the first sequence ("00" by default).
     #[arg(long, default_value_t = 0)]
     first_sequence_id: u32,
@@ -76,6 +80,7 @@ pub fn run(args: Args) -> Result<()> {
     config.sensor = sensor;
     config.style = style;
     config.motion_skew = args.motion_skew;
+    config.route = lodo_sim::Route::parse(&args.route)?;
     config.write_labels = !args.no_labels;
     config.overwrite = args.force;
     let total = args.frames as u64 * u64::from(args.sequences);

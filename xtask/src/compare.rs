@@ -1,5 +1,6 @@
 //! `cargo xtask compare`: lodo's ICP methods beside the peer KISS-ICP, measured in one run on the same
-//! sequences: the demo's simulated test drive (sequence 10) and, when present, the real kitti-mini frames. Every
+//! sequences: the demo's simulated test drive (the KITTI-like sequence 12, or with `--test-drive classic` the
+//! older sequence 10) and, when present, the real kitti-mini frames. Every
 //! method is one recorded stage (wall time and peak memory, scan reading included), every trajectory goes
 //! through the same `lodo eval`, and `compare.md` puts them in one table per dataset, methods as rows.
 
@@ -8,7 +9,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 
 use crate::peer::{KISS_ICP_LABEL, KissIcp};
-use crate::pipeline::{DEMO_TEST_SEQUENCE, SimSequence, build_lodo, simulate_stage};
+use crate::pipeline::{SimSequence, TestDrive, build_lodo, simulate_stage};
 use crate::report::{self, MethodCost};
 use crate::setup;
 use crate::stages::StageRunner;
@@ -24,6 +25,8 @@ struct Dataset {
     sequences: Vec<String>,
     /// Real KITTI scans (KISS-ICP gets its KITTI vertical-angle correction).
     real_kitti: bool,
+    /// What the data is, for the section heading.
+    note: String,
 }
 
 fn frames_of(root: &Path, sequence: &str) -> Result<usize> {
@@ -32,10 +35,12 @@ fn frames_of(root: &Path, sequence: &str) -> Result<usize> {
     Ok(entries.filter_map(|e| e.ok()).filter(|e| e.path().extension().is_some_and(|x| x == "bin")).count())
 }
 
-/// `cargo xtask compare [--out DIR] [--frames N] [--kitti-mini DIR | --no-kitti-mini]`.
+/// `cargo xtask compare [--out DIR] [--frames N] [--test-drive kitti-like|classic] [--kitti-mini DIR |
+/// --no-kitti-mini]`.
 pub fn compare(args: &[String]) -> Result<()> {
     let mut out = crate::workspace_root().join("out").join("compare");
-    let mut frames = DEMO_TEST_SEQUENCE.frames;
+    let mut frames = None;
+    let mut drive = TestDrive::KittiLike;
     let mut kitti_mini: Option<PathBuf> =
         Some(crate::workspace_root().join("..").join("shared").join("data").join("kitti-mini"));
     if let Some(dir) = std::env::var_os("LODO_KITTI_MINI") {
@@ -46,14 +51,16 @@ pub fn compare(args: &[String]) -> Result<()> {
         match a.as_str() {
             "--out" => out = PathBuf::from(it.next().context("--out needs a folder")?),
             "--frames" => {
-                frames = it.next().context("--frames needs a number")?.parse().context("--frames")?;
+                frames = Some(it.next().context("--frames needs a number")?.parse().context("--frames")?);
             }
+            "--test-drive" => drive = TestDrive::parse(it.next().context("--test-drive needs a name")?)?,
             "--kitti-mini" => {
                 kitti_mini = Some(PathBuf::from(it.next().context("--kitti-mini needs a folder")?))
             }
             "--no-kitti-mini" => kitti_mini = None,
             other => bail!(
-                "unknown compare argument `{other}` (takes: --out DIR, --frames N, --kitti-mini DIR, --no-kitti-mini)"
+                "unknown compare argument `{other}` (takes: --out DIR, --frames N, --test-drive kitti-like|classic, \
+                 --kitti-mini DIR, --no-kitti-mini)"
             ),
         }
     }
@@ -63,11 +70,17 @@ pub fn compare(args: &[String]) -> Result<()> {
     let peer = KissIcp::ensure()?;
     let mut stages = StageRunner::new(&out.join("stages"))?;
 
-    let sim = SimSequence { frames, ..DEMO_TEST_SEQUENCE };
+    let full = drive.sequence();
+    let sim = SimSequence { frames: frames.unwrap_or(full.frames), ..full };
     let sim_root = out.join("data");
     simulate_stage(&mut stages, &env, &lodo, &sim_root, &sim)?;
-    let mut datasets =
-        vec![Dataset { name: "sim", root: sim_root, sequences: vec![sim.name()], real_kitti: false }];
+    let mut datasets = vec![Dataset {
+        name: "sim",
+        root: sim_root,
+        sequences: vec![sim.name()],
+        real_kitti: false,
+        note: format!("{} world, {} route, seed {}", sim.style, sim.route, sim.seed),
+    }];
     match kitti_mini.filter(|d| d.join("sequences").is_dir()) {
         Some(root) => {
             datasets.push(Dataset {
@@ -75,6 +88,7 @@ pub fn compare(args: &[String]) -> Result<()> {
                 root,
                 sequences: vec!["00".into(), "04".into()],
                 real_kitti: true,
+                note: "real KITTI scans, 10 frames each".into(),
             });
         }
         None => {
@@ -126,18 +140,22 @@ pub fn compare(args: &[String]) -> Result<()> {
         stages.run(&format!("eval-{}", ds.name), cmd)?;
         let table = report::methods_table(&report_dir.join("metrics.json"), &costs)?;
         sections.push_str(&format!(
-            "## {} (sequences {}, {n_frames} frames)\n\n{table}\n",
+            "## {} (sequences {}, {n_frames} frames; {})\n\n{table}\n",
             ds.name,
-            ds.sequences.join(", ")
+            ds.sequences.join(", "),
+            ds.note
         ));
     }
     let md = format!(
-        "# lodo vs KISS-ICP {}\n\nMachine: {}. One run of `cargo xtask compare`; `{KISS_ICP_LABEL}` is the peer \
+        "# lodo vs KISS-ICP {}\n\nMachine: {}. One run of `cargo xtask compare{}`; `{KISS_ICP_LABEL}` is the peer \
          (KISS-ICP {}, default configuration), the other rows are lodo's. frames/s = frames over the wall time \
-         of the method's processes, start-up and scan reading included; peak memory = the largest process.\n\n{sections}",
+         of the method's processes, start-up and scan reading included; peak memory = the largest process. \
+         Drift plots (log scale) and trajectories: `report/<dataset>/plots/`.\n\n{sections}\n{}",
         crate::peer::KISS_ICP_VERSION,
         report::machine_description(),
+        drive.flag(),
         crate::peer::KISS_ICP_VERSION,
+        report::paper_reference_block(),
     );
     let path = out.join("compare.md");
     report::write_atomic(&path, &md)?;

@@ -27,12 +27,56 @@ pub(crate) struct SimSequence {
     pub(crate) style: &'static str,
     pub(crate) frames: usize,
     pub(crate) seed: u64,
+    /// `lodo simulate --route`: `random-walk` (the simulator's default) or `kitti-like`.
+    pub(crate) route: &'static str,
 }
 
-/// The demo's test sequence 10 (suburban world, seed 10, 1600 frames, about 1.3 km), which `cargo xtask compare`
-/// measures on too.
-pub(crate) const DEMO_TEST_SEQUENCE: SimSequence =
-    SimSequence { id: 10, style: "suburban", frames: 1600, seed: 10 };
+/// The held-out test drive of `cargo xtask demo` and `cargo xtask compare`.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub(crate) enum TestDrive {
+    /// The default: sequence 12, a KITTI-like drive ([`KITTI_LIKE_TEST_SEQUENCE`]).
+    KittiLike,
+    /// `--test-drive classic`: the demo's test sequence before it, sequence 10 ([`CLASSIC_TEST_SEQUENCE`]).
+    Classic,
+}
+
+impl TestDrive {
+    /// Parse `kitti-like` or `classic`.
+    pub(crate) fn parse(text: &str) -> Result<Self> {
+        match text {
+            "kitti-like" => Ok(TestDrive::KittiLike),
+            "classic" => Ok(TestDrive::Classic),
+            other => bail!("unknown test drive `{other}` (expected kitti-like or classic)"),
+        }
+    }
+
+    /// The full-size test sequence.
+    pub(crate) fn sequence(self) -> SimSequence {
+        match self {
+            TestDrive::KittiLike => KITTI_LIKE_TEST_SEQUENCE,
+            TestDrive::Classic => CLASSIC_TEST_SEQUENCE,
+        }
+    }
+
+    /// The flag that selects it (empty for the default).
+    pub(crate) fn flag(self) -> &'static str {
+        match self {
+            TestDrive::KittiLike => "",
+            TestDrive::Classic => " --test-drive classic",
+        }
+    }
+}
+
+/// The held-out test drive since issue #14: sequence 12, a KITTI-like drive through a suburban world (seed 16,
+/// `lodo simulate --route kitti-like`, 2700 frames = 4.5 min at 10 Hz): 2.15 km from rest, 11 turns (7 left, 4
+/// right), 3 stops, and back through its start after 1.45 km (see docs/simulation.md).
+pub(crate) const KITTI_LIKE_TEST_SEQUENCE: SimSequence =
+    SimSequence { id: 12, style: "suburban", frames: 2700, seed: 16, route: "kitti-like" };
+
+/// The demo's test sequence before issue #14, kept reproducible (`--test-drive classic`): sequence 10 (suburban
+/// world, seed 10, random walk, 1600 frames, about 1.3 km with one 90° turn).
+pub(crate) const CLASSIC_TEST_SEQUENCE: SimSequence =
+    SimSequence { id: 10, style: "suburban", frames: 1600, seed: 10, route: "random-walk" };
 
 /// Simulate `s` into `data` as stage `simulate-XX`.
 pub(crate) fn simulate_stage(
@@ -54,15 +98,19 @@ pub(crate) fn simulate_stage(
         s.style,
         "--force",
     ]);
+    // Only a non-default route is passed, so the older sequences' commands stay what they were.
+    if s.route != "random-walk" {
+        cmd.args(["--route", s.route]);
+    }
     stages.run(&format!("simulate-{}", s.name()), cmd)
 }
 
 /// How much the demo does.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum DemoSize {
-    /// The default: 15 minutes of training, a 1.6 km test sequence.
+    /// The default: 15 minutes of training, the full test drive (KITTI-like: 2700 frames, 2.15 km).
     Full,
-    /// `--quick`: 3 minutes of training, a 1.1 km test sequence.
+    /// `--quick`: 3 minutes of training, the test drive cut to 1100 frames (about 1 km).
     Quick,
     /// `--tiny`: a smoke test of every stage in a few minutes (CI runs it); its figures mean nothing.
     Tiny,
@@ -94,22 +142,23 @@ struct DemoPlan {
 }
 
 impl DemoPlan {
-    fn new(size: DemoSize, out: PathBuf) -> Self {
+    fn new(size: DemoSize, drive: TestDrive, out: PathBuf) -> Self {
         // Training and validation worlds are urban and open road; the test world is the suburban style, which no
         // training sequence uses, so the figures measure transfer to an unseen kind of scene (its speeds lie
         // between the two training styles': a PointNet regressor interpolates motions, it does not extrapolate).
+        let full = drive.sequence();
         let (train_frames, val_frames, test_frames, minutes) = match size {
-            DemoSize::Full => (700, 250, 1600, 15.0),
+            DemoSize::Full => (700, 250, full.frames, 15.0),
             DemoSize::Quick => (250, 120, 1100, 3.0),
             DemoSize::Tiny => (30, 20, 30, 0.3),
         };
         let train = vec![
-            SimSequence { id: 0, style: "urban", frames: train_frames, seed: 1 },
-            SimSequence { id: 1, style: "highway", frames: train_frames, seed: 2 },
-            SimSequence { id: 2, style: "urban", frames: train_frames, seed: 3 },
+            SimSequence { id: 0, style: "urban", frames: train_frames, seed: 1, route: "random-walk" },
+            SimSequence { id: 1, style: "highway", frames: train_frames, seed: 2, route: "random-walk" },
+            SimSequence { id: 2, style: "urban", frames: train_frames, seed: 3, route: "random-walk" },
         ];
-        let val = SimSequence { id: 3, style: "highway", frames: val_frames, seed: 4 };
-        let test = SimSequence { frames: test_frames, ..DEMO_TEST_SEQUENCE };
+        let val = SimSequence { id: 3, style: "highway", frames: val_frames, seed: 4, route: "random-walk" };
+        let test = SimSequence { frames: test_frames, ..full };
         Self { out, train, val, test, train_minutes: minutes }
     }
 
@@ -136,9 +185,11 @@ pub const DEMO_METHODS: [(&str, &str); 11] = [
     ("cv-prior", "cv-prior"),
 ];
 
-/// `cargo xtask demo [--quick|--tiny] [--out DIR]`: the main job on built-in simulated data.
+/// `cargo xtask demo [--quick|--tiny] [--test-drive kitti-like|classic] [--out DIR]`: the main job on built-in
+/// simulated data.
 pub fn demo(args: &[String]) -> Result<()> {
     let mut size = DemoSize::Full;
+    let mut drive = TestDrive::KittiLike;
     let mut out = None;
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -146,7 +197,10 @@ pub fn demo(args: &[String]) -> Result<()> {
             "--quick" => size = DemoSize::Quick,
             "--tiny" => size = DemoSize::Tiny,
             "--out" => out = Some(PathBuf::from(it.next().context("--out needs a folder")?)),
-            other => bail!("unknown demo argument `{other}` (takes: --quick, --tiny, --out DIR)"),
+            "--test-drive" => drive = TestDrive::parse(it.next().context("--test-drive needs a name")?)?,
+            other => bail!(
+                "unknown demo argument `{other}` (takes: --quick, --tiny, --test-drive kitti-like|classic, --out DIR)"
+            ),
         }
     }
     let default_name = match size {
@@ -157,7 +211,7 @@ pub fn demo(args: &[String]) -> Result<()> {
     let out = out.unwrap_or_else(|| crate::workspace_root().join("out").join(default_name));
     // The stages run in the workspace root: make a relative --out mean what it meant where the user typed it.
     let out = std::path::absolute(&out).with_context(|| format!("resolving {}", out.display()))?;
-    let plan = DemoPlan::new(size, out);
+    let plan = DemoPlan::new(size, drive, out);
     let env = setup::setup()?;
     let lodo = build_lodo(&env)?;
     let data = plan.out.join("data");
@@ -236,7 +290,9 @@ pub fn demo(args: &[String]) -> Result<()> {
 
     let seeds: Vec<String> = plan
         .all()
-        .map(|s| format!("sequence {} ({}, {} frames): seed {}", s.name(), s.style, s.frames, s.seed))
+        .map(|s| {
+            format!("sequence {} ({}, {}, {} frames): seed {}", s.name(), s.style, s.route, s.frames, s.seed)
+        })
         .collect();
     let costs: Vec<MethodCost> = labels
         .iter()
@@ -246,7 +302,8 @@ pub fn demo(args: &[String]) -> Result<()> {
             cost
         })
         .collect();
-    let page = report::write_demo_report(&report_dir, &stages.records, &costs, &seeds, size.flag())?;
+    let flags = format!("{}{}", size.flag(), drive.flag());
+    let page = report::write_demo_report(&report_dir, &stages.records, &costs, &seeds, &flags)?;
     eprintln!("xtask: demo finished; report: {}", page.display());
     println!("{}", page.display());
     Ok(())

@@ -1,4 +1,9 @@
 //! The demo's report: `report.md` and `report.html` (the same content) beside the plots `lodo eval` wrote.
+//!
+//! Read at a glance: one table with the methods as rows (drift, frame-to-frame error, ATE, frames/s, peak
+//! memory; the peer marked), the paper's Table 1 beside it as a labelled reference block (KITTI, not this run),
+//! then the plots (drift on a log scale; one set when there is one sequence), per-sequence rows only when there
+//! are several sequences, the stages and how to redo them.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -57,8 +62,8 @@ fn read_metrics(metrics: &Path) -> Result<(serde_json::Value, Vec<String>)> {
 }
 
 /// One table, methods as rows, from `lodo eval`'s metrics.json (figures pooled over its sequences): drift,
-/// frame-to-frame error, ATE, and each method's frames/s and peak memory from `costs` (rows in `costs` order;
-/// a method without a cost entry gets "–").
+/// frame-to-frame error, ATE, and each method's frames/s and peak memory from `costs` (rows in metrics order;
+/// a method without a cost entry gets "–"; the peer's row says "(peer)").
 pub fn methods_table(metrics: &Path, costs: &[MethodCost]) -> Result<String> {
     let (json, methods) = read_metrics(metrics)?;
     let mut md = String::new();
@@ -69,13 +74,14 @@ pub fn methods_table(metrics: &Path, costs: &[MethodCost]) -> Result<String> {
     )?;
     writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|")?;
     for m in &methods {
+        let shown = if m == crate::peer::KISS_ICP_LABEL { format!("{m} (peer)") } else { m.clone() };
         let p = &json["pooled"][m];
         let cost = costs.iter().find(|c| &c.label == m);
         let fps = cost.and_then(MethodCost::frames_per_s).map_or("–".into(), |f| format!("{f:.1}"));
         let mib = cost.map_or("–".into(), |c| format!("{:.0}", c.peak_rss_mib));
         writeln!(
             md,
-            "| {m} | {} | {} | {} / {} | {} | {} | {fps} | {mib} |",
+            "| {shown} | {} | {} | {} / {} | {} | {} | {fps} | {mib} |",
             fmt(&p["t_rel_pct"], 2),
             fmt(&p["r_rel_deg_per_100m"], 3),
             fmt(&p["rpe"]["t_mean_cm"], 2),
@@ -85,6 +91,52 @@ pub fn methods_table(metrics: &Path, costs: &[MethodCost]) -> Result<String> {
         )?;
     }
     Ok(md)
+}
+
+/// The paper's Table 1 (LodoNet, Zheng & Zhu 2020, "Odometry results on KITTI dataset"), as printed: per
+/// method, lodo's row that implements it (if any), then t_rel [%] / r_rel [deg/100 m] for the average over
+/// 00–10 and for 07 and 08 (the sequences LodoNet was not trained on). `None` = "/" in the paper.
+type PaperRow = (&'static str, &'static str, [(Option<f64>, Option<f64>); 3]);
+const PAPER_TABLE1_REFERENCE: [PaperRow; 9] = [
+    (
+        "ICP-po2po",
+        "icp-po2po",
+        [(Some(7.36), Some(3.41)), (Some(5.17), Some(3.35)), (Some(10.04), Some(4.93))],
+    ),
+    (
+        "ICP-po2pl",
+        "icp-po2pl",
+        [(Some(4.74), Some(1.93)), (Some(1.55), Some(1.42)), (Some(4.42), Some(2.14))],
+    ),
+    ("GICP", "gicp", [(Some(1.92), Some(0.73)), (Some(0.64), Some(0.45)), (Some(1.58), Some(0.75))]),
+    ("CLS", "", [(Some(2.12), Some(0.91)), (Some(1.04), Some(0.73)), (Some(2.14), Some(1.05))]),
+    ("LOAM", "", [(Some(0.84), Some(0.46)), (Some(0.63), Some(0.50)), (Some(1.12), Some(0.44))]),
+    ("Velas et al.", "", [(Some(3.15), None), (Some(1.77), None), (Some(2.89), None)]),
+    ("DeepPCO (04: 2.84 / 3.07, 10: 2.41 / 6.70 only)", "", [(None, None), (None, None), (None, None)]),
+    ("LO-Net", "", [(Some(1.33), Some(0.69)), (Some(1.70), Some(0.89)), (Some(2.12), Some(0.77))]),
+    (
+        "LodoNet (the paper's)",
+        "lodonet",
+        [(Some(1.27), Some(0.66)), (Some(1.86), Some(1.64)), (Some(2.04), Some(0.97))],
+    ),
+];
+
+/// The paper's Table 1 as a labelled reference block, methods as rows: what the paper printed for real KITTI,
+/// not comparable run-for-run with the simulated drive above (other scenes, other scans, another implementation).
+pub fn paper_reference_block() -> String {
+    let cell = |v: Option<f64>| v.map_or("–".to_string(), |x| format!("{x:.2}"));
+    let mut md = String::from(
+        "**Reference: KITTI, from the paper, not comparable run-for-run.** The LodoNet paper's Table 1 as printed \
+         (real KITTI 00–10, each method's own implementation; t_rel [%] / r_rel [deg/100 m], \"–\" = not given, \"/\" in the paper). \
+         It shows the scale of the figures on real data, not how the rows above rank: the drive above is simulated.\n\n\
+         | method (paper) | lodo's row | average 00–10 | 07 | 08 |\n|---|---|---:|---:|---:|\n",
+    );
+    for (name, ours, figs) in PAPER_TABLE1_REFERENCE {
+        let ours = if ours.is_empty() { "–".to_string() } else { format!("`{ours}`") };
+        let cols: Vec<String> = figs.iter().map(|(t, r)| format!("{} / {}", cell(*t), cell(*r))).collect();
+        md.push_str(&format!("| {name} | {ours} | {} |\n", cols.join(" | ")));
+    }
+    md
 }
 
 /// A one-line description of this machine (CPU model, cores, memory).
@@ -153,11 +205,24 @@ pub fn write_demo_report(
         )?,
         Err(err) => writeln!(md, "## At a glance\n\n(no table: {err:#})\n")?,
     }
-    match results_tables(&metrics) {
-        Ok(t) => writeln!(md, "## Results per sequence\n\n{t}")?,
-        Err(err) => writeln!(md, "## Results per sequence\n\n(no results table: {err:#})\n")?,
-    }
-    let pngs = sorted_pngs(&report_dir.join("plots"));
+    writeln!(md, "{}", paper_reference_block())?;
+    let sequences = match results_tables(&metrics) {
+        Ok((n, t)) => {
+            if n > 1 {
+                writeln!(md, "## Results per sequence\n\n{t}")?;
+            }
+            n
+        }
+        Err(err) => {
+            writeln!(md, "## Results per sequence\n\n(no results table: {err:#})\n")?;
+            0
+        }
+    };
+    // One sequence: its drift plot and the pooled one are the same picture; show it once.
+    let pngs: Vec<PathBuf> = sorted_pngs(&report_dir.join("plots"))
+        .into_iter()
+        .filter(|p| sequences != 1 || !p.file_name().is_some_and(|n| n == "errors_pooled.png"))
+        .collect();
     if !pngs.is_empty() {
         writeln!(md, "## Plots\n")?;
         for p in &pngs {
@@ -214,56 +279,34 @@ fn fmt(v: &serde_json::Value, digits: usize) -> String {
     v.as_f64().map(|x| format!("{x:.digits$}")).unwrap_or_else(|| "–".into())
 }
 
-/// Markdown tables from `lodo eval`'s metrics.json: Table-1-style drift per sequence and method, then the
-/// frame-to-frame error and ATE.
-pub fn results_tables(metrics: &Path) -> Result<String> {
+/// The per-sequence figures from `lodo eval`'s metrics.json, one row per sequence and method (methods as rows,
+/// not one column pair per method), then the mean of the sequences per method (what the paper's Table 1
+/// "average" row is). Returns the number of sequences and the table.
+pub fn results_tables(metrics: &Path) -> Result<(usize, String)> {
     let (json, methods) = read_metrics(metrics)?;
     let sequences = json["sequences"].as_array().cloned().unwrap_or_default();
     let mut md = String::new();
     writeln!(
         md,
-        "KITTI devkit drift over 100–800 m segments: t_rel in %, r_rel in deg/100 m (\"–\": no segment).\n"
-    )?;
-    write!(md, "| seq | path [m] |")?;
-    for m in &methods {
-        write!(md, " {m} t_rel [%] | {m} r_rel [deg/100 m] |")?;
-    }
-    writeln!(md, "\n|---|---:|{}", "---:|".repeat(2 * methods.len()))?;
-    for s in &sequences {
-        write!(md, "| {} | {} |", s["name"].as_str().unwrap_or("?"), fmt(&s["path_length_m"], 0))?;
-        for m in &methods {
-            let e = &s["methods"][m];
-            write!(md, " {} | {} |", fmt(&e["t_rel_pct"], 2), fmt(&e["r_rel_deg_per_100m"], 2))?;
-        }
-        writeln!(md)?;
-    }
-    write!(md, "| average (of sequences) | |")?;
-    for m in &methods {
-        let p = &json["pooled"][m];
-        write!(
-            md,
-            " {} | {} |",
-            fmt(&p["mean_of_sequences_t_rel_pct"], 2),
-            fmt(&p["mean_of_sequences_r_rel_deg_per_100m"], 2)
-        )?;
-    }
-    writeln!(md, "\n")?;
-    writeln!(
-        md,
-        "Frame-to-frame error (translation in cm, rotation in degrees) and ATE after SE(3) alignment (m):\n"
+        "KITTI devkit drift over 100–800 m segments (t_rel in %, r_rel in deg/100 m; \"–\": no segment), \
+         frame-to-frame error and ATE after SE(3) alignment, per sequence:\n"
     )?;
     writeln!(
         md,
-        "| seq | method | t mean [cm] | t median [cm] | t RMSE [cm] | r mean [deg] | ATE RMSE [m] |"
+        "| seq | path [m] | method | t_rel [%] | r_rel [deg/100 m] | t mean / median / RMSE [cm] | r mean [deg] | \
+         ATE RMSE [m] |"
     )?;
-    writeln!(md, "|---|---|---:|---:|---:|---:|---:|")?;
+    writeln!(md, "|---|---:|---|---:|---:|---:|---:|---:|")?;
     for s in &sequences {
         for m in &methods {
             let e = &s["methods"][m];
             writeln!(
                 md,
-                "| {} | {m} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {m} | {} | {} | {} / {} / {} | {} | {} |",
                 s["name"].as_str().unwrap_or("?"),
+                fmt(&s["path_length_m"], 0),
+                fmt(&e["t_rel_pct"], 2),
+                fmt(&e["r_rel_deg_per_100m"], 3),
                 fmt(&e["rpe"]["t_mean_cm"], 2),
                 fmt(&e["rpe"]["t_median_cm"], 2),
                 fmt(&e["rpe"]["t_rmse_cm"], 2),
@@ -272,7 +315,18 @@ pub fn results_tables(metrics: &Path) -> Result<String> {
             )?;
         }
     }
-    Ok(md)
+    writeln!(md, "\nMean of the sequences (as the paper's \"average\" row):\n")?;
+    writeln!(md, "| method | t_rel [%] | r_rel [deg/100 m] |\n|---|---:|---:|")?;
+    for m in &methods {
+        let p = &json["pooled"][m];
+        writeln!(
+            md,
+            "| {m} | {} | {} |",
+            fmt(&p["mean_of_sequences_t_rel_pct"], 2),
+            fmt(&p["mean_of_sequences_r_rel_deg_per_100m"], 3)
+        )?;
+    }
+    Ok((sequences.len(), md))
 }
 
 pub(crate) fn write_atomic(path: &Path, text: &str) -> Result<()> {

@@ -1,6 +1,8 @@
 //! Running pipeline stages: each stage is one child process whose wall time and peak memory are recorded, and
-//! whose success is marked by a small JSON file written atomically. A rerun skips every stage whose marker exists,
-//! so an interrupted demo picks up where it stopped and never mistakes a half-finished stage for a finished one.
+//! whose success is marked by a small JSON file written atomically. A rerun skips every stage whose marker exists
+//! with the same command line, so an interrupted demo picks up where it stopped and never mistakes a
+//! half-finished stage for a finished one; a stage whose command changed (another test drive, other frames) runs
+//! again.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -59,18 +61,24 @@ impl StageRunner {
         self.markers_dir.join(format!("{name}.done.json"))
     }
 
-    /// Run `cmd` as stage `name` unless an earlier run finished it.
+    /// Run `cmd` as stage `name` unless an earlier run finished it with the same command line.
     pub fn run(&mut self, name: &str, mut cmd: Command) -> Result<()> {
         let marker = self.marker(name);
+        let command = describe(&cmd);
         if let Ok(text) = std::fs::read_to_string(&marker)
             && let Ok(mut rec) = serde_json::from_str::<StageRecord>(&text)
         {
-            eprintln!("xtask: [{name}] finished in an earlier run ({:.0} s), reusing it", rec.wall_s);
-            rec.reused = true;
-            self.records.push(rec);
-            return Ok(());
+            if rec.command == command {
+                eprintln!("xtask: [{name}] finished in an earlier run ({:.0} s), reusing it", rec.wall_s);
+                rec.reused = true;
+                self.records.push(rec);
+                return Ok(());
+            }
+            eprintln!(
+                "xtask: [{name}] an earlier run had another command ({}); running it again",
+                rec.command
+            );
         }
-        let command = describe(&cmd);
         eprintln!("xtask: [{name}] {command}");
         let start = Instant::now();
         let child = cmd.spawn().with_context(|| format!("could not start stage {name}: {command}"))?;

@@ -1,8 +1,12 @@
 //! The report's plots, drawn with `plotters` into memory and written atomically as PNG and SVG:
 //! - `trajectory_<seq>`: bird's-eye view (x–z of the camera-frame poses, equal axes) of ground truth and every
 //!   method, the start marked, as the devkit's `plot_path`;
+//! - `drift_summary`: one bar per method, t_rel [%] and r_rel [deg/100 m] pooled over all sequences, on a log
+//!   scale with the value printed, so 0.2 % and 0.8 % stand apart as clearly as 2 % and 8 %;
 //! - `errors_<seq>` and `errors_pooled`: translation [%] and rotation [deg/100 m] error against path length [m]
-//!   and against speed [km/h], as the devkit's `plot_error` (`tl`, `rl`, `ts`, `rs`), every method in one panel;
+//!   and against speed [km/h], as the devkit's `plot_error` (`tl`, `rl`, `ts`, `rs`), every method in one panel,
+//!   the error axis logarithmic (methods a factor of 100 apart share a panel); `errors_pooled` only when there
+//!   is more than one sequence (with one it is the same picture);
 //! - `rpe_<seq>`: frame-to-frame translation [cm] and rotation [deg] error against the frame index (useful on
 //!   sequences too short for the devkit's segments).
 
@@ -70,6 +74,21 @@ fn tick(v: &f64) -> String {
     let s = format!("{v:.3}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
     if s == "-0" { "0".into() } else { s.to_string() }
+}
+
+/// Tick labels of a log axis: only at 1, 2 and 5 times a power of ten (the other grid lines stay unlabelled, or
+/// their labels would run into each other).
+fn log_tick(v: &f64) -> String {
+    if !(v.is_finite() && *v > 0.0) {
+        return String::new();
+    }
+    let mantissa = v / 10f64.powf(v.log10().floor());
+    if [1.0, 2.0, 5.0, 10.0].iter().any(|m| (mantissa - m).abs() < 1e-6 * m) {
+        // Rounded to a millionth so 0.05 prints as 0.05, not 0.05000000000000001.
+        format!("{}", (v * 1e6).round() / 1e6)
+    } else {
+        String::new()
+    }
 }
 
 /// Check that plotters finds a font for the labels (fontconfig's sans-serif); the plots need one.
@@ -170,6 +189,22 @@ pub fn write_plots(eval: &Evaluation, dir: &Path) -> Result<Vec<PathBuf>, EvalEr
             files.extend(render_drawing(dir, &format!("rpe_{stem}"), (1200, 700), &rpe)?);
         }
     }
+    let summary = DriftSummary {
+        title: format!(
+            "Drift per method (KITTI devkit segments, {}: {})",
+            if eval.sequences.len() == 1 { "sequence" } else { "pooled over sequences" },
+            eval.sequences.iter().map(|s| s.input.name.as_str()).collect::<Vec<_>>().join(", ")
+        ),
+        methods: eval
+            .pooled
+            .iter()
+            .map(|p| (p.label.clone(), p.drift.t_rel_pct, p.drift.r_rel_deg_per_100m))
+            .collect(),
+    };
+    if summary.methods.iter().any(|m| m.1.is_some() || m.2.is_some()) {
+        let h = 140 + 34 * summary.methods.len() as u32;
+        files.extend(render_drawing(dir, "drift_summary", (1200, h.max(300)), &summary)?);
+    }
     let pooled = ErrorPanels {
         title: format!(
             "All sequences ({}): drift (KITTI devkit segments, pooled)",
@@ -181,7 +216,7 @@ pub fn write_plots(eval: &Evaluation, dir: &Path) -> Result<Vec<PathBuf>, EvalEr
             .map(|p| (p.label.clone(), p.by_length.clone(), p.by_speed.clone()))
             .collect(),
     };
-    if pooled.has_data() {
+    if eval.sequences.len() > 1 && pooled.has_data() {
         files.extend(render_drawing(dir, "errors_pooled", (1200, 800), &pooled)?);
     }
     Ok(files)
@@ -314,7 +349,8 @@ impl Drawing for ErrorPanels {
                             };
                             (x, y)
                         })
-                        .filter(|p| p.0.is_finite() && p.1.is_finite())
+                        // The error axis is logarithmic: a zero error cannot be drawn on it.
+                        .filter(|p| p.0.is_finite() && p.1.is_finite() && p.1 > 0.0)
                         .collect();
                     (i, label.as_str(), pts)
                 })
@@ -327,21 +363,19 @@ impl Drawing for ErrorPanels {
             } else {
                 50.0..850.0
             };
-            let y_max = series.iter().flat_map(|s| s.2.iter().map(|p| p.1)).fold(0.0f64, f64::max);
-            // Head room for the legend.
-            let y_max = if y_max > 0.0 { y_max * 1.35 } else { 1.0 };
+            let (y_min, y_max) = log_range(series.iter().flat_map(|s| s.2.iter().map(|p| p.1)));
             let mut chart = ChartBuilder::on(area)
                 .margin(12)
                 .x_label_area_size(48)
                 .y_label_area_size(62)
-                .build_cartesian_2d(x_range, 0.0..y_max)
+                .build_cartesian_2d(x_range, (y_min..y_max).log_scale())
                 .map_err(de)?;
             chart
                 .configure_mesh()
                 .x_desc(x_desc)
                 .y_desc(y_desc)
                 .x_label_formatter(&tick)
-                .y_label_formatter(&tick)
+                .y_label_formatter(&log_tick)
                 .axis_desc_style((FONT, 16))
                 .label_style((FONT, 13))
                 .max_light_lines(4)
@@ -362,6 +396,82 @@ impl Drawing for ErrorPanels {
                     .map_err(de)?;
             }
             draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 14)?;
+        }
+        root.present().map_err(de)
+    }
+}
+
+/// A log axis range around the positive values: from the decade below the smallest to 4× the largest (head room
+/// for the legend); 0.01–1 without values.
+fn log_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    if !lo.is_finite() {
+        return (0.01, 1.0);
+    }
+    // Just below the decade: plotters puts its first tick at 10^ceil(log10(start)), and log10(0.1) comes out a
+    // hair above −1, which would drop every tick below 1.
+    let lo = 10f64.powf(lo.log10().floor()) * 0.999;
+    (lo, (hi * 4.0).max(lo * 10.0))
+}
+
+/// One horizontal bar per method for t_rel and r_rel, on a log axis, values printed beside the bars.
+struct DriftSummary {
+    title: String,
+    /// (label, t_rel [%], r_rel [deg/100 m])
+    methods: Vec<(String, Option<f64>, Option<f64>)>,
+}
+
+impl Drawing for DriftSummary {
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> DrawResult {
+        root.fill(&WHITE).map_err(de)?;
+        let root = root.titled(&self.title, (FONT, 22)).map_err(de)?;
+        let panels = root.split_evenly((1, 2));
+        let n = self.methods.len();
+        let label_px = self.methods.iter().map(|m| m.0.chars().count()).max().unwrap_or(4) as u32 * 8 + 16;
+        for (k, area) in panels.iter().enumerate() {
+            let value = |m: &(String, Option<f64>, Option<f64>)| if k == 0 { m.1 } else { m.2 };
+            let (lo, hi) = log_range(self.methods.iter().filter_map(value));
+            let names: Vec<String> = self.methods.iter().map(|m| m.0.clone()).collect();
+            let mut chart = ChartBuilder::on(area)
+                .margin(12)
+                .x_label_area_size(45)
+                .y_label_area_size(if k == 0 { label_px } else { 10 })
+                .build_cartesian_2d((lo..hi).log_scale(), -0.5..(n as f64 - 0.5))
+                .map_err(de)?;
+            chart
+                .configure_mesh()
+                .x_desc(if k == 0 { "t_rel [%] (log scale)" } else { "r_rel [deg/100 m] (log scale)" })
+                .x_label_formatter(&log_tick)
+                .y_labels(n.max(1))
+                .y_label_formatter(&|y| {
+                    let i = y.round();
+                    if k == 0 && (y - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < n {
+                        // Top to bottom in the order of the methods.
+                        names[n - 1 - i as usize].clone()
+                    } else {
+                        String::new()
+                    }
+                })
+                .disable_y_mesh()
+                .axis_desc_style((FONT, 16))
+                .label_style((FONT, 14))
+                .light_line_style(RGBColor(238, 238, 238))
+                .draw()
+                .map_err(de)?;
+            for (i, m) in self.methods.iter().enumerate() {
+                let Some(v) = value(m).filter(|v| v.is_finite() && *v > 0.0) else { continue };
+                let y = (n - 1 - i) as f64;
+                let c = method_colour(i);
+                chart
+                    .draw_series(std::iter::once(Rectangle::new([(lo, y - 0.35), (v, y + 0.35)], c.filled())))
+                    .map_err(de)?;
+                let text = if k == 0 { format!("{v:.2} %") } else { format!("{v:.3}") };
+                chart
+                    .draw_series(std::iter::once(Text::new(text, (v * 1.05, y + 0.2), (FONT, 14))))
+                    .map_err(de)?;
+            }
         }
         root.present().map_err(de)
     }

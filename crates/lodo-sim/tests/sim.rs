@@ -407,10 +407,10 @@ fn drive_figures(world: &lodo_sim::World, frames: usize) -> DriveFigures {
 fn the_kitti_like_route_is_long_turns_stops_and_loops_back_past_its_start() {
     let sensor = SensorModel::hdl64e();
     let variation = WorldVariation { route: Route::KittiLike, ..WorldVariation::default() };
-    // The demo's test drive (sequence 11 of seed 10, 2700 frames: 2.2 km) and two other worlds with 5 minutes of
+    // The demo's test drive (sequence 12 of seed 16, 2700 frames: 2.1 km) and two other worlds with 5 minutes of
     // drive (how far they get depends on their stops: the urban one stops at 12 crossings).
     let cases = [
-        (Style::Suburban, lodo_sim::world_seed(10, 11), 2700, 2000.0),
+        (Style::Suburban, lodo_sim::world_seed(16, 12), 2700, 2000.0),
         (Style::Suburban, 3, 3000, 1800.0),
         (Style::Urban, 4, 3000, 1800.0),
     ];

@@ -28,11 +28,12 @@ commands:
   setup                 install what lodo needs (Debian packages, libtorch in a per-machine cache); idempotent
   env                   print the shell exports a plain cargo user needs: eval \"$(cargo xtask env)\"
   test                  setup, then cargo fmt --check, cargo clippy -D warnings, cargo test --workspace
-  demo [--quick|--tiny] [--out DIR]
-                        the main job: simulate, preprocess, train, odometry, eval, report (see README)
+  demo [--quick|--tiny] [--test-drive kitti-like|classic] [--out DIR]
+                        the main job: simulate, preprocess, train, odometry, eval, report (see README); the
+                        test drive is the KITTI-like sequence 12 (classic: the old sequence 10)
   reproduce --kitti DIR the paper's protocol on real KITTI data
   pretrain [--install]  the shipped LodoNet: a simulated corpus (lodo corpus) and training to convergence
-  compare [--out DIR] [--frames N] [--kitti-mini DIR | --no-kitti-mini]
+  compare [--out DIR] [--frames N] [--test-drive kitti-like|classic] [--kitti-mini DIR | --no-kitti-mini]
                         lodo's ICP methods beside the peer KISS-ICP (pip, into the cache) on the demo's test
                         drive and kitti-mini, one table per dataset (out/compare/compare.md)
   preprocess|train|eval|odometry|simulate|inspect|corpus|mkp-floor ARGS

@@ -32,7 +32,15 @@ fn report_folder_has_json_table_and_png_svg_plots() {
     assert!(table.contains("t_rel[%]") && table.contains("r_rel[deg/100m]") && table.contains("pooled"));
     let names: Vec<String> =
         files.plots.iter().map(|p| p.file_name().expect("name").to_string_lossy().into_owned()).collect();
-    for stem in ["trajectory_00", "trajectory_02", "errors_00", "errors_01", "errors_pooled", "rpe_02"] {
+    for stem in [
+        "trajectory_00",
+        "trajectory_02",
+        "errors_00",
+        "errors_01",
+        "errors_pooled",
+        "rpe_02",
+        "drift_summary",
+    ] {
         for ext in ["png", "svg"] {
             assert!(names.contains(&format!("{stem}.{ext}")), "{stem}.{ext} in {names:?}");
         }
@@ -48,6 +56,18 @@ fn report_folder_has_json_table_and_png_svg_plots() {
     let svg = std::fs::read_to_string(out.join("plots/errors_pooled.svg")).expect("svg");
     assert!(svg.starts_with("<svg") && svg.contains("Path length [m]") && svg.contains("Speed [km/h]"));
     assert!(svg.contains("deg/100 m") && svg.contains("drifty") && svg.contains("noisy"));
+    let svg = std::fs::read_to_string(out.join("plots/drift_summary.svg")).expect("svg");
+    assert!(svg.contains("log scale") && svg.contains("drifty") && svg.contains("noisy"));
+
+    // One sequence: its drift plot and no pooled copy of it.
+    let (methods, seqs) =
+        load_dataset(&root, &[root.join("results")], &[], &["00".to_string()]).expect("load one sequence");
+    let eval = evaluate(methods, seqs).expect("evaluate");
+    let files = write_report(&eval, &tmp.path().join("one"), &ReportOptions::default()).expect("report");
+    let names: Vec<String> =
+        files.plots.iter().map(|p| p.file_name().expect("name").to_string_lossy().into_owned()).collect();
+    assert!(names.contains(&"errors_00.png".to_string()) && names.contains(&"drift_summary.png".to_string()));
+    assert!(!names.iter().any(|n| n.starts_with("errors_pooled")), "{names:?}");
 }
 
 fn straight(n: usize, step: f64) -> Vec<Isometry3<f64>> {

@@ -49,6 +49,17 @@ fn corpus_is_deterministic_resumable_and_trains_the_network_methods() {
     }
     assert!(before[0].mkps != before[1].mkps, "two worlds gave the same MKPs");
     assert!(!c.join("t001.safetensors.tmp").exists());
+    // Other settings into the same folder would mix worlds of two front ends: refused, naming the setting.
+    let mixed = lodo()
+        .args(["corpus", "--worlds", "2", "--val-worlds", "1", "--frames", "5", "--val-frames", "4"])
+        .arg("--vertical-slide")
+        .arg("--out")
+        .arg(&c)
+        .output()
+        .unwrap();
+    assert!(!mixed.status.success());
+    let err = String::from_utf8_lossy(&mixed.stderr);
+    assert!(err.contains("vertical_slide") && err.contains("corpus.json"), "{err}");
 
     let floor =
         ok(lodo().args(["mkp-floor", "--sequences", "t000,v000", "--data"]).arg(&c).output().unwrap());

@@ -10,8 +10,9 @@
 //! See `docs/model.md` for the design decisions (quaternion convention, augmentation ratio, training schedule).
 //!
 //! Architecture invariant: this is the only lodo crate that links libtorch. It depends on lodo-kitti (atomic
-//! writes) and lodo-mkp (the streaming front end behind [`Odometry::with_front_end`]; OpenCV comes in only through
-//! it), and on no other lodo crate.
+//! writes), lodo-mkp (the streaming front end behind [`Odometry::with_front_end`]; OpenCV comes in only through
+//! it) and lodo-register (the IRLS Kabsch solve of [`config::ModelConfig::geometry_prior`]), and on no other lodo
+//! crate.
 
 mod adam;
 pub mod config;

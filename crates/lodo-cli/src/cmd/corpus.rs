@@ -46,6 +46,10 @@ pub struct Args {
     /// front-end stages).
     #[arg(long, default_value_t = 2)]
     jobs: usize,
+    /// Slide MKPs on steep surfaces to the height of their frame-i point (`FrontEndConfig::vertical_slide`, the
+    /// front end of `lodonet-kabsch`; docs/frontend.md).
+    #[arg(long)]
+    vertical_slide: bool,
 }
 
 /// The validation worlds' master seed for a training seed.
@@ -138,8 +142,21 @@ pub fn run(args: Args) -> Result<()> {
         bail!("at most 999 training and 999 validation worlds (three-digit names)");
     }
     let preset: Preset = args.preset.parse()?;
-    let config = FrontEndConfig::preset(preset);
     let base = SensorModel::load(&args.sensor)?;
+    // The front end's range image is the sensor's own (rows, field of view, range limits), as in `lodo preprocess`.
+    let range_sensor = lodo_mkp::Sensor::by_name(&base.name).with_context(|| {
+        format!(
+            "{}: the front end has no range image for a sensor named {:?} (a sensor file must be named after a \
+             built-in sensor: {})",
+            args.sensor,
+            base.name,
+            SensorModel::BUILT_IN.join(", ")
+        )
+    })?;
+    let config = FrontEndConfig {
+        vertical_slide: args.vertical_slide,
+        ..FrontEndConfig::preset(preset).with_sensor(&range_sensor)
+    };
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     lodo_mkp::opencv_single_threaded();
     let mut jobs = Vec::new();
@@ -154,6 +171,7 @@ pub fn run(args: Args) -> Result<()> {
         let recipe = WorldRecipe::new(val_seed(args.seed), k, &base);
         jobs.push(Job { name: format!("v{k:03}"), recipe, frames: args.val_frames });
     }
+    check_existing_manifest(&args, preset, &base.name)?;
     let path_of = |name: &str| args.out.join(format!("{name}.safetensors"));
     let (done, todo): (Vec<&Job>, Vec<&Job>) = jobs.iter().partition(|j| path_of(&j.name).is_file());
     if !done.is_empty() {
@@ -223,6 +241,7 @@ pub fn run(args: Args) -> Result<()> {
         "val_frames": args.val_frames,
         "sensor": base.name,
         "preset": preset.to_string(),
+        "vertical_slide": args.vertical_slide,
         "train": train,
         "val": val,
         "worlds": jobs.iter().map(|j| serde_json::json!({
@@ -244,5 +263,34 @@ pub fn run(args: Args) -> Result<()> {
         train.join(","),
         val.join(",")
     );
+    Ok(())
+}
+
+/// A rerun into a folder keeps its finished worlds, so they must have been made with the same settings: compare
+/// the folder's `corpus.json` (if any) with this run's.
+fn check_existing_manifest(args: &Args, preset: Preset, sensor: &str) -> Result<()> {
+    let path = args.out.join("corpus.json");
+    let Ok(text) = std::fs::read_to_string(&path) else { return Ok(()) };
+    let old: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not a corpus manifest", path.display()))?;
+    let now = serde_json::json!({
+        "seed": args.seed,
+        "frames": args.frames,
+        "val_frames": args.val_frames,
+        "sensor": sensor,
+        "preset": preset.to_string(),
+        "vertical_slide": args.vertical_slide,
+    });
+    for (key, want) in now.as_object().into_iter().flatten() {
+        // Manifests written before `vertical_slide` existed were made without it.
+        let have = old.get(key).cloned().unwrap_or(serde_json::Value::Bool(false));
+        if &have != want {
+            bail!(
+                "{}: the corpus there was made with {key} = {have}, this run asks for {want}; its finished worlds \
+                 would be mixed in (use another --out, or the same settings)",
+                path.display()
+            );
+        }
+    }
     Ok(())
 }

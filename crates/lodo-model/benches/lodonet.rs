@@ -11,11 +11,13 @@ use tch::Tensor;
 
 fn inference(c: &mut Criterion) {
     tch::set_num_threads(1);
-    for preset in ["fast", "paper", "fast-geometry-prior"] {
-        let mut config = LodoConfig::preset(preset.trim_end_matches("-geometry-prior")).expect("preset");
-        if preset.ends_with("-geometry-prior") {
-            config.model.geometry_prior = Some(lodo_model::config::GeometryPriorConfig::default());
-            config.model.translation_after_rotation = true;
+    // `fast` carries lodo's choices (the geometry prior's IRLS Kabsch solve included); `fast-no-prior` is the
+    // same widths with the paper's plain regressors.
+    for preset in ["fast", "paper", "fast-no-prior"] {
+        let mut config = LodoConfig::preset(preset.trim_end_matches("-no-prior")).expect("preset");
+        if preset.ends_with("-no-prior") {
+            config.model.geometry_prior = None;
+            config.model.translation_after_rotation = false;
         }
         tch::manual_seed(1);
         let nets = Networks::new(&config.model);

@@ -1,8 +1,9 @@
 //! Every hyper-parameter of a LodoNet run, serialisable to the `config.json` saved beside the weights.
 //!
 //! Two presets: [`LodoConfig::fast`] (the default of `lodo train`: small widths, a subsampled selection input, a
-//! wall-clock budget, so a useful model trains in minutes on 2 CPU cores) and [`LodoConfig::paper`] (the paper's
-//! PointNet widths, 1000 selection inputs, batch 128). Any field can be changed with [`LodoConfig::set`]
+//! wall-clock budget, so a useful model trains in minutes on 2 CPU cores, and lodo's network-side choices,
+//! [`ModelConfig::lodo_choices`]) and [`LodoConfig::paper`] (the paper's PointNet widths, 1000 selection inputs,
+//! batch 128, the paper's regressors and losses). Any field can be changed with [`LodoConfig::set`]
 //! (`--set rotation.aug_ratio=0.04` on the command line).
 
 use serde::{Deserialize, Serialize};
@@ -358,7 +359,19 @@ impl ModelConfig {
         m.selection.widths = seg;
         m.rotation.widths = reg.clone();
         m.translation.widths = reg;
+        m.lodo_choices();
         m
+    }
+    /// lodo's choices beyond the paper (docs/model.md, "Network-side choices"): the regressors correct the
+    /// scores-weighted IRLS Kabsch solve of the top k (`geometry_prior`) with output scales sized for a
+    /// correction (1 mrad, 10 cm), the translation is regressed after the predicted rotation, and the paper's yaw
+    /// copies are off (the prior already sees the pair's rotation). The paper preset has none of them.
+    pub fn lodo_choices(&mut self) {
+        self.geometry_prior = Some(GeometryPriorConfig::default());
+        self.translation_after_rotation = true;
+        self.rotation.output_scale = 0.001;
+        self.rotation.aug_ratio = None;
+        self.translation.output_scale = 0.1;
     }
     /// Tiny widths for unit tests.
     pub fn tiny() -> Self {
@@ -379,7 +392,8 @@ impl ModelConfig {
 
 impl LodoConfig {
     /// Default of `lodo train`: fast widths, batch 32, selection trained on 256 of the 1000 rows, 12 minutes,
-    /// motion augmentation on.
+    /// motion augmentation on, lodo's network-side choices ([`ModelConfig::lodo_choices`]) and the loss on the
+    /// transformed MKPs.
     pub fn fast() -> Self {
         Self {
             seed: 1,
@@ -394,7 +408,7 @@ impl LodoConfig {
                 motion_aug: Some(MotionAugConfig::default()),
                 patience: None,
                 rotation_loss: RotationLoss::L2,
-                point_loss: None,
+                point_loss: Some(PointLossConfig::default()),
             },
         }
     }
@@ -426,6 +440,7 @@ impl LodoConfig {
             "tiny" => {
                 let mut c = Self::fast();
                 c.model = ModelConfig::tiny();
+                c.model.lodo_choices();
                 c.train.batch_size = 8;
                 c.train.selection_subsample = Some(64);
                 c.train.max_minutes = None;

@@ -36,6 +36,19 @@ fn tiny() -> LodoConfig {
     c
 }
 
+/// The tiny preset with the paper's regressors instead of lodo's choices (`ModelConfig::lodo_choices` undone):
+/// the whole motion regressed from the selected rows, the paper's output scales and yaw copies, no point loss.
+fn tiny_paper_regressors() -> LodoConfig {
+    let mut c = tiny();
+    c.model.geometry_prior = None;
+    c.model.translation_after_rotation = false;
+    c.model.rotation.output_scale = 0.01;
+    c.model.rotation.aug_ratio = Some(0.05);
+    c.model.translation.output_scale = 1.0;
+    c.train.point_loss = None;
+    c
+}
+
 fn spec(pairs: usize, seed: u64) -> SyntheticSpec {
     SyntheticSpec { pairs, rows: 64, seed, ..Default::default() }
 }
@@ -132,7 +145,9 @@ fn shapes_and_masks() {
 #[test]
 fn gradients_reach_every_parameter() {
     let _rng = torch_rng();
-    let c = tiny();
+    // The paper's regressors: with the geometry prior the output layers start at zero, so at the first step only
+    // they get a gradient (the prior's own test checks that the correction starts at zero).
+    let c = tiny_paper_regressors();
     tch::manual_seed(0);
     let nets = Networks::new(&c.model);
     let seq = synthetic_sequence(&spec(4, 2));
@@ -175,22 +190,45 @@ fn tiny_batch_can_be_overfit() {
     let _rng = torch_rng();
     let dir = tempfile::tempdir().unwrap();
     let seq = synthetic_sequence(&SyntheticSpec { pairs: 8, rows: 64, seed: 5, ..Default::default() });
-    let mut c = tiny();
-    c.train.epochs = 800;
-    c.train.batch_size = 8;
-    c.train.learning_rate = 3e-3;
-    c.train.selection_subsample = None;
-    c.model.rotation.aug_ratio = None;
-    c.train.motion_aug = None;
+    let setup = |mut c: LodoConfig| {
+        c.train.epochs = 800;
+        c.train.batch_size = 8;
+        c.train.learning_rate = 3e-3;
+        c.train.selection_subsample = None;
+        c.model.rotation.aug_ratio = None;
+        c.train.motion_aug = None;
+        c
+    };
     let data = TrainData { train: std::slice::from_ref(&seq), val: std::slice::from_ref(&seq) };
-    let s = train(dir.path(), &data, &c, &mut Silent).unwrap();
+    // The paper's regressors learn the whole motion from scratch.
+    let s = train(dir.path(), &data, &setup(tiny_paper_regressors()), &mut Silent).unwrap();
     let first = &s.history[0];
     let last = s.history.last().unwrap();
-    eprintln!("first {first:?}\nlast {last:?}");
+    eprintln!("paper regressors: first {first:?}\nlast {last:?}");
     assert!(last.train_selection < 0.5 * first.train_selection, "selection did not fit");
     assert!(last.val_translation < 0.05 * first.val_translation, "translation did not fit");
     assert!(last.val_rotation < 0.1 * first.val_rotation, "rotation did not fit");
     assert!(last.val_t_err_m < 0.1, "t_err {}", last.val_t_err_m);
+    // lodo's regressors start at the geometric solve (already close on this clean data) and must still improve
+    // on it: the correction is learned, not just passed through.
+    let dir = tempfile::tempdir().unwrap();
+    let s = train(dir.path(), &data, &setup(tiny()), &mut Silent).unwrap();
+    let first = &s.history[0];
+    let last = s.history.last().unwrap();
+    eprintln!("geometry prior: first {first:?}\nlast {last:?}");
+    assert!(last.train_selection < 0.5 * first.train_selection, "selection did not fit");
+    assert!(
+        last.val_t_err_m < 0.5 * first.val_t_err_m,
+        "t_err {} from {}",
+        last.val_t_err_m,
+        first.val_t_err_m
+    );
+    assert!(
+        last.val_r_err_deg < 0.5 * first.val_r_err_deg,
+        "r_err {} from {}",
+        last.val_r_err_deg,
+        first.val_r_err_deg
+    );
 }
 
 #[test]
@@ -676,5 +714,9 @@ fn network_side_options_train_and_resume_exactly() {
     t.remove("rotation_loss");
     t.remove("point_loss");
     let back: LodoConfig = serde_json::from_value(old).unwrap();
-    assert_eq!(back, LodoConfig::fast());
+    let mut expected = LodoConfig::fast();
+    expected.model.geometry_prior = None;
+    expected.model.translation_after_rotation = false;
+    expected.train.point_loss = None;
+    assert_eq!(back, expected);
 }

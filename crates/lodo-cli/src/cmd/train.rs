@@ -36,8 +36,8 @@ pub struct Args {
     /// Start from a JSON config file (see --print-config) instead of a preset.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Preset when no --config: `fast` (default: minutes on 2 cores) or `paper` (the paper's widths, batch 128,
-    /// lr 1e-4, all 1000 rows).
+    /// Preset when no --config: `fast` (default: minutes on 2 cores; the regressors correct a geometric solve,
+    /// docs/model.md) or `paper` (the paper's widths, batch 128, lr 1e-4, all 1000 rows, its regressors).
     #[arg(long, default_value = "fast")]
     preset: String,
     /// Override one config field, e.g. `rotation.aug_ratio=0.04`, `selection.top_k=50`, `seed=3` (repeatable).

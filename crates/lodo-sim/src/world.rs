@@ -1904,6 +1904,20 @@ fn grid_agents(
     }
     let km = (driven / 1000.0).max(0.2);
     let keep = |i: usize, j: usize| corridor.near(grid.xs[i], grid.ys[j]);
+    // A road user's route: a random walk on the grid turning at 40 % of the intersections.
+    let walk = |rng: &mut Rng, start, dir, length_m, off: &dyn Fn(i64, f64) -> f64| {
+        grid_walk(
+            grid,
+            start,
+            dir,
+            length_m,
+            rng,
+            off,
+            &keep,
+            &mut |rng, c| random_turn(rng, c, 0.4),
+            &CITY_FILLETS,
+        )
+    };
     let lane_w = p.lane_w;
     // Moving cars.
     for _ in 0..(p.cars_per_km * km).ceil() as usize {
@@ -1914,17 +1928,7 @@ fn grid_agents(
         let off = move |lanes: i64, _hw: f64| {
             ((lane_pick * lanes as f64).floor().min(lanes as f64 - 1.0) + 0.5) * lane_w
         };
-        let (path, _) = grid_walk(
-            grid,
-            start,
-            dir,
-            v * duration_s + 50.0,
-            rng,
-            &off,
-            &keep,
-            &mut |rng, c| random_turn(rng, c, 0.4),
-            &CITY_FILLETS,
-        );
+        let (path, _) = walk(rng, start, dir, v * duration_s + 50.0, &off);
         let inst = ids.next();
         let local = builder::car_local(rng, label(class::MOVING_CAR, inst));
         let s0 = rng.range(0.0, 40.0);
@@ -1937,17 +1941,7 @@ fn grid_agents(
         let v = rng.range(3.0, 6.5);
         let parking = p.parking_w;
         let off = move |lanes: i64, _hw: f64| lanes as f64 * lane_w - 0.9 + parking * 0.0;
-        let (path, _) = grid_walk(
-            grid,
-            start,
-            dir,
-            v * duration_s + 50.0,
-            rng,
-            &off,
-            &keep,
-            &mut |rng, c| random_turn(rng, c, 0.4),
-            &CITY_FILLETS,
-        );
+        let (path, _) = walk(rng, start, dir, v * duration_s + 50.0, &off);
         let inst = ids.next();
         let local = builder::cyclist_local(rng, label(class::MOVING_BICYCLIST, inst));
         agents.push(Agent::new(path, Gait::Drive { s0: rng.range(0.0, 20.0), v }, local));

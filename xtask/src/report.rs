@@ -221,7 +221,7 @@ pub fn write_demo_report(
     // One sequence: its drift plot and the pooled one are the same picture; show it once.
     let pngs: Vec<PathBuf> = sorted_pngs(&report_dir.join("plots"))
         .into_iter()
-        .filter(|p| sequences != 1 || !p.file_name().is_some_and(|n| n == "errors_pooled.png"))
+        .filter(|p| sequences != 1 || p.file_name().is_none_or(|n| n != "errors_pooled.png"))
         .collect();
     if !pngs.is_empty() {
         writeln!(md, "## Plots\n")?;

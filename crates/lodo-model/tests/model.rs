@@ -658,7 +658,7 @@ fn geometry_prior_composes_the_correction_with_the_kabsch_solve() {
         assert_eq!(m, p);
     }
     // The full estimate is the networks' correction applied after the prior.
-    let mut trained = Networks::new(&c.model);
+    let trained = Networks::new(&c.model);
     tch::no_grad(|| {
         for (_, mut t) in trained.named_weights() {
             let _ = t.f_add_(&(t.randn_like() * 0.1));

@@ -340,7 +340,7 @@ fn drive_figures(world: &lodo_sim::World, frames: usize) -> DriveFigures {
     let steps: Vec<f64> = xy.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).collect();
     let mut driven = vec![0.0];
     for s in &steps {
-        driven.push(driven.last().unwrap() + s);
+        driven.push(driven.last().expect("starts with 0") + s);
     }
     // Stops: runs of scans moving less than 5 mm, counted from 50 m on (the start from rest is not a stop).
     let (mut run, mut longest, mut stops) = (0usize, 0usize, 0usize);
@@ -390,7 +390,7 @@ fn drive_figures(world: &lodo_sim::World, frames: usize) -> DriveFigures {
         }
     }
     DriveFigures {
-        length_m: *driven.last().unwrap(),
+        length_m: *driven.last().expect("starts with 0"),
         max_step_m: steps.iter().fold(0.0, |m: f64, s| m.max(*s)),
         first_step_m: steps[0],
         longest_stop_s: longest as f64 * 0.1,

@@ -293,13 +293,13 @@ pub fn rotations_of(rotation_vec: &Tensor) -> Result<Vec<UnitQuaternion<f64>>> {
     Ok(r.chunks_exact(3).map(|r| rotation_from_vector([r[0], r[1], r[2]].map(f64::from))).collect())
 }
 
-/// Move the frame-i points of rows `[B, N, 6]` by one rigid map per pair (`p ← T·p`, `q` unchanged).
-pub fn transform_prev(rows: &Tensor, maps: &[Isometry3<f64>]) -> Tensor {
+/// One rigid map per pair as the factors of the row-vector form `x' = x · Rᵀ + t` on points `[B, N, 3]`:
+/// `Rᵀ` as `[B, 3, 3]` and `t` as `[B, 1, 3]` (f32).
+pub(crate) fn row_vector_maps(maps: &[Isometry3<f64>]) -> (Tensor, Tensor) {
     let b = maps.len() as i64;
     let mut rt = Vec::with_capacity(maps.len() * 9);
     let mut tr = Vec::with_capacity(maps.len() * 3);
     for m in maps {
-        // Row vectors: p' = p · Rᵀ + t; Rᵀ row by row.
         let r = m.rotation.to_rotation_matrix();
         for i in 0..3 {
             for j in 0..3 {
@@ -308,8 +308,12 @@ pub fn transform_prev(rows: &Tensor, maps: &[Isometry3<f64>]) -> Tensor {
         }
         tr.extend(m.translation.vector.iter().map(|&x| x as f32));
     }
-    let rt = Tensor::from_slice(&rt).view([b, 3, 3]);
-    let tr = Tensor::from_slice(&tr).view([b, 1, 3]);
+    (Tensor::from_slice(&rt).view([b, 3, 3]), Tensor::from_slice(&tr).view([b, 1, 3]))
+}
+
+/// Move the frame-i points of rows `[B, N, 6]` by one rigid map per pair (`p ← T·p`, `q` unchanged).
+pub fn transform_prev(rows: &Tensor, maps: &[Isometry3<f64>]) -> Tensor {
+    let (rt, tr) = row_vector_maps(maps);
     let p = rows.narrow(2, 0, 3).bmm(&rt) + tr;
     Tensor::cat(&[p, rows.narrow(2, 3, 3)], 2)
 }

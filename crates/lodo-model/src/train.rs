@@ -397,21 +397,8 @@ pub fn apply_motion_deltas(
     motions: &[Isometry3<f64>],
     deltas: &[Isometry3<f64>],
 ) -> (Tensor, Vec<Isometry3<f64>>) {
-    let b = motions.len() as i64;
-    let mut rt = Vec::with_capacity(motions.len() * 9);
-    let mut tr = Vec::with_capacity(motions.len() * 3);
-    for d in deltas {
-        // Row vectors: q' = q · Rᵀ + t.
-        let r = d.rotation.to_rotation_matrix().matrix().transpose();
-        for i in 0..3 {
-            for j in 0..3 {
-                rt.push(r[(i, j)] as f32);
-            }
-        }
-        tr.extend(d.translation.vector.iter().map(|&x| x as f32));
-    }
-    let rt = Tensor::from_slice(&rt).view([b, 3, 3]);
-    let tr = Tensor::from_slice(&tr).view([b, 1, 3]);
+    // Row vectors: q' = q · Rᵀ + t.
+    let (rt, tr) = crate::model::row_vector_maps(deltas);
     let p = rows.narrow(2, 0, 3);
     let q = rows.narrow(2, 3, 3).bmm(&rt) + tr;
     let labels = deltas.iter().zip(motions).map(|(d, m)| d * m).collect();

@@ -4,6 +4,8 @@
 //!   by [`SiftConfig::wrap_pad_cols`] columns on both sides before detection (the azimuth wraps: column 0 and column
 //!   W−1 are neighbours on the sensor) and keypoints found in the padding are dropped, so the seam behind the car
 //!   is treated like any other column. An optional mask restricts detection to pixels with a real measurement.
+//!   [`SiftConfig::tiles`] > 1 splits the image into column tiles, each padded the same way by its neighbours,
+//!   and detects them side by side on rayon's threads (one frame's latency on several cores).
 //!   Descriptors are kept as `u8` (OpenCV's SIFT descriptors are integers 0–255 stored as `f32`; the conversion is
 //!   lossless) — compute them once per frame and reuse them for both pairs a frame belongs to.
 //! - [`match_features`] matches two frames: for each keypoint only candidates inside an image window
@@ -15,7 +17,8 @@
 //! OpenCV must run single-threaded inside rayon workers: call [`opencv_single_threaded`] once per process (done by
 //! [`detect`] itself on first use).
 //!
-//! Architecture invariant: this is the only lodo crate that links OpenCV; it depends on no other lodo crate.
+//! Architecture invariant: this is the only lodo crate that links OpenCV; it depends on no other lodo crate
+//! (its only other dependencies are thiserror and rayon).
 // `!(x > y)` is deliberate throughout: it is also true for NaN, which must be rejected.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
@@ -23,6 +26,7 @@ use std::sync::Once;
 
 use opencv::core::{Mat, Vector};
 use opencv::prelude::*;
+use rayon::prelude::*;
 
 /// Length of a SIFT descriptor.
 pub const DESCRIPTOR_LEN: usize = 128;
@@ -81,8 +85,16 @@ pub struct SiftConfig {
     pub edge_threshold: f64,
     /// Gaussian sigma of the base image.
     pub sigma: f64,
-    /// Columns copied from the other side of the image on each side before detection (azimuth wrap-around).
+    /// Columns copied from the other side of the image on each side before detection (azimuth wrap-around), and
+    /// the context each tile gets from its neighbours when [`Self::tiles`] > 1.
     pub wrap_pad_cols: usize,
+    /// Detect in this many column tiles side by side on rayon's threads (1: the whole image in one call).
+    /// Each tile is padded by [`Self::wrap_pad_cols`] columns of its neighbours and keeps only the keypoints
+    /// whose centre lies in its own columns, so a tile seam is treated like the azimuth seam; keypoints near a
+    /// seam can still differ slightly from one whole-image call (the coarse octaves see less context), and
+    /// [`Self::n_features`] applies per tile (rounded up). A latency knob for streaming use (one frame at a
+    /// time on several cores); when frames are processed in parallel, 1 is cheaper.
+    pub tiles: usize,
 }
 
 impl Default for SiftConfig {
@@ -94,6 +106,7 @@ impl Default for SiftConfig {
             edge_threshold: 20.0,
             sigma: 0.8,
             wrap_pad_cols: 16,
+            tiles: 1,
         }
     }
 }
@@ -186,17 +199,60 @@ pub fn detect(
         return Err(KeypointError::ImageSize { got: m.len(), height, width });
     }
     let pad = config.wrap_pad_cols.min(width);
-    if config.contrast_threshold < 0.0 || config.n_octave_layers < 1 || config.sigma <= 0.0 {
+    if config.contrast_threshold < 0.0
+        || config.n_octave_layers < 1
+        || config.sigma <= 0.0
+        || config.tiles == 0
+    {
         return Err(KeypointError::InvalidConfig(format!("{config:?}")));
     }
-    let pw = width + 2 * pad;
+    let tiles = config.tiles.min(width);
+    let tile = |t: usize| {
+        let cols = (t * width / tiles, (t + 1) * width / tiles);
+        detect_tile(image, height, width, mask, cols, pad, config, tiles)
+    };
+    let mut parts: Vec<Features> = if tiles == 1 {
+        vec![tile(0)?]
+    } else {
+        (0..tiles).into_par_iter().map(tile).collect::<Result<_, _>>()?
+    };
+    let mut out =
+        if parts.len() == 1 { parts.remove(0) } else { Features { height, width, ..Default::default() } };
+    for part in parts {
+        out.keypoints.extend(part.keypoints);
+        out.descriptors.extend(part.descriptors);
+    }
+    Ok(out)
+}
+
+/// SIFT on the columns `cols.0..cols.1` of the image with `pad` columns of context on both sides (taken
+/// circularly), keeping the keypoints whose centre rounds into the tile's own columns; `x` in image columns.
+#[allow(clippy::too_many_arguments)]
+fn detect_tile(
+    image: &[u8],
+    height: usize,
+    width: usize,
+    mask: Option<&[u8]>,
+    cols: (usize, usize),
+    pad: usize,
+    config: &SiftConfig,
+    tiles: usize,
+) -> Result<Features, KeypointError> {
+    let (c0, c1) = cols;
+    let pw = c1 - c0 + 2 * pad;
+    // Column `c0 - pad + j` of the image (circularly), j in 0..pw.
+    let start = (c0 + width - pad) % width;
     let padded = |src: &[u8]| -> Vec<u8> {
         let mut out = Vec::with_capacity(height * pw);
         for r in 0..height {
             let row = &src[r * width..(r + 1) * width];
-            out.extend_from_slice(&row[width - pad..]);
-            out.extend_from_slice(row);
-            out.extend_from_slice(&row[..pad]);
+            let mut j = 0;
+            while j < pw {
+                let c = (start + j) % width;
+                let n = (width - c).min(pw - j);
+                out.extend_from_slice(&row[c..c + n]);
+                j += n;
+            }
         }
         out
     };
@@ -204,8 +260,13 @@ pub fn detect(
     let mask_data = mask.map(padded);
     let (h_i32, pw_i32) = (height as i32, pw as i32);
     let img = Mat::new_rows_cols_with_data(h_i32, pw_i32, &img_data).map_err(cv("Mat from image"))?;
+    let n_features = if config.n_features > 0 && tiles > 1 {
+        (config.n_features as usize).div_ceil(tiles) as i32
+    } else {
+        config.n_features
+    };
     let mut sift = opencv::features2d::SIFT::create(
-        config.n_features,
+        n_features,
         config.n_octave_layers,
         config.contrast_threshold,
         config.edge_threshold,
@@ -239,12 +300,12 @@ pub fn detect(
     for (i, kp) in kps.iter().enumerate() {
         let pt = kp.pt();
         let x = pt.x - pad as f32;
-        // Keep keypoints whose centre rounds into the original columns; the padding only gives them context.
-        if x.round() < 0.0 || x.round() >= width as f32 {
+        // Keep keypoints whose centre rounds into the tile's own columns; the padding only gives them context.
+        if x.round() < 0.0 || x.round() >= (c1 - c0) as f32 {
             continue;
         }
         out.keypoints.push(Keypoint {
-            x,
+            x: x + c0 as f32,
             y: pt.y,
             size: kp.size(),
             angle: kp.angle(),
@@ -569,6 +630,40 @@ mod tests {
         let bf = match_brute_force(&a, &b, &mc);
         assert_eq!(win, bf);
         assert!(!win.is_empty());
+    }
+
+    #[test]
+    fn tiles_find_the_whole_image_keypoints() {
+        let (h, w) = (64, 1024);
+        let img = blobs(h, w, 0.0);
+        let one = detect(&img, h, w, None, &SiftConfig::default()).expect("one tile");
+        let two =
+            detect(&img, h, w, None, &SiftConfig { tiles: 2, ..SiftConfig::default() }).expect("two tiles");
+        let far_from_seams = |k: &Keypoint| {
+            let c = k.x.round() as usize;
+            [0, w / 2, w].iter().all(|&s| c.abs_diff(s) > 48)
+        };
+        // Away from the seams the same keypoints with the same descriptors, in tile order.
+        let key = |f: &Features| -> Vec<(i32, i32, Vec<u8>)> {
+            let mut v: Vec<_> = (0..f.len())
+                .filter(|&i| far_from_seams(&f.keypoints[i]))
+                .map(|i| {
+                    let k = f.keypoints[i];
+                    ((k.x * 100.0).round() as i32, (k.y * 100.0).round() as i32, f.descriptor(i).to_vec())
+                })
+                .collect();
+            v.sort();
+            v
+        };
+        let (a, b) = (key(&one), key(&two));
+        assert!(a.len() > 100, "only {} keypoints", a.len());
+        assert_eq!(a, b);
+        // Near the seam at w/2 tiles may differ a little, not much; every keypoint is inside the image.
+        let diff = one.len().abs_diff(two.len());
+        assert!(diff * 20 <= one.len(), "{} vs {} keypoints", one.len(), two.len());
+        assert!(two.keypoints.iter().all(|k| k.x.round() >= 0.0 && k.x.round() < w as f32));
+        assert_eq!(two.descriptors.len(), two.len() * DESCRIPTOR_LEN);
+        assert!(detect(&img, h, w, None, &SiftConfig { tiles: 0, ..SiftConfig::default() }).is_err());
     }
 
     #[test]

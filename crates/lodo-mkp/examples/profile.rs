@@ -1,7 +1,9 @@
 //! A fixed workload for profilers (`valgrind --tool=callgrind`, `perf stat/record`) and quick per-stage timing:
 //! kitti-mini 00 frames 0–1. `target/release/examples/profile [preset] [reps] [stage]`, stage one of
 //! `all` (default: process both frames and match them, `reps` times), `project`, `ground`, `complete`,
-//! `equalize`, `match`, `pair` (one stage only, `reps` times, wall time per call printed).
+//! `equalize`, `match`, `pair` (one stage only, `reps` times, wall time per call printed); an optional fourth
+//! argument overrides the preset's SIFT column tiles (`SiftConfig::tiles`). CPU time is this thread's only: with
+//! tiles > 1 read the wall time.
 use std::time::Instant;
 
 use lodo_depth::{Completed, DepthCompleter, Equalizer};
@@ -14,7 +16,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let preset: Preset = args.next().unwrap_or_else(|| "default".into()).parse()?;
     let reps: usize = args.next().map_or(Ok(3), |s| s.parse())?;
     let stage = args.next().unwrap_or_else(|| "all".into());
-    let cfg = FrontEndConfig::preset(preset);
+    let mut cfg = FrontEndConfig::preset(preset);
+    if let Some(t) = args.next() {
+        cfg.sift.tiles = t.parse()?;
+    }
     let root = lodo_kitti::testdata::kitti_mini_dir().ok_or("kitti-mini not found")?;
     let seq = lodo_kitti::Sequence::open(&root, "00")?;
     let (s0, s1) = (seq.scan(0)?, seq.scan(1)?);

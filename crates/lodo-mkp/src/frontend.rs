@@ -137,6 +137,8 @@ impl FrontEndConfig {
                     contrast_threshold: 0.002,
                     n_octave_layers: 2,
                     sigma: 0.7,
+                    // The hybrid streams one frame at a time: two tiles put SIFT on both cores.
+                    tiles: 2,
                     ..SiftConfig::default()
                 },
                 ..base

@@ -195,6 +195,14 @@ pub struct TrainConfig {
     /// `config.json` files (= `None`).
     #[serde(default)]
     pub point_loss: Option<PointLossConfig>,
+    /// Left–right mirror augmentation (training only): the probability that a training pair is reflected
+    /// through the sensor's x–z plane (LiDAR `y → −y` for both scans' points, label `S·T·S`, `S = diag(1, −1, 1)`)
+    /// at a step, a fresh draw every step. A mirrored pair is an exact sample of the mirrored world (left-hand
+    /// traffic, the other way round every turn), so the regressors cannot learn a yaw, roll or lateral offset
+    /// that belongs to the training worlds rather than to their MKPs. `None` (the paper): off. Missing in older
+    /// `config.json` files (= `None`).
+    #[serde(default)]
+    pub mirror: Option<f64>,
 }
 
 /// Exact motion augmentation (training only). A training pair is a set of rows `(p, q)` with `q ≈ T·p`,
@@ -392,8 +400,8 @@ impl ModelConfig {
 
 impl LodoConfig {
     /// Default of `lodo train`: fast widths, batch 32, selection trained on 256 of the 1000 rows, 12 minutes,
-    /// motion augmentation on, lodo's network-side choices ([`ModelConfig::lodo_choices`]) and the loss on the
-    /// transformed MKPs.
+    /// motion augmentation on, lodo's network-side choices ([`ModelConfig::lodo_choices`]), the loss on the
+    /// transformed MKPs, and half the pairs mirrored left–right ([`TrainConfig::mirror`]).
     pub fn fast() -> Self {
         Self {
             seed: 1,
@@ -409,6 +417,7 @@ impl LodoConfig {
                 patience: None,
                 rotation_loss: RotationLoss::L2,
                 point_loss: Some(PointLossConfig::default()),
+                mirror: Some(0.5),
             },
         }
     }
@@ -429,6 +438,7 @@ impl LodoConfig {
                 patience: None,
                 rotation_loss: RotationLoss::L2,
                 point_loss: None,
+                mirror: None,
             },
         }
     }
@@ -533,6 +543,11 @@ impl LodoConfig {
             {
                 return bad("train.motion_aug: bounds must be >= 0 (angles below 90°)".into());
             }
+        }
+        if let Some(f) = self.train.mirror
+            && !(0.0..=1.0).contains(&f)
+        {
+            return bad(format!("train.mirror {f}: a probability in [0, 1], or null for none"));
         }
         if self.train.patience == Some(0) {
             return bad("train.patience must be at least 1 epoch (or null for one joint best epoch)".into());

@@ -416,6 +416,51 @@ pub fn augment_motion<R: rand::Rng + ?Sized>(
     apply_motion_deltas(rows, motions, &deltas)
 }
 
+/// A motion seen in the mirrored world: `S·T·S` with `S = diag(1, −1, 1)` (reflection through the LiDAR x–z
+/// plane). Yaw and roll change sign, pitch stays; the lateral translation changes sign.
+pub fn mirrored(m: &Isometry3<f64>) -> Isometry3<f64> {
+    let t = m.translation.vector;
+    let q = m.rotation.quaternion();
+    let rotation = UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(q.w, -q.i, q.j, -q.k));
+    Isometry3::from_parts(Translation3::new(t.x, -t.y, t.z), rotation)
+}
+
+/// Mirror augmentation of a batch (training only; see [`crate::config::TrainConfig::mirror`]): each pair is
+/// reflected with probability `fraction` (both scans' points `y → −y`, label [`mirrored`]). The selection
+/// labels stay exact, since a reflection keeps distances. Returns the rows `[B, N, 6]` and the labels.
+pub fn augment_mirror<R: rand::Rng + ?Sized>(
+    rows: &Tensor,
+    motions: &[Isometry3<f64>],
+    fraction: f64,
+    rng: &mut R,
+) -> (Tensor, Vec<Isometry3<f64>>) {
+    let flags = mirror_flags(motions.len(), fraction, rng);
+    apply_mirror(rows, motions, &flags)
+}
+
+/// Which of `n` pairs to mirror: each with probability `fraction`.
+fn mirror_flags<R: rand::Rng + ?Sized>(n: usize, fraction: f64, rng: &mut R) -> Vec<bool> {
+    (0..n).map(|_| fraction > 0.0 && rng.random_bool(fraction.min(1.0))).collect()
+}
+
+/// Reflect the pairs whose flag is set (see [`augment_mirror`]).
+pub fn apply_mirror(
+    rows: &Tensor,
+    motions: &[Isometry3<f64>],
+    flags: &[bool],
+) -> (Tensor, Vec<Isometry3<f64>>) {
+    let signs: Vec<f32> = flags
+        .iter()
+        .flat_map(|&f| {
+            let s = if f { -1.0 } else { 1.0 };
+            [1.0, s, 1.0, 1.0, s, 1.0]
+        })
+        .collect();
+    let signs = Tensor::from_slice(&signs).view([flags.len() as i64, 1, 6]).to_kind(rows.kind());
+    let labels = motions.iter().zip(flags).map(|(m, &f)| if f { mirrored(m) } else { *m }).collect();
+    (rows * signs, labels)
+}
+
 fn epoch_rng(seed: u64, epoch: usize, stream: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((epoch as u64) << 8) ^ stream)
 }
@@ -766,10 +811,24 @@ fn train_step(
         let motions: Vec<Isometry3<f64>> = chunk.iter().map(|r| seqs[r.seq].next_from_prev[r.pair]).collect();
         motion_deltas(&motions, a, rng)
     });
+    // (0b) mirror augmentation: one flag per pair, the same for both steps of this batch (drawn only when on,
+    // so runs without it keep their random streams).
+    let mirror = config.train.mirror.filter(|&f| f > 0.0).map(|f| mirror_flags(chunk.len(), f, rng));
     let apply = |batch: Batch| -> Batch {
-        let Some(d) = &deltas else { return batch };
-        let (rows, motions) = apply_motion_deltas(&batch.rows, &batch.motions, d);
-        Batch { rows, motions, ..batch }
+        let batch = match &deltas {
+            Some(d) => {
+                let (rows, motions) = apply_motion_deltas(&batch.rows, &batch.motions, d);
+                Batch { rows, motions, ..batch }
+            }
+            None => batch,
+        };
+        match &mirror {
+            Some(f) => {
+                let (rows, motions) = apply_mirror(&batch.rows, &batch.motions, f);
+                Batch { rows, motions, ..batch }
+            }
+            None => batch,
+        }
     };
     // (1) selection
     let sub = apply(make_batch(seqs, chunk, config.train.selection_subsample, thr, rng));

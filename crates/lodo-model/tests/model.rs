@@ -12,8 +12,8 @@ use lodo_model::model::{Networks, read_tensors, write_tensors};
 use lodo_model::nets::encode_rows;
 use lodo_model::quat::{rotation_from_vector, vector_from_rotation};
 use lodo_model::train::{
-    Silent, TrainData, augment_motion, geodesic_loss, l2_loss, point_loss, rotation_matrices, selection_loss,
-    train,
+    Silent, TrainData, augment_mirror, augment_motion, geodesic_loss, l2_loss, point_loss, rotation_matrices,
+    selection_loss, train,
 };
 use lodo_model::{LodoConfig, LodoNet, MkpFrontEnd, ModelError, MotionSource, Odometry};
 use nalgebra::{Point3, UnitQuaternion, Vector3};
@@ -197,6 +197,7 @@ fn tiny_batch_can_be_overfit() {
         c.train.selection_subsample = None;
         c.model.rotation.aug_ratio = None;
         c.train.motion_aug = None;
+        c.train.mirror = None;
         c
     };
     let data = TrainData { train: std::slice::from_ref(&seq), val: std::slice::from_ref(&seq) };
@@ -352,19 +353,78 @@ fn quaternion_sign_convention_round_trips() {
     assert!(q.w.is_finite());
 }
 
-#[test]
-fn motion_augmentation_labels_are_exact() {
-    // Noise-free, outlier-free pairs: q = T·p exactly for every real row.
+/// A noise-free, outlier-free synthetic sequence (`q = T·p` exactly for every real row, 10 % filler rows) of 16
+/// pairs × 50 rows, and its rows as a `[B, N, 6]` tensor.
+fn exact_pairs(seed: u64) -> (lodo_model::data::MkpSequence, Tensor) {
     let seq = synthetic_sequence(&SyntheticSpec {
         pairs: 16,
         rows: 50,
-        seed: 11,
+        seed,
         outlier_fraction: 0.0,
         filler_fraction: 0.1,
         noise_m: 0.0,
     });
+    let rows = Tensor::from_slice(&seq.mkps).view([seq.len() as i64, seq.rows as i64, 6]);
+    (seq, rows)
+}
+
+#[test]
+fn mirror_augmentation_labels_are_exact() {
+    let (seq, rows) = exact_pairs(12);
     let (b, n) = (seq.len() as i64, seq.rows as i64);
-    let rows = Tensor::from_slice(&seq.mkps).view([b, n, 6]);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let (aug, labels) = augment_mirror(&rows, &seq.next_from_prev, 0.5, &mut rng);
+    assert_eq!(aug.size(), [b, n, 6]);
+    let aug: Vec<f32> = Vec::try_from(aug.flatten(0, -1)).unwrap();
+    let mut flipped = 0;
+    let mut worst = 0.0f64;
+    for (i, (label, old)) in labels.iter().zip(&seq.next_from_prev).enumerate() {
+        let is_flipped = label != old;
+        flipped += usize::from(is_flipped);
+        if is_flipped {
+            // Yaw and roll change sign, pitch and the forward / vertical translation stay.
+            let (r0, p0, y0) = old.rotation.euler_angles();
+            let (r1, p1, y1) = label.rotation.euler_angles();
+            assert_relative_eq!(r1, -r0, epsilon = 1e-9);
+            assert_relative_eq!(p1, p0, epsilon = 1e-9);
+            assert_relative_eq!(y1, -y0, epsilon = 1e-9);
+            assert_relative_eq!(label.translation.y, -old.translation.y, epsilon = 1e-12);
+            assert_relative_eq!(label.translation.x, old.translation.x, epsilon = 1e-12);
+        }
+        for r in 0..seq.rows {
+            if seq.pair_mask(i)[r] == 0 {
+                continue;
+            }
+            let row = &aug[(i * seq.rows + r) * 6..][..6];
+            let orig = &seq.pair_mkps(i)[r * 6..][..6];
+            let sign = if is_flipped { -1.0 } else { 1.0 };
+            assert_eq!([row[0], row[1], row[2]], [orig[0], sign * orig[1], orig[2]]);
+            let p = Point3::new(f64::from(row[0]), f64::from(row[1]), f64::from(row[2]));
+            let q = Point3::new(f64::from(row[3]), f64::from(row[4]), f64::from(row[5]));
+            worst = worst.max((label * p - q).norm());
+        }
+    }
+    assert!(worst < 1e-4, "mirrored label does not map p to q: worst residual {worst} m");
+    assert!((3..=13).contains(&flipped), "{flipped} of 16 pairs mirrored at probability 0.5");
+    // Fraction 0 leaves everything as it was.
+    let (same, same_labels) = augment_mirror(&rows, &seq.next_from_prev, 0.0, &mut rng);
+    assert_eq!(same_labels, seq.next_from_prev);
+    assert!(same.allclose(&rows, 0.0, 1e-6, false));
+    // Half the pairs in the fast preset, off in the paper's; set by --set, a bad probability refused.
+    assert_eq!(LodoConfig::fast().train.mirror, Some(0.5));
+    assert!(LodoConfig::paper().train.mirror.is_none());
+    let mut c = LodoConfig::fast();
+    c.set("mirror=0.25").unwrap();
+    assert_eq!(c.train.mirror, Some(0.25));
+    assert!(c.set("mirror=1.5").is_err());
+    c.set("mirror=null").unwrap();
+    assert!(c.train.mirror.is_none());
+}
+
+#[test]
+fn motion_augmentation_labels_are_exact() {
+    let (seq, rows) = exact_pairs(11);
+    let (b, n) = (seq.len() as i64, seq.rows as i64);
     let cfg = MotionAugConfig { fraction: 1.0, ..Default::default() };
     let drawn =
         MotionAugConfig { keep_rotation: false, yaw_deg: 4.0, pitch_deg: 1.0, roll_deg: 1.0, ..cfg.clone() };

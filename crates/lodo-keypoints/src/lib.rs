@@ -207,17 +207,24 @@ pub fn detect(
         return Err(KeypointError::InvalidConfig(format!("{config:?}")));
     }
     let tiles = config.tiles.min(width);
+    // n_features applies per tile (rounded up).
+    let n_features = if config.n_features > 0 {
+        (config.n_features as usize).div_ceil(tiles) as i32
+    } else {
+        config.n_features
+    };
+    let tile_config = SiftConfig { n_features, ..*config };
     let tile = |t: usize| {
         let cols = (t * width / tiles, (t + 1) * width / tiles);
-        detect_tile(image, height, width, mask, cols, pad, config, tiles)
+        detect_tile(image, height, width, mask, cols, pad, &tile_config)
     };
     let mut parts: Vec<Features> = if tiles == 1 {
         vec![tile(0)?]
     } else {
         (0..tiles).into_par_iter().map(tile).collect::<Result<_, _>>()?
     };
-    let mut out =
-        if parts.len() == 1 { parts.remove(0) } else { Features { height, width, ..Default::default() } };
+    // Tile order, the first tile's features extended by the others'.
+    let mut out = parts.remove(0);
     for part in parts {
         out.keypoints.extend(part.keypoints);
         out.descriptors.extend(part.descriptors);
@@ -227,7 +234,7 @@ pub fn detect(
 
 /// SIFT on the columns `cols.0..cols.1` of the image with `pad` columns of context on both sides (taken
 /// circularly), keeping the keypoints whose centre rounds into the tile's own columns; `x` in image columns.
-#[allow(clippy::too_many_arguments)]
+/// `config.n_features` is the tile's own cap.
 fn detect_tile(
     image: &[u8],
     height: usize,
@@ -236,7 +243,6 @@ fn detect_tile(
     cols: (usize, usize),
     pad: usize,
     config: &SiftConfig,
-    tiles: usize,
 ) -> Result<Features, KeypointError> {
     let (c0, c1) = cols;
     let pw = c1 - c0 + 2 * pad;
@@ -260,13 +266,8 @@ fn detect_tile(
     let mask_data = mask.map(padded);
     let (h_i32, pw_i32) = (height as i32, pw as i32);
     let img = Mat::new_rows_cols_with_data(h_i32, pw_i32, &img_data).map_err(cv("Mat from image"))?;
-    let n_features = if config.n_features > 0 && tiles > 1 {
-        (config.n_features as usize).div_ceil(tiles) as i32
-    } else {
-        config.n_features
-    };
     let mut sift = opencv::features2d::SIFT::create(
-        n_features,
+        config.n_features,
         config.n_octave_layers,
         config.contrast_threshold,
         config.edge_threshold,

@@ -814,21 +814,14 @@ fn train_step(
     // (0b) mirror augmentation: one flag per pair, the same for both steps of this batch (drawn only when on,
     // so runs without it keep their random streams).
     let mirror = config.train.mirror.filter(|&f| f > 0.0).map(|f| mirror_flags(chunk.len(), f, rng));
-    let apply = |batch: Batch| -> Batch {
-        let batch = match &deltas {
-            Some(d) => {
-                let (rows, motions) = apply_motion_deltas(&batch.rows, &batch.motions, d);
-                Batch { rows, motions, ..batch }
-            }
-            None => batch,
-        };
-        match &mirror {
-            Some(f) => {
-                let (rows, motions) = apply_mirror(&batch.rows, &batch.motions, f);
-                Batch { rows, motions, ..batch }
-            }
-            None => batch,
+    let apply = |mut batch: Batch| -> Batch {
+        if let Some(d) = &deltas {
+            (batch.rows, batch.motions) = apply_motion_deltas(&batch.rows, &batch.motions, d);
         }
+        if let Some(f) = &mirror {
+            (batch.rows, batch.motions) = apply_mirror(&batch.rows, &batch.motions, f);
+        }
+        batch
     };
     // (1) selection
     let sub = apply(make_batch(seqs, chunk, config.train.selection_subsample, thr, rng));

@@ -156,6 +156,9 @@ pub struct IcpOdometry {
     voxel_map: Option<VoxelMap>,
     /// Pose of the latest scan in the voxel map's frame (the first scan's).
     map_from_prev: Isometry3<f64>,
+    /// The latest scan's range-filtered points and pose in the voxel map, not inserted yet: the next push inserts
+    /// them beside the next scan's preparation (on the other core), or [`Self::flush_map`] does now.
+    pending_insert: Option<(Vec<[f32; 3]>, Isometry3<f64>)>,
     /// Scans taken so far (ties a [`PreparedInput`] to the state it was prepared from).
     scans_seen: u64,
 }
@@ -174,13 +177,23 @@ impl IcpOdometry {
             map: std::collections::VecDeque::new(),
             voxel_map,
             map_from_prev: Isometry3::identity(),
+            pending_insert: None,
             scans_seen: 0,
         })
     }
 
-    /// The persistent voxel map, when the tracker keeps one.
+    /// The persistent voxel map, when the tracker keeps one, as of the last [`Self::flush_map`]: the latest
+    /// scan's points go in at the start of the next push (beside that scan's preparation), so call
+    /// [`Self::flush_map`] first to see them.
     pub fn voxel_map(&self) -> Option<&VoxelMap> {
         self.voxel_map.as_ref()
+    }
+
+    /// Insert the latest scan into the voxel map now (and prune it around that scan's position) instead of at the
+    /// start of the next push. Nothing to do without a voxel map or when it is up to date. The result of the
+    /// next registration is the same either way.
+    pub fn flush_map(&mut self) {
+        update_map(self.voxel_map.as_mut(), self.pending_insert.take());
     }
 
     /// The settings.
@@ -204,11 +217,14 @@ impl IcpOdometry {
     /// settings; a pair without an estimate is reported inside the step and falls back to constant velocity.
     pub fn push_with_guess(
         &mut self,
-        points: impl IntoIterator<Item = [f32; 3]>,
+        points: impl IntoIterator<Item = [f32; 3]> + Send,
         guess: Option<(Isometry3<f64>, f64)>,
     ) -> Result<Option<OdometryStep>> {
-        let input = self.prepare(points)?;
-        self.push_prepared(input, guess)
+        // The previous scan's map update and this scan's preparation do not depend on each other: side by side.
+        let (mut voxel_map, pending) = (self.voxel_map.take(), self.pending_insert.take());
+        let ((), input) = rayon::join(|| update_map(voxel_map.as_mut(), pending), || self.prepare(points));
+        self.voxel_map = voxel_map;
+        self.push_prepared(input?, guess)
     }
 
     /// The part of [`Self::push_with_guess`] that does not need the guess: filtering, deskewing and the voxel grid
@@ -234,7 +250,7 @@ impl IcpOdometry {
             let q = pose * nalgebra::Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
             [q.x as f32, q.y as f32, q.z as f32]
         });
-        let use_voxel_map = self.voxel_map.is_some();
+        let use_voxel_map = self.config.voxel_map.is_some();
         let use_map = use_voxel_map || self.config.local_map_scans > 1;
         let (scan, kept) = if use_map {
             let prep = &self.config.prepare;
@@ -268,7 +284,9 @@ impl IcpOdometry {
         Ok(PreparedInput { scan, kept, map_target, scans_seen: self.scans_seen })
     }
 
-    /// Register a scan made ready by [`Self::prepare`] (see [`Self::push_with_guess`]).
+    /// Register a scan made ready by [`Self::prepare`] (see [`Self::push_with_guess`]). The previous scan goes
+    /// into the voxel map first, unless [`Self::flush_map`] has put it there (the hybrid does, beside its front
+    /// end); this scan is inserted at the start of the next push.
     pub fn push_prepared(
         &mut self,
         input: PreparedInput,
@@ -283,12 +301,11 @@ impl IcpOdometry {
             )));
         }
         self.scans_seen += 1;
+        self.flush_map();
         let Some(prev_scan) = self.prev.replace(scan) else {
             if let Some(kept) = kept {
-                match self.voxel_map.as_mut() {
-                    Some(map) => {
-                        map.insert(&kept, &self.map_from_prev);
-                    }
+                match self.voxel_map {
+                    Some(_) => self.pending_insert = Some((kept, self.map_from_prev)),
                     None => self.map.push_back(kept),
                 }
             }
@@ -372,34 +389,48 @@ impl IcpOdometry {
             Err(_) => predicted,
         };
         self.last_motion = motion;
-        if let (Some(map), Some(kept)) = (self.voxel_map.as_mut(), kept.as_ref()) {
-            let mut map_from_next = self.map_from_prev * motion.inverse();
-            // A pose composed scan after scan: keep its quaternion unit (unrenormalized, the error of each
-            // product feeds back through the next guess and grows threefold per scan: a 0.2 % scale of the
-            // map's rotations after 27 scans, which lost the track).
-            map_from_next.rotation.renormalize();
-            map.insert(kept, &map_from_next);
-            map.prune(&map_from_next.translation.vector);
-            self.map_from_prev = map_from_next;
-        } else if let Some(kept) = kept {
-            let m = motion.cast::<f32>();
-            for pts in &mut self.map {
-                for p in pts.iter_mut() {
-                    let q = m * nalgebra::Point3::new(p[0], p[1], p[2]);
-                    *p = [q.x, q.y, q.z];
+        match kept {
+            Some(kept) if self.voxel_map.is_some() => {
+                let mut map_from_next = self.map_from_prev * motion.inverse();
+                // A pose composed scan after scan: keep its quaternion unit (unrenormalized, the error of each
+                // product feeds back through the next guess and grows threefold per scan: a 0.2 % scale of the
+                // map's rotations after 27 scans, which lost the track).
+                map_from_next.rotation.renormalize();
+                self.pending_insert = Some((kept, map_from_next));
+                self.map_from_prev = map_from_next;
+            }
+            Some(kept) => {
+                let m = motion.cast::<f32>();
+                for pts in &mut self.map {
+                    for p in pts.iter_mut() {
+                        let q = m * nalgebra::Point3::new(p[0], p[1], p[2]);
+                        *p = [q.x, q.y, q.z];
+                    }
+                }
+                self.map.push_back(kept);
+                while self.map.len() > self.config.local_map_scans {
+                    self.map.pop_front();
                 }
             }
-            self.map.push_back(kept);
-            while self.map.len() > self.config.local_map_scans {
-                self.map.pop_front();
-            }
+            None => {}
         }
         Ok(Some(OdometryStep { estimate, next_from_prev: motion, predicted }))
     }
 
     /// [`Self::push_with_guess`] with the constant-velocity guess.
-    pub fn push(&mut self, points: impl IntoIterator<Item = [f32; 3]>) -> Result<Option<OdometryStep>> {
+    pub fn push(
+        &mut self,
+        points: impl IntoIterator<Item = [f32; 3]> + Send,
+    ) -> Result<Option<OdometryStep>> {
         self.push_with_guess(points, None)
+    }
+}
+
+/// Insert a registered scan's points into the voxel map at its pose and prune the map around that position.
+fn update_map(map: Option<&mut VoxelMap>, pending: Option<(Vec<[f32; 3]>, Isometry3<f64>)>) {
+    if let (Some(map), Some((kept, map_from_scan))) = (map, pending) {
+        map.insert(&kept, &map_from_scan);
+        map.prune(&map_from_scan.translation.vector);
     }
 }
 

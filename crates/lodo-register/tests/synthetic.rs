@@ -429,3 +429,42 @@ fn voxel_map_poses_stay_rigid_over_many_scans() {
     }
     assert!(worst_norm_error < 1e-9, "a motion's quaternion is {worst_norm_error:e} off unit norm");
 }
+
+/// The voxel map update of a scan runs at the start of the next push (beside that scan's preparation): the
+/// motions are the same, to the bit, as when every scan is inserted right away (`flush_map` after each push),
+/// and the map holds the latest scan only after `flush_map`.
+#[test]
+fn deferred_voxel_map_update_changes_nothing_but_timing() {
+    use lodo_register::{IcpOdometry, IcpOdometryConfig};
+    let world = street(43, false);
+    let step = motion(0.4, 0.0, [0.6, 0.02, 0.0]); // prev_from_next
+    let mut deferred = IcpOdometry::new(IcpOdometryConfig::default()).unwrap();
+    let mut flushed = IcpOdometry::new(IcpOdometryConfig::default()).unwrap();
+    let mut world_from_sensor = Isometry3::translation(-10.0, 0.0, 0.0);
+    let mut pairs = 0;
+    for i in 0..8 {
+        let scan = view(&world, &world_from_sensor, 0.01, 700 + i);
+        let a = deferred.push(scan.clone()).unwrap();
+        let voxels_before = flushed.voxel_map().map_or(0, |m| m.len());
+        let b = flushed.push(scan).unwrap();
+        // The push inserted the previous scan, not this one: the map grows once more on flush_map.
+        let voxels_pushed = flushed.voxel_map().map_or(0, |m| m.len());
+        flushed.flush_map();
+        let voxels_flushed = flushed.voxel_map().map_or(0, |m| m.len());
+        assert!(voxels_flushed > 0 && voxels_pushed == voxels_before, "scan {i}: map not deferred");
+        if i == 0 {
+            assert!(voxels_flushed > voxels_pushed, "flush_map inserted nothing");
+        }
+        match (a, b) {
+            (None, None) => {}
+            (Some(a), Some(b)) => {
+                pairs += 1;
+                assert_eq!(a.next_from_prev, b.next_from_prev, "scan {i}");
+                assert!(a.estimate.is_ok(), "scan {i}: {:?}", a.estimate);
+            }
+            (a, b) => panic!("scan {i}: {a:?} vs {b:?}"),
+        }
+        world_from_sensor *= step;
+    }
+    assert_eq!(pairs, 7);
+}

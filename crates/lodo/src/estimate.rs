@@ -201,9 +201,11 @@ pub(crate) struct HybridEstimator {
 
 impl Estimator for HybridEstimator {
     fn push(&mut self, points: &[[f32; 4]]) -> Result<Option<PairEstimate>> {
-        // The SIFT front end with its RANSAC and the ICP's scan preparation (voxel grid, local map) do not depend
-        // on each other: run them side by side on the two cores, then register from the MKP guess.
+        // The SIFT front end with its RANSAC and the ICP's side (the previous scan's voxel-map update, then this
+        // scan's preparation) do not depend on each other: run them side by side on the two cores, then register
+        // from the MKP guess.
         let (front_end, ransac_config, sigma) = (&mut self.front_end, &self.ransac, self.guess_sigma_m);
+        let odometry = &mut self.odometry;
         let (guess, prepared) = rayon::join(
             || -> Result<Option<(Isometry3<f64>, f64)>> {
                 Ok(front_end.push(points)?.and_then(|pair| {
@@ -212,10 +214,13 @@ impl Estimator for HybridEstimator {
                         .map(|est| (est.registration.next_from_prev, sigma))
                 }))
             },
-            || self.odometry.prepare(xyz(points)),
+            || {
+                odometry.flush_map();
+                odometry.prepare(xyz(points))
+            },
         );
         let guess = guess?;
-        icp_step(self.odometry.push_prepared(prepared?, guess)?)
+        icp_step(odometry.push_prepared(prepared?, guess)?)
     }
 }
 

@@ -79,6 +79,31 @@ fn corpus_is_deterministic_resumable_and_trains_the_network_methods() {
         .output()
         .unwrap());
     assert!(trained.contains("networks at their best epochs"), "{trained}");
+    // The run records the front end its MKPs were made with; a corpus made with the vertical slide gives a model
+    // that says so (and lodonet then slides by default).
+    let slide_of = |run: &Path| -> bool {
+        let config: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap();
+        config["config"]["model"]["input"]["vertical_slide"].as_bool().unwrap()
+    };
+    assert!(!slide_of(&run));
+    let slid = dir.path().join("slid");
+    ok(lodo()
+        .args(["corpus", "--worlds", "1", "--val-worlds", "1", "--frames", "5", "--val-frames", "4"])
+        .arg("--vertical-slide")
+        .arg("--out")
+        .arg(&slid)
+        .output()
+        .unwrap());
+    let slid_run = dir.path().join("slid-run");
+    ok(lodo()
+        .args(["train", "--preset", "tiny", "--train", "t000", "--val", "v000", "--epochs", "1", "--data"])
+        .arg(&slid)
+        .arg("--out")
+        .arg(&slid_run)
+        .output()
+        .unwrap());
+    assert!(slide_of(&slid_run));
 
     // Both network methods on a simulated sequence.
     let data = dir.path().join("data");

@@ -27,6 +27,13 @@ use crate::{MkpError, Result};
 /// Value of `residual_m` on filler rows (never a real residual).
 pub const FILLER_RESIDUAL_M: f32 = -1.0;
 
+/// Whether a dataset's MKPs were made with [`crate::FrontEndConfig::vertical_slide`], read from its header
+/// metadata's `config` (the front end's settings, as `lodo preprocess` and `lodo corpus` write them); `false`
+/// without one.
+pub fn made_with_vertical_slide(metadata: &HashMap<String, String>) -> bool {
+    metadata.get("config").is_some_and(|c| c.contains("vertical_slide: true"))
+}
+
 /// Per-pair status recorded in the file's metadata.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum PairStatus {

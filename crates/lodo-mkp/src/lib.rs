@@ -24,7 +24,7 @@ mod error;
 mod frontend;
 mod mkps;
 
-pub use dataset::{PairStatus, SequenceDataset};
+pub use dataset::{PairStatus, SequenceDataset, made_with_vertical_slide};
 pub use error::MkpError;
 pub use frontend::{
     FrameFeatures, FrameProcessor, FrameStatus, FrameTiming, FrontEnd, FrontEndConfig, GroundExclusion,

@@ -82,6 +82,12 @@ pub struct InputConfig {
     pub point_scale_m: f64,
     /// Scale of the displacement `p_{i+1} − p_i` (metres).
     pub diff_scale_m: f64,
+    /// The training MKPs were made with the front end's vertical slide (`lodo_mkp::FrontEndConfig::vertical_slide`;
+    /// set by `lodo train` from the datasets, which must agree): inference must use the same front end, and
+    /// `lodo odometry --method lodonet` does unless told otherwise. Missing in older `config.json` files (=
+    /// `false`).
+    #[serde(default)]
+    pub vertical_slide: bool,
 }
 
 /// The three networks.
@@ -329,7 +335,7 @@ impl RegressorConfig {
 
 impl Default for InputConfig {
     fn default() -> Self {
-        Self { use_difference: true, point_scale_m: 10.0, diff_scale_m: 1.0 }
+        Self { use_difference: true, point_scale_m: 10.0, diff_scale_m: 1.0, vertical_slide: false }
     }
 }
 

@@ -33,6 +33,8 @@ pub struct MkpSequence {
     pub residual_m: Vec<f32>,
     /// One ground-truth motion per pair.
     pub next_from_prev: Vec<Isometry3<f64>>,
+    /// The MKPs were made with the front end's vertical slide ([`lodo_mkp::made_with_vertical_slide`]).
+    pub vertical_slide: bool,
 }
 
 impl MkpSequence {
@@ -157,12 +159,20 @@ pub fn load_sequence(path: &Path) -> Result<MkpSequence> {
         mask: mask.data().to_vec(),
         residual_m: f32s(residual.data()),
         next_from_prev,
+        vertical_slide: st_metadata(&bytes, path)?.is_some_and(|m| lodo_mkp::made_with_vertical_slide(&m)),
     };
     if seq.mkps.iter().any(|v| !v.is_finite()) {
         return Err(ModelError::dataset(path, "mkps holds non-finite values"));
     }
     seq.check(path)?;
     Ok(seq)
+}
+
+/// The header metadata of a safetensors file's bytes.
+fn st_metadata(bytes: &[u8], path: &Path) -> Result<Option<HashMap<String, String>>> {
+    let (_, header) =
+        SafeTensors::read_metadata(bytes).map_err(|e| ModelError::dataset(path, format!("header: {e}")))?;
+    Ok(header.metadata().clone())
 }
 
 /// A 4×4 rigid-motion matrix as an isometry (`None` when it is not one within 1e-4).
@@ -275,6 +285,7 @@ pub fn synthetic_sequence(spec: &SyntheticSpec) -> MkpSequence {
         mask: Vec::with_capacity(spec.pairs * m),
         residual_m: Vec::with_capacity(spec.pairs * m),
         next_from_prev: Vec::with_capacity(spec.pairs),
+        vertical_slide: false,
     };
     let gauss = |rng: &mut rand_chacha::ChaCha8Rng, s: f64| -> f64 {
         // Box–Muller.

@@ -141,6 +141,17 @@ pub enum ModelSource {
     Dir(PathBuf),
 }
 
+impl ModelSource {
+    /// Load the model.
+    pub fn load(&self) -> Result<lodo_model::LodoNet> {
+        match self {
+            Self::Shipped => shipped::load().map_err(LodoError::LoadShippedModel),
+            Self::Dir(dir) => lodo_model::LodoNet::load(dir)
+                .map_err(|source| LodoError::LoadModel { dir: dir.clone(), source }),
+        }
+    }
+}
+
 /// `lodonet-kabsch`'s iteratively reweighted Kabsch on the selection network's top k.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IrlsConfig {
@@ -187,7 +198,8 @@ pub enum EmptyScans {
 #[derive(Debug, Clone, Default)]
 pub struct OdometryConfig {
     /// The SIFT MKP front end (mkp-ransac, linearized, hybrid, lodonet, lodonet-kabsch); `None`:
-    /// [`Method::default_front_end`]. For the network methods use the preset the model's training data was
+    /// [`Method::default_front_end`], for `lodonet` with the vertical slide its model was trained with
+    /// ([`Method::model_vertical_slide`]). For the network methods use the preset the model's training data was
     /// made with.
     pub front_end: Option<FrontEndConfig>,
     /// RANSAC on the MKPs (mkp-ransac, linearized, and the hybrid's guess).
@@ -267,12 +279,24 @@ impl std::fmt::Debug for Odometry {
     }
 }
 
-fn front_end(method: Method, config: &OdometryConfig) -> Result<FrontEnd> {
+/// The method's front end: [`OdometryConfig::front_end`], else its default; a network method's default slides
+/// MKPs as its `model` was trained ([`Method::model_vertical_slide`]).
+fn front_end(
+    method: Method,
+    config: &OdometryConfig,
+    model: Option<&lodo_model::LodoNet>,
+) -> Result<FrontEnd> {
     let front_end_config = match &config.front_end {
         // `FrontEndConfig` is `Copy` today; cloned so that a field that is not (a sensor model) needs no change.
         #[allow(clippy::clone_on_copy)]
         Some(c) => c.clone(),
-        None => method.default_front_end().unwrap_or_default(),
+        None => {
+            let mut c = method.default_front_end().unwrap_or_default();
+            if let Some(model) = model {
+                c.vertical_slide = method.model_vertical_slide(model.config().model.input.vertical_slide);
+            }
+            c
+        }
     };
     FrontEnd::new(front_end_config).map_err(LodoError::FrontEndSetup)
 }
@@ -305,12 +329,7 @@ fn network(method: Method, config: &OdometryConfig) -> Result<(lodo_model::LodoN
         }
         _ => return Err(invalid(method, "not a network method")),
     };
-    let model = match &config.model {
-        ModelSource::Shipped => shipped::load().map_err(LodoError::LoadShippedModel)?,
-        ModelSource::Dir(dir) => lodo_model::LodoNet::load(dir)
-            .map_err(|source| LodoError::LoadModel { dir: dir.clone(), source })?,
-    };
-    Ok((model, solver))
+    Ok((config.model.load()?, solver))
 }
 
 impl Odometry {
@@ -319,7 +338,7 @@ impl Odometry {
         let ransac = config.ransac.clone();
         let estimator: Box<dyn Estimator> = match method {
             Method::MkpRansac | Method::Linearized => Box::new(MkpEstimator {
-                front_end: front_end(method, config)?,
+                front_end: front_end(method, config, None)?,
                 ransac,
                 linearized: (method == Method::Linearized).then(|| config.linearized.clone()),
             }),
@@ -327,14 +346,18 @@ impl Odometry {
                 Box::new(IcpEstimator { odometry: icp_odometry(method, config)? })
             }
             Method::Hybrid => Box::new(HybridEstimator {
-                front_end: front_end(method, config)?,
+                front_end: front_end(method, config, None)?,
                 ransac,
                 odometry: icp_odometry(method, config)?,
                 guess_sigma_m: config.hybrid.guess_sigma_m,
             }),
             Method::Lodonet | Method::LodonetKabsch => {
                 let (model, solver) = network(method, config)?;
-                Box::new(LodonetEstimator { front_end: front_end(method, config)?, model, solver })
+                Box::new(LodonetEstimator {
+                    front_end: front_end(method, config, Some(&model))?,
+                    model,
+                    solver,
+                })
             }
             Method::CvPrior => {
                 let next_from_prev = config.cv_prior_next_from_prev.ok_or_else(|| {

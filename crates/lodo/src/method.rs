@@ -91,9 +91,17 @@ impl Method {
     }
 
     /// Whether the method slides MKPs on steep surfaces to their frame-i height unless told otherwise
-    /// ([`FrontEndConfig::vertical_slide`]): only `lodonet-kabsch` (the shipped LodoNet was trained without it).
+    /// ([`FrontEndConfig::vertical_slide`]) when nothing is known of its model: only `lodonet-kabsch`. With a
+    /// model, [`Self::model_vertical_slide`] decides for the network methods.
     pub fn default_vertical_slide(self) -> bool {
         self == Self::LodonetKabsch
+    }
+
+    /// [`Self::default_vertical_slide`] of a network method with a model whose training MKPs were made with the
+    /// slide or not (`trained_with_slide`, [`lodo_model::InputConfig::vertical_slide`]): `lodonet` sees the
+    /// front end its networks were trained on, `lodonet-kabsch` always slides (its solve is geometric).
+    pub fn model_vertical_slide(self, trained_with_slide: bool) -> bool {
+        self == Self::LodonetKabsch || (self == Self::Lodonet && trained_with_slide)
     }
 
     /// The front end the method uses unless [`crate::OdometryConfig::front_end`] says otherwise

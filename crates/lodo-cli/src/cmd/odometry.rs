@@ -103,8 +103,8 @@ pub struct Args {
     #[arg(long)]
     irls_kernel_m: Option<f64>,
     /// MKP methods: slide MKPs on steep surfaces to their frame-i height (`FrontEndConfig::vertical_slide`, against
-    /// the MKPs' pitch bias; docs/frontend.md). Default: true for lodonet-kabsch, false for the others (the
-    /// shipped LodoNet was trained on MKPs without it).
+    /// the MKPs' pitch bias; docs/frontend.md). Default: true for lodonet-kabsch; for lodonet as its model's
+    /// training MKPs were made (its config.json's `input.vertical_slide`); false for the others.
     #[arg(long)]
     vertical_slide: Option<bool>,
     #[command(flatten)]
@@ -200,7 +200,16 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
         Some(p) => p.parse()?,
         None => method.default_preset(),
     };
-    let vertical_slide = args.vertical_slide.unwrap_or(method.default_vertical_slide());
+    let model = method.uses_model().then(|| match &args.model {
+        Some(dir) => ModelSource::Dir(dir.clone()),
+        None => ModelSource::Shipped,
+    });
+    // The vertical slide: as told, else the method's default; lodonet's follows its model's training MKPs.
+    let vertical_slide = match (args.vertical_slide, &model) {
+        (Some(slide), _) => slide,
+        (None, Some(model)) => method.model_vertical_slide(model.load()?.config().model.input.vertical_slide),
+        (None, None) => method.default_vertical_slide(),
+    };
     let sensor = lodo_mkp::Sensor::by_name(args.sensor.as_deref().unwrap_or("hdl64e"))?;
     let mut config = OdometryConfig {
         front_end: method.uses_front_end().then(|| FrontEndConfig {
@@ -220,16 +229,13 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
             }
             config.lodonet_kabsch.kernel_m = kernel_m;
         }
-        config.model = match &args.model {
-            Some(dir) => ModelSource::Dir(dir.clone()),
-            None => {
-                eprintln!(
-                    "lodo: no --model given: using the shipped model ({}, trained on simulated data only)",
-                    lodo::shipped::DIR
-                );
-                ModelSource::Shipped
-            }
-        };
+        if args.model.is_none() {
+            eprintln!(
+                "lodo: no --model given: using the shipped model ({}, trained on simulated data only)",
+                lodo::shipped::DIR
+            );
+        }
+        config.model = model.unwrap_or_default();
         let Some(cache) = &args.mkp_cache else { return Ok(lodo::Odometry::new(method, &config)?) };
         let (kitti, sequence) = needs_kitti("--mkp-cache", args.kitti.as_ref(), args.sequence.as_ref())?;
         let path = cache.join(format!("{sequence}.safetensors"));
@@ -263,7 +269,7 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
         {
             anyhow::bail!("{}: made for the {have} sensor, not {sensor}", path.display());
         }
-        let cached_slide = data.metadata.get("config").is_some_and(|c| c.contains("vertical_slide: true"));
+        let cached_slide = lodo_mkp::made_with_vertical_slide(&data.metadata);
         if cached_slide != vertical_slide {
             anyhow::bail!(
                 "{}: made with vertical_slide {cached_slide}, but {method:?} uses {vertical_slide} here (make the cache \

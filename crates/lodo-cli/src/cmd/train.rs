@@ -134,6 +134,23 @@ pub fn run(args: Args) -> Result<()> {
             s.inlier_fraction(thr) * 100.0
         );
     }
+    // The front end the MKPs were made with goes into the model's config, so inference can use the same.
+    let slid: Vec<&str> =
+        train_seqs.iter().chain(&val_seqs).filter(|s| s.vertical_slide).map(|s| s.name.as_str()).collect();
+    let all = train_seqs.len() + val_seqs.len();
+    anyhow::ensure!(
+        slid.is_empty() || slid.len() == all,
+        "the sequences of {} were made with the front end's vertical slide ({}) and the others without it: make \
+         them all with the same front end",
+        data_dir.display(),
+        slid.join(", ")
+    );
+    anyhow::ensure!(
+        !slid.is_empty() || !config.model.input.vertical_slide,
+        "input.vertical_slide is set, but the sequences of {} were made without the vertical slide",
+        data_dir.display()
+    );
+    config.model.input.vertical_slide = !slid.is_empty();
     let data = TrainData { train: &train_seqs, val: &val_seqs };
     let summary = train(&out, &data, &config, &mut Bar { bar: None })?;
     let run_pairs: f64 =

@@ -1,4 +1,5 @@
-//! `cargo xtask pretrain [--out DIR] [--worlds N] [--frames F] [--minutes M] [--install]`: the shipped model.
+//! `cargo xtask pretrain [--out DIR] [--worlds N] [--frames F] [--minutes M] [--no-vertical-slide] [--install]`:
+//! the shipped model.
 //!
 //! Two stages, each resumable: `lodo corpus` (simulated worlds → MKP datasets in one streaming pass) and
 //! `lodo train` with the per-network stopping rule on validation worlds of their own seed. `--install` copies
@@ -24,6 +25,9 @@ struct Recipe {
     epochs: usize,
     minutes: f64,
     patience: usize,
+    /// The corpus's MKPs slide on steep surfaces (`lodo corpus --vertical-slide`; the model records it and
+    /// `lodonet` then slides at inference too).
+    vertical_slide: bool,
 }
 
 impl Default for Recipe {
@@ -35,8 +39,9 @@ impl Default for Recipe {
             val_frames: 250,
             seed: 2026,
             epochs: 60,
-            minutes: 35.0,
+            minutes: 45.0,
             patience: 6,
+            vertical_slide: true,
         }
     }
 }
@@ -64,10 +69,11 @@ pub fn run(args: &[String]) -> Result<()> {
             "--epochs" => r.epochs = num(it.next(), a)?.parse()?,
             "--minutes" => r.minutes = num(it.next(), a)?.parse()?,
             "--patience" => r.patience = num(it.next(), a)?.parse()?,
+            "--no-vertical-slide" => r.vertical_slide = false,
             "--install" => install = true,
             other => bail!(
                 "unknown pretrain argument `{other}` (takes: --out DIR, --worlds N, --val-worlds N, --frames F, \
-                 --val-frames F, --seed S, --epochs E, --minutes M, --patience P, --install)"
+                 --val-frames F, --seed S, --epochs E, --minutes M, --patience P, --no-vertical-slide, --install)"
             ),
         }
     }
@@ -92,6 +98,9 @@ pub fn run(args: &[String]) -> Result<()> {
         ("--seed", r.seed.to_string()),
     ] {
         cmd.arg(flag).arg(v);
+    }
+    if r.vertical_slide {
+        cmd.arg("--vertical-slide");
     }
     stages.run("corpus", cmd)?;
 

@@ -9,13 +9,6 @@ use clap::{Parser, Subcommand};
 
 mod cmd;
 
-/// mimalloc instead of glibc's allocator: the odometry loops allocate and free the same large buffers every frame
-/// (voxel grids, point lists, range images), which glibc hands back to the kernel above its mmap threshold, so every
-/// frame paid for fresh zeroed pages (`clear_page` was 7 % of the hybrid's CPU samples). OpenCV's own allocations
-/// still go through glibc.
-#[global_allocator]
-static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
-
 /// LiDAR odometry after LodoNet: range images, SIFT keypoint matching, PointNet regression.
 #[derive(Parser)]
 #[command(name = "lodo", version, about, long_about = None)]

@@ -226,9 +226,13 @@ pub fn demo(args: &[String]) -> Result<()> {
     }
 
     let train_ids: Vec<String> = plan.train.iter().map(SimSequence::name).collect();
+    // The MKPs slide on steep surfaces (`lodo preprocess --vertical-slide`), as the shipped model's corpus does
+    // (`cargo xtask pretrain`): the slide takes the MKPs' ring-snapping pitch bias out before the networks see it,
+    // the trained model records it, and `lodo odometry --method lodonet` then slides at inference too.
     let mut cmd = env.command(&lodo);
     cmd.arg("preprocess").arg("--kitti").arg(&data).arg("--sequences");
     cmd.arg([train_ids.clone(), vec![plan.val.name()]].concat().join(",")).arg("--out").arg(&cache);
+    cmd.arg("--vertical-slide");
     stages.run("preprocess", cmd)?;
 
     let mut cmd = env.command(&lodo);

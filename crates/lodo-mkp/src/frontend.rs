@@ -134,7 +134,13 @@ impl FrontEndConfig {
             Preset::Default => Self { sift: SiftConfig { sigma: 0.7, ..SiftConfig::default() }, ..base },
             Preset::Light => Self {
                 sift: SiftConfig {
-                    contrast_threshold: 0.002,
+                    // 0.004 rather than 0.002 since session 10: the guess only has to land ICP in its basin. On
+                    // the kitti-mini pairs 970 instead of 1326 keypoints per frame, 247 (min 188) instead of 327
+                    // real MKPs, 95 (min 55) instead of 124 good ones, the same 38 % share, SIFT 9.8 instead of
+                    // 13.9 ms (`examples/measure light ct=…`); the hybrid's errors on the KITTI-like drive, on it
+                    // with every third frame (up to 4.2 m per scan, where `icp-po2pl` alone fails) and on
+                    // kitti-mini unchanged (docs/methods.md, "The hybrid's lighter SIFT").
+                    contrast_threshold: 0.004,
                     n_octave_layers: 2,
                     sigma: 0.7,
                     // The hybrid streams one frame at a time: tiles put SIFT on both cores, and four balance the

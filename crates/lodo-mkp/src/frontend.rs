@@ -145,8 +145,8 @@ impl FrontEndConfig {
                     sigma: 0.7,
                     // The hybrid streams one frame at a time: tiles put SIFT on both cores, and four balance the
                     // two cores better than two beside the ICP's half of the hybrid's `rayon::join` (the first 800
-                    // frames of the KITTI-like drive: 18.9–19.3 s wall with 2, 16.8–17.1 s with 4, 17.2–17.3 s
-                    // with 8; the same errors).
+                    // frames of the KITTI-like drive at contrast threshold 0.002: 18.9–19.3 s wall with 2,
+                    // 16.8–17.1 s with 4, 17.2–17.3 s with 8; the same errors).
                     tiles: 4,
                     ..SiftConfig::default()
                 },

@@ -35,12 +35,18 @@ impl LodoNet {
     /// A model from the bytes of a run folder's `config.json` and `best.safetensors` (e.g. embedded in a
     /// binary with `include_bytes!`); `origin` names them in errors.
     pub fn from_bytes(config_json: &str, weights: &[u8], origin: &Path) -> Result<Self> {
-        let run: crate::train::RunConfig = serde_json::from_str(config_json)
-            .map_err(|e| ModelError::checkpoint(origin, format!("config.json: {e}")))?;
+        let run = Self::run_config_from_json(config_json, origin)?;
         run.config.validate()?;
         let mut nets = Networks::new(&run.config.model);
         nets.load_named(&crate::model::tensors_from_bytes(weights, origin)?, origin)?;
         Ok(Self { nets, config: run.config, weights: origin.to_path_buf() })
+    }
+
+    /// The run configuration in the text of a run folder's `config.json` (what [`Self::from_bytes`] builds the
+    /// networks from), without building them; `origin` names it in errors.
+    pub fn run_config_from_json(config_json: &str, origin: &Path) -> Result<crate::train::RunConfig> {
+        serde_json::from_str(config_json)
+            .map_err(|e| ModelError::checkpoint(origin, format!("config.json: {e}")))
     }
 
     /// Wrap freshly trained (or random) networks.

@@ -150,6 +150,17 @@ impl ModelSource {
                 .map_err(|source| LodoError::LoadModel { dir: dir.clone(), source }),
         }
     }
+
+    /// The model's configuration (its `config.json`), without building the networks: what a caller needs to
+    /// choose the front end before [`crate::Odometry::new`] loads the model.
+    pub fn config(&self) -> Result<lodo_model::LodoConfig> {
+        match self {
+            Self::Shipped => shipped::config().map_err(LodoError::LoadShippedModel),
+            Self::Dir(dir) => lodo_model::train::read_run_config(dir)
+                .map(|run| run.config)
+                .map_err(|source| LodoError::LoadModel { dir: dir.clone(), source }),
+        }
+    }
 }
 
 /// `lodonet-kabsch`'s iteratively reweighted Kabsch on the selection network's top k.

@@ -11,7 +11,15 @@ pub const DIR: &str = "models/lodonet-sim";
 const CONFIG: &str = include_str!("../../../models/lodonet-sim/config.json");
 const WEIGHTS: &[u8] = include_bytes!("../../../models/lodonet-sim/best.safetensors");
 
+/// How the embedded files are named in errors.
+const ORIGIN: &str = "models/lodonet-sim (embedded in lodo)";
+
 /// The shipped model.
 pub fn load() -> lodo_model::Result<lodo_model::LodoNet> {
-    lodo_model::LodoNet::from_bytes(CONFIG, WEIGHTS, Path::new("models/lodonet-sim (embedded in lodo)"))
+    lodo_model::LodoNet::from_bytes(CONFIG, WEIGHTS, Path::new(ORIGIN))
+}
+
+/// The shipped model's configuration, without building its networks.
+pub fn config() -> lodo_model::Result<lodo_model::LodoConfig> {
+    Ok(lodo_model::LodoNet::run_config_from_json(CONFIG, Path::new(ORIGIN))?.config)
 }

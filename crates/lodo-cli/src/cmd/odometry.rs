@@ -207,7 +207,7 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
     // The vertical slide: as told, else the method's default; lodonet's follows its model's training MKPs.
     let vertical_slide = match (args.vertical_slide, &model) {
         (Some(slide), _) => slide,
-        (None, Some(model)) => method.model_vertical_slide(model.load()?.config().model.input.vertical_slide),
+        (None, Some(model)) => method.model_vertical_slide(model.config()?.model.input.vertical_slide),
         (None, None) => method.default_vertical_slide(),
     };
     let sensor = lodo_mkp::Sensor::by_name(args.sensor.as_deref().unwrap_or("hdl64e"))?;

@@ -104,6 +104,19 @@ fn corpus_is_deterministic_resumable_and_trains_the_network_methods() {
         .output()
         .unwrap());
     assert!(slide_of(&slid_run));
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(slid_run.join("config.json")).unwrap()).unwrap();
+    assert_eq!(config["config"]["model"]["input"]["slide_reference"], "ground");
+    // The same folder slid against the sensor's plane would mix two front ends: refused.
+    let mixed = lodo()
+        .args(["corpus", "--worlds", "1", "--val-worlds", "1", "--frames", "5", "--val-frames", "4"])
+        .args(["--vertical-slide", "--slide-reference", "sensor", "--out"])
+        .arg(&slid)
+        .output()
+        .unwrap();
+    assert!(!mixed.status.success());
+    let err = String::from_utf8_lossy(&mixed.stderr);
+    assert!(err.contains("slide_reference") && err.contains("\"ground\""), "{err}");
 
     // Both network methods on a simulated sequence.
     let data = dir.path().join("data");

@@ -22,7 +22,7 @@ use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
 use crate::frontend::{PairOutcome, PairResult};
 use crate::mkps::residual_m;
-use crate::{MkpError, Result};
+use crate::{MkpError, Result, SlideReference};
 
 /// Value of `residual_m` on filler rows (never a real residual).
 pub const FILLER_RESIDUAL_M: f32 = -1.0;
@@ -32,6 +32,17 @@ pub const FILLER_RESIDUAL_M: f32 = -1.0;
 /// without one.
 pub fn made_with_vertical_slide(metadata: &HashMap<String, String>) -> bool {
     metadata.get("config").is_some_and(|c| c.contains("vertical_slide: true"))
+}
+
+/// The [`crate::FrontEndConfig::slide_reference`] a dataset's MKPs were made with, read as
+/// [`made_with_vertical_slide`] reads the slide: [`SlideReference::Sensor`] for a header written before the
+/// setting existed (session 11), whose slide levelled against the sensor. Meaningful only where
+/// [`made_with_vertical_slide`] is true.
+pub fn slide_reference_of(metadata: &HashMap<String, String>) -> SlideReference {
+    match metadata.get("config") {
+        Some(c) if c.contains("slide_reference: Ground") => SlideReference::Ground,
+        _ => SlideReference::Sensor,
+    }
 }
 
 /// Per-pair status recorded in the file's metadata.

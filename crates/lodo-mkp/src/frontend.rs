@@ -7,6 +7,7 @@ use std::time::Instant;
 use lodo_depth::{Completed, DepthCompleter, DepthConfig, Equalizer};
 use lodo_keypoints::{Features, MatchConfig, SiftConfig, detect, match_features};
 use lodo_range::{GroundConfig, ProjectStats, RangeImage, Sensor, VOID, segment_ground};
+use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
 use crate::mkps::{MkpInfo, Mkps, ROWS_PER_PAIR};
 use crate::{MkpError, Result};
@@ -97,9 +98,147 @@ pub struct FrontEndConfig {
     /// poles, trunks) along that tangent to the height of its frame-i point. Keypoints stay on their laser ring
     /// while the car moves, so such a point sits higher (lower) on the surface than the physical point of frame i
     /// when the car approaches (leaves) it: a vertical bias that becomes a pitch bias of every MKP method
-    /// (docs/frontend.md, "The MKPs' pitch bias"). The slide assumes the sensor moves level between two scans
-    /// (a few mm here). Default: off (measured: removes the pitch bias in simulation, not on the real frames).
+    /// (docs/frontend.md, "The MKPs' pitch bias"). "The same height" is measured against
+    /// [`Self::slide_reference`]. Default: off (the network methods follow their model; `lodonet-kabsch` slides).
     pub vertical_slide: bool,
+    /// The plane the vertical slide levels against. Default [`SlideReference::Ground`].
+    pub slide_reference: SlideReference,
+}
+
+/// What "level" means for [`FrontEndConfig::vertical_slide`]: the slide moves the frame-(i+1) point along its
+/// column tangent until its height above this plane (of scan i+1) equals the height of the frame-i point above the
+/// same plane of scan i.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SlideReference {
+    /// The sensor's own xy plane: assumes the sensor moves level in its own frame. A sensor mounted with a pitch
+    /// against the car (KITTI's HDL-64E: +0.47°, docs/simulation.md) moves up or down in its frame as the car drives
+    /// (0.66 cm per 0.8 m scan there), which this turns into a vertical translation bias. The slide of sessions 4–10.
+    Sensor,
+    /// Each scan's ground plane ([`GroundPlane::fit`]): assumes the sensor keeps its height and attitude above the
+    /// road, which is how a car moves; the mount's pitch and roll, and the car's own pitch on its suspension, are in
+    /// the planes. Falls back to [`Self::Sensor`] for a pair where either scan has no ground plane.
+    #[default]
+    Ground,
+}
+
+impl FromStr for SlideReference {
+    type Err = MkpError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "sensor" => Ok(Self::Sensor),
+            "ground" => Ok(Self::Ground),
+            other => {
+                Err(MkpError::InvalidConfig(format!("unknown slide reference {other:?} (ground|sensor)")))
+            }
+        }
+    }
+}
+
+impl std::fmt::Display for SlideReference {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Sensor => "sensor",
+            Self::Ground => "ground",
+        })
+    }
+}
+
+/// A plane fitted to a scan's ground points, in the LiDAR frame: height above it `normal · x + offset_m`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GroundPlane {
+    /// Unit normal, pointing up (z > 0).
+    pub normal: [f32; 3],
+    /// Height of the LiDAR origin above the plane, metres.
+    pub offset_m: f32,
+    /// Ground points the final fit used.
+    pub n_points: usize,
+    /// RMS distance of those points from the plane, metres.
+    pub rms_m: f32,
+}
+
+impl GroundPlane {
+    /// The sensor's xy plane (heights are LiDAR-frame z).
+    pub const SENSOR_LEVEL: Self = Self { normal: [0.0, 0.0, 1.0], offset_m: 0.0, n_points: 0, rms_m: 0.0 };
+    /// Ground points used lie this far from the sensor horizontally, metres: near the car, where rings are dense and
+    /// the road is the car's own.
+    pub const RANGE_M: (f32, f32) = (4.0, 20.0);
+    /// Fewest points for a plane.
+    pub const MIN_POINTS: usize = 100;
+    /// Points farther than this from the first fit are left out of the second, metres (curbs, verges, noise).
+    pub const INLIER_M: f64 = 0.08;
+    /// A normal farther than this from the sensor's z axis is no ground plane, degrees.
+    pub const MAX_TILT_DEG: f64 = 15.0;
+
+    /// Total least squares plane through the labelled ground pixels (`ground`, 1 = ground, of `image`) within
+    /// [`Self::RANGE_M`], refitted once without the points farther than [`Self::INLIER_M`] from the first fit.
+    /// `None` with fewer than [`Self::MIN_POINTS`] points or a normal tilted more than [`Self::MAX_TILT_DEG`].
+    pub fn fit(image: &RangeImage, points: &[[f32; 4]], ground: &[u8]) -> Option<Self> {
+        let (r0, r1) = (Self::RANGE_M.0 * Self::RANGE_M.0, Self::RANGE_M.1 * Self::RANGE_M.1);
+        let near: Vec<[f64; 3]> = ground
+            .iter()
+            .zip(&image.index)
+            .filter(|&(&g, &i)| g != 0 && i != VOID)
+            .map(|(_, &i)| points[i as usize])
+            .filter(|p| (r0..=r1).contains(&(p[0] * p[0] + p[1] * p[1])))
+            .map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])])
+            .collect();
+        let first = plane_tls(near.iter())?;
+        let inliers =
+            near.iter().filter(|p| (first.0.dot(&Vector3::from(**p)) + first.1).abs() < Self::INLIER_M);
+        let (n, d, count, rms) = plane_tls(inliers)?;
+        Some(Self {
+            normal: [n.x as f32, n.y as f32, n.z as f32],
+            offset_m: d as f32,
+            n_points: count,
+            rms_m: rms as f32,
+        })
+    }
+
+    /// Height of `x` above the plane, metres.
+    pub fn height_m(&self, x: [f32; 3]) -> f32 {
+        self.normal[0] * x[0] + self.normal[1] * x[1] + self.normal[2] * x[2] + self.offset_m
+    }
+}
+
+/// Total least squares plane (normal up, offset, points, RMS distance) through `points`; `None` as in
+/// [`GroundPlane::fit`].
+fn plane_tls<'a>(points: impl Iterator<Item = &'a [f64; 3]>) -> Option<(Vector3<f64>, f64, usize, f64)> {
+    let (mut n, mut sum, mut outer) = (0usize, Vector3::zeros(), Matrix3::zeros());
+    for p in points {
+        let v = Vector3::from(*p);
+        n += 1;
+        sum += v;
+        outer += v * v.transpose();
+    }
+    if n < GroundPlane::MIN_POINTS {
+        return None;
+    }
+    let mean = sum / n as f64;
+    let cov = outer / n as f64 - mean * mean.transpose();
+    let eig = SymmetricEigen::new(cov);
+    let k = eig.eigenvalues.imin();
+    let mut normal = eig.eigenvectors.column(k).into_owned();
+    if normal.z < 0.0 {
+        normal = -normal;
+    }
+    if normal.z < GroundPlane::MAX_TILT_DEG.to_radians().cos() {
+        return None;
+    }
+    Some((normal, -normal.dot(&mean), n, eig.eigenvalues[k].max(0.0).sqrt()))
+}
+
+/// The vertical slide of one MKP: `xb` (scan i+1) moves along its column tangent `t` until its height above the
+/// plane of scan i+1 equals that of `xa` above the plane of scan i (`heights`); unchanged unless `t` is steep
+/// against the plane of scan i+1 (|cos| > [`STEEP_TANGENT_Z`]).
+fn slide(xa: [f32; 3], xb: [f32; 3], t: [f32; 3], heights: (GroundPlane, GroundPlane)) -> [f32; 3] {
+    let (pa, pb) = heights;
+    let along = pb.normal[0] * t[0] + pb.normal[1] * t[1] + pb.normal[2] * t[2];
+    if along.abs() <= STEEP_TANGENT_Z {
+        return xb;
+    }
+    let k = (pa.height_m(xa) - pb.height_m(xb)) / along;
+    [xb[0] + k * t[0], xb[1] + k * t[1], xb[2] + k * t[2]]
 }
 
 impl Default for FrontEndConfig {
@@ -127,6 +266,7 @@ impl FrontEndConfig {
             min_mkps: 3,
             rows_per_pair: ROWS_PER_PAIR,
             vertical_slide: false,
+            slide_reference: SlideReference::Ground,
         };
         match preset {
             // Sigma 0.7 rather than lodo-keypoints' 0.8: with the ground masked out (about half the valid pixels)
@@ -267,6 +407,9 @@ pub struct FrameFeatures {
     pub keypoint_tangent: Vec<[f32; 3]>,
     /// Ground pixels of the frame (0 when ground segmentation is off).
     pub n_ground_pixels: usize,
+    /// The plane fitted to the frame's ground points (only with [`FrontEndConfig::vertical_slide`] and
+    /// [`SlideReference::Ground`]; `None` when there are too few).
+    pub ground_plane: Option<GroundPlane>,
     /// Stage timings.
     pub timing: FrameTiming,
 }
@@ -354,6 +497,7 @@ impl FrameProcessor {
             keypoint_ground: Vec::new(),
             keypoint_tangent: Vec::new(),
             n_ground_pixels: 0,
+            ground_plane: None,
             timing,
         };
         self.equalized.clear();
@@ -428,6 +572,11 @@ impl FrameProcessor {
         } else {
             Vec::new()
         };
+        let ground_plane = (self.config.vertical_slide
+            && self.config.slide_reference == SlideReference::Ground
+            && n_ground_pixels > 0)
+            .then(|| GroundPlane::fit(&self.image, points, &self.ground))
+            .flatten();
         Ok(FrameFeatures {
             status: FrameStatus::Ok,
             project,
@@ -438,6 +587,7 @@ impl FrameProcessor {
             keypoint_ground,
             keypoint_tangent,
             n_ground_pixels,
+            ground_plane,
             timing,
         })
     }
@@ -551,6 +701,12 @@ pub fn match_frames(
     stats.matches = matches.len();
     let mut mkps = Mkps::default();
     let mut seen = HashSet::with_capacity(matches.len());
+    // Heights above which the slide levels the two points: both scans' ground planes, or the sensor's xy plane
+    // when either has none.
+    let heights = match (prev.ground_plane, next.ground_plane) {
+        (Some(a), Some(b)) => (a, b),
+        _ => (GroundPlane::SENSOR_LEVEL, GroundPlane::SENSOR_LEVEL),
+    };
     for m in &matches {
         let (a, b) = (m.a as usize, m.b as usize);
         let (pa, pb) = (prev.keypoint_point[a], next.keypoint_point[b]);
@@ -572,10 +728,8 @@ pub fn match_frames(
         let mut xb = xb;
         if config.vertical_slide
             && let Some(t) = next.keypoint_tangent.get(b)
-            && t[2].abs() > STEEP_TANGENT_Z
         {
-            let k = (xa[2] - xb[2]) / t[2];
-            xb = [xb[0] + k * t[0], xb[1] + k * t[1], xa[2]];
+            xb = slide(xa, xb, *t, heights);
         }
         mkps.rows.push([xa[0], xa[1], xa[2], xb[0], xb[1], xb[2]]);
         mkps.info.push(MkpInfo {
@@ -685,5 +839,68 @@ mod tests {
         assert!(wall > 100 && ground > 100, "wall {wall} ground {ground} pixels checked");
         // No measured point, or no neighbour on the same surface: no tangent.
         assert_eq!(column_tangent(&image, &pts, 0, cfg.width / 4), [0.0; 3]);
+    }
+
+    /// Ground 1.75 m below a sensor pitched by `pitch_deg` and rolled by `roll_deg` (points in the LiDAR frame),
+    /// a ring of radii 3–30 m, with a 0.15 m curb strip at 6 m to the left that the refit must leave out.
+    fn tilted_ground(pitch_deg: f32, roll_deg: f32) -> Vec<[f32; 4]> {
+        let (sp, cp) = pitch_deg.to_radians().sin_cos();
+        let (sr, cr) = roll_deg.to_radians().sin_cos();
+        let mut pts = Vec::new();
+        for i in 0..4000 {
+            let az = i as f32 / 4000.0 * std::f32::consts::TAU;
+            for j in 0..60 {
+                let r = 3.0 + j as f32 * 0.45;
+                let (x, y) = (r * az.cos(), r * az.sin());
+                let z = if (5.8..6.2).contains(&y) { -1.6 } else { -1.75 };
+                // world → LiDAR: rotate by the mount's roll (about x) then pitch (about y), inverse order.
+                let (y1, z1) = (cr * y + sr * z, -sr * y + cr * z);
+                let (x2, z2) = (cp * x - sp * z1, sp * x + cp * z1);
+                pts.push([x2, y1, z2, 0.5]);
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn ground_plane_fit_recovers_the_mount_tilt_and_height() {
+        let pts = tilted_ground(0.47, 1.04);
+        let mut image = RangeImage::new(lodo_range::RangeConfig::default()).unwrap();
+        image.project(&pts).unwrap();
+        let ground: Vec<u8> = image.index.iter().map(|&i| u8::from(i != VOID)).collect();
+        let plane = GroundPlane::fit(&image, &pts, &ground).expect("a plane");
+        // The world's up axis in the LiDAR frame, from the same rotation.
+        let up = {
+            let (sp, cp) = 0.47f32.to_radians().sin_cos();
+            let (sr, cr) = 1.04f32.to_radians().sin_cos();
+            let (y1, z1) = (sr, cr);
+            [-sp * z1, y1, cp * z1]
+        };
+        for k in 0..3 {
+            assert!((plane.normal[k] - up[k]).abs() < 2e-4, "normal {:?} vs {up:?}", plane.normal);
+        }
+        assert!((plane.offset_m - 1.75).abs() < 2e-3, "offset {}", plane.offset_m);
+        assert!(plane.rms_m < 0.01 && plane.n_points > 1000, "{plane:?}");
+        // Too few ground points: no plane.
+        assert_eq!(GroundPlane::fit(&image, &pts, &vec![0; ground.len()]), None);
+    }
+
+    #[test]
+    fn the_slide_levels_against_the_planes_and_reduces_to_the_sensor_slide_without_them() {
+        let (xa, xb, t) = ([20.0, 1.0, -0.50], [19.2, 1.0, -0.62], [0.0, 0.0, 1.0]);
+        let level = (GroundPlane::SENSOR_LEVEL, GroundPlane::SENSOR_LEVEL);
+        assert_eq!(slide(xa, xb, t, level), [19.2, 1.0, -0.50]);
+        // A tangent that is not steep: the point stays.
+        assert_eq!(slide(xa, xb, [0.8, 0.0, 0.6], level), xb);
+        // The sensor climbs 6 mm in its own frame between the scans (pitched mount): the planes say so.
+        let plane_a =
+            GroundPlane { normal: [-0.0082, 0.0, 0.99997], offset_m: 1.75, n_points: 500, rms_m: 0.01 };
+        let plane_b = GroundPlane { offset_m: 1.75 + 0.0082 * 0.8, ..plane_a };
+        let slid = slide(xa, xb, t, (plane_a, plane_b));
+        assert!((plane_b.height_m(slid) - plane_a.height_m(xa)).abs() < 1e-5);
+        assert!(
+            (slid[0] - xb[0]).abs() < 1e-6 && (slid[1] - xb[1]).abs() < 1e-6,
+            "moved along t only: {slid:?}"
+        );
     }
 }

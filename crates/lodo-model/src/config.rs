@@ -88,6 +88,16 @@ pub struct InputConfig {
     /// `false`).
     #[serde(default)]
     pub vertical_slide: bool,
+    /// What the training MKPs' slide levelled against (`lodo_mkp::FrontEndConfig::slide_reference`, set by `lodo
+    /// train` like [`Self::vertical_slide`]); inference slides the same way. Missing in `config.json` files
+    /// written before session 11, whose slide was the sensor's (= `sensor`).
+    #[serde(default = "legacy_slide_reference")]
+    pub slide_reference: lodo_mkp::SlideReference,
+}
+
+/// [`InputConfig::slide_reference`] of a `config.json` without the field.
+fn legacy_slide_reference() -> lodo_mkp::SlideReference {
+    lodo_mkp::SlideReference::Sensor
 }
 
 /// The three networks.
@@ -335,7 +345,13 @@ impl RegressorConfig {
 
 impl Default for InputConfig {
     fn default() -> Self {
-        Self { use_difference: true, point_scale_m: 10.0, diff_scale_m: 1.0, vertical_slide: false }
+        Self {
+            use_difference: true,
+            point_scale_m: 10.0,
+            diff_scale_m: 1.0,
+            vertical_slide: false,
+            slide_reference: lodo_mkp::SlideReference::default(),
+        }
     }
 }
 

@@ -35,6 +35,8 @@ pub struct MkpSequence {
     pub next_from_prev: Vec<Isometry3<f64>>,
     /// The MKPs were made with the front end's vertical slide ([`lodo_mkp::made_with_vertical_slide`]).
     pub vertical_slide: bool,
+    /// What that slide levelled against ([`lodo_mkp::slide_reference_of`]).
+    pub slide_reference: lodo_mkp::SlideReference,
 }
 
 impl MkpSequence {
@@ -152,6 +154,7 @@ pub fn load_sequence(path: &Path) -> Result<MkpSequence> {
         })?);
     }
     let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let metadata = st_metadata(&bytes, path)?;
     let seq = MkpSequence {
         name,
         rows: m,
@@ -159,7 +162,10 @@ pub fn load_sequence(path: &Path) -> Result<MkpSequence> {
         mask: mask.data().to_vec(),
         residual_m: f32s(residual.data()),
         next_from_prev,
-        vertical_slide: st_metadata(&bytes, path)?.is_some_and(|m| lodo_mkp::made_with_vertical_slide(&m)),
+        vertical_slide: metadata.as_ref().is_some_and(lodo_mkp::made_with_vertical_slide),
+        slide_reference: metadata
+            .as_ref()
+            .map_or(lodo_mkp::SlideReference::Sensor, lodo_mkp::slide_reference_of),
     };
     if seq.mkps.iter().any(|v| !v.is_finite()) {
         return Err(ModelError::dataset(path, "mkps holds non-finite values"));
@@ -286,6 +292,7 @@ pub fn synthetic_sequence(spec: &SyntheticSpec) -> MkpSequence {
         residual_m: Vec::with_capacity(spec.pairs * m),
         next_from_prev: Vec::with_capacity(spec.pairs),
         vertical_slide: false,
+        slide_reference: lodo_mkp::SlideReference::default(),
     };
     let gauss = |rng: &mut rand_chacha::ChaCha8Rng, s: f64| -> f64 {
         // Box–Muller.

@@ -780,3 +780,12 @@ fn network_side_options_train_and_resume_exactly() {
     expected.train.point_loss = None;
     assert_eq!(back, expected);
 }
+
+#[test]
+fn a_config_written_before_slide_reference_slid_against_the_sensor() {
+    let mut v = serde_json::to_value(lodo_model::config::InputConfig::default()).unwrap();
+    assert_eq!(v["slide_reference"], "ground");
+    v.as_object_mut().unwrap().remove("slide_reference");
+    let old: lodo_model::config::InputConfig = serde_json::from_value(v).unwrap();
+    assert_eq!(old.slide_reference, lodo_mkp::SlideReference::Sensor);
+}

@@ -304,7 +304,9 @@ fn front_end(
         None => {
             let mut c = method.default_front_end().unwrap_or_default();
             if let Some(model) = model {
-                c.vertical_slide = method.model_vertical_slide(model.config().model.input.vertical_slide);
+                let input = &model.config().model.input;
+                c.vertical_slide = method.model_vertical_slide(input.vertical_slide);
+                c.slide_reference = method.model_slide_reference(input.slide_reference);
             }
             c
         }

@@ -1,6 +1,6 @@
 //! The methods and their defaults.
 
-use lodo_mkp::{FrontEndConfig, Preset};
+use lodo_mkp::{FrontEndConfig, Preset, SlideReference};
 use lodo_register::{IcpMethod, IcpOdometryConfig};
 
 // The variant docs are also the `lodo odometry --method` help (clap feature): they name the command's flags.
@@ -102,6 +102,14 @@ impl Method {
     /// front end its networks were trained on, `lodonet-kabsch` always slides (its solve is geometric).
     pub fn model_vertical_slide(self, trained_with_slide: bool) -> bool {
         self == Self::LodonetKabsch || (self == Self::Lodonet && trained_with_slide)
+    }
+
+    /// The plane a network method's slide levels against ([`FrontEndConfig::slide_reference`]) with a model whose
+    /// training MKPs were slid against `trained` ([`lodo_model::InputConfig::slide_reference`]): `lodonet` slides
+    /// as its networks were trained, `lodonet-kabsch` against the ground (the front end's default; its solve is
+    /// geometric).
+    pub fn model_slide_reference(self, trained: SlideReference) -> SlideReference {
+        if self == Self::Lodonet { trained } else { SlideReference::default() }
     }
 
     /// The front end the method uses unless [`crate::OdometryConfig::front_end`] says otherwise

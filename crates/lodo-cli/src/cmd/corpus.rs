@@ -50,6 +50,19 @@ pub struct Args {
     /// front end of `lodonet-kabsch`; docs/frontend.md).
     #[arg(long)]
     vertical_slide: bool,
+    /// What the vertical slide levels against: `ground` (each scan's fitted ground plane) or `sensor` (the
+    /// LiDAR's xy plane, the slide before session 11).
+    #[arg(long, default_value = "ground")]
+    slide_reference: String,
+}
+
+/// The manifest's `slide_reference`: the plane's name with the slide, `null` without.
+fn slide_reference(args: &Args) -> Result<serde_json::Value> {
+    Ok(slide_value(args.vertical_slide, args.slide_reference.parse()?))
+}
+
+fn slide_value(slide: bool, reference: lodo_mkp::SlideReference) -> serde_json::Value {
+    if slide { serde_json::Value::String(reference.to_string()) } else { serde_json::Value::Null }
 }
 
 /// The validation worlds' master seed for a training seed.
@@ -155,6 +168,7 @@ pub fn run(args: Args) -> Result<()> {
     })?;
     let config = FrontEndConfig {
         vertical_slide: args.vertical_slide,
+        slide_reference: args.slide_reference.parse()?,
         ..FrontEndConfig::preset(preset).with_sensor(&range_sensor)
     };
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
@@ -242,6 +256,7 @@ pub fn run(args: Args) -> Result<()> {
         "sensor": base.name,
         "preset": preset.to_string(),
         "vertical_slide": args.vertical_slide,
+        "slide_reference": slide_reference(&args)?,
         "train": train,
         "val": val,
         "worlds": jobs.iter().map(|j| serde_json::json!({
@@ -273,17 +288,24 @@ fn check_existing_manifest(args: &Args, preset: Preset, sensor: &str) -> Result<
     let Ok(text) = std::fs::read_to_string(&path) else { return Ok(()) };
     let old: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("{}: not a corpus manifest", path.display()))?;
-    let now = serde_json::json!({
-        "seed": args.seed,
-        "frames": args.frames,
-        "val_frames": args.val_frames,
-        "sensor": sensor,
-        "preset": preset.to_string(),
-        "vertical_slide": args.vertical_slide,
-    });
-    for (key, want) in now.as_object().into_iter().flatten() {
-        // Manifests written before `vertical_slide` existed were made without it.
-        let have = old.get(key).cloned().unwrap_or(serde_json::Value::Bool(false));
+    // In this order, so that a corpus made without the slide is reported as such, not by its plane.
+    let now = [
+        ("seed", serde_json::json!(args.seed)),
+        ("frames", serde_json::json!(args.frames)),
+        ("val_frames", serde_json::json!(args.val_frames)),
+        ("sensor", serde_json::json!(sensor)),
+        ("preset", serde_json::json!(preset.to_string())),
+        ("vertical_slide", serde_json::json!(args.vertical_slide)),
+        ("slide_reference", slide_reference(args)?),
+    ];
+    let old_slide = old.get("vertical_slide").and_then(serde_json::Value::as_bool).unwrap_or(false);
+    for (key, want) in &now {
+        // Manifests written before `vertical_slide` existed were made without it, those before `slide_reference`
+        // existed (session 11) slid against the sensor's plane.
+        let have = old.get(*key).cloned().unwrap_or_else(|| match *key {
+            "slide_reference" => slide_value(old_slide, lodo_mkp::SlideReference::Sensor),
+            _ => serde_json::Value::Bool(false),
+        });
         if &have != want {
             bail!(
                 "{}: the corpus there was made with {key} = {have}, this run asks for {want}; its finished worlds \

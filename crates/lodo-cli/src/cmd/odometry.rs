@@ -107,6 +107,11 @@ pub struct Args {
     /// training MKPs were made (its config.json's `input.vertical_slide`); false for the others.
     #[arg(long)]
     vertical_slide: Option<bool>,
+    /// MKP methods with the slide: what it levels against, `ground` (each scan's ground plane) or `sensor` (the
+    /// LiDAR's xy plane; `FrontEndConfig::slide_reference`). Default: for lodonet as its model was trained (its
+    /// config.json's `input.slide_reference`), else ground.
+    #[arg(long)]
+    slide_reference: Option<String>,
     #[command(flatten)]
     correction: super::KittiCorrection,
     /// Print one line per pair.
@@ -181,6 +186,7 @@ fn check_options(args: &Args) -> Result<()> {
     given("--preset", args.preset.is_some(), m.uses_front_end())?;
     given("--sensor", args.sensor.is_some(), m.uses_front_end())?;
     given("--vertical-slide", args.vertical_slide.is_some(), m.uses_front_end())?;
+    given("--slide-reference", args.slide_reference.is_some(), m.uses_front_end())?;
     given("--irls-kernel-m", args.irls_kernel_m.is_some(), m == Method::LodonetKabsch)?;
     given(
         "--ransac-threshold-m",
@@ -210,10 +216,21 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
         (None, Some(model)) => method.model_vertical_slide(model.config()?.model.input.vertical_slide),
         (None, None) => method.default_vertical_slide(),
     };
+    let slide_reference: lodo_mkp::SlideReference = match (&args.slide_reference, &model) {
+        (Some(r), _) => r.parse()?,
+        (None, Some(model)) => method.model_slide_reference(model.config()?.model.input.slide_reference),
+        (None, None) => lodo_mkp::SlideReference::default(),
+    };
+    if args.slide_reference.is_some() && !vertical_slide {
+        anyhow::bail!(
+            "--slide-reference is only used with the vertical slide, which {method:?} does not use here"
+        );
+    }
     let sensor = lodo_mkp::Sensor::by_name(args.sensor.as_deref().unwrap_or("hdl64e"))?;
     let mut config = OdometryConfig {
         front_end: method.uses_front_end().then(|| FrontEndConfig {
             vertical_slide,
+            slide_reference,
             ..FrontEndConfig::preset(preset).with_sensor(&sensor)
         }),
         ransac: RansacConfig { threshold_m: args.ransac_threshold_m, ..RansacConfig::default() },
@@ -276,6 +293,15 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
                  with `lodo preprocess{}` or pass --vertical-slide {cached_slide})",
                 path.display(),
                 if vertical_slide { " --vertical-slide" } else { "" }
+            );
+        }
+        let cached_reference = lodo_mkp::slide_reference_of(&data.metadata);
+        if vertical_slide && cached_reference != slide_reference {
+            anyhow::bail!(
+                "{}: slid against the {cached_reference} plane, but {method:?} slides against the {slide_reference} \
+                 plane here (make the cache with `lodo preprocess --vertical-slide --slide-reference \
+                 {slide_reference}` or pass --slide-reference {cached_reference})",
+                path.display()
             );
         }
         return Ok(lodo::Odometry::with_mkp_cache(method, &config, data)?);

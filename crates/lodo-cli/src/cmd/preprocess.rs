@@ -36,6 +36,10 @@ pub struct Args {
     /// experiment against the MKPs' pitch bias, docs/frontend.md).
     #[arg(long)]
     vertical_slide: bool,
+    /// What the vertical slide levels against: `ground` (each scan's fitted ground plane) or `sensor` (the
+    /// LiDAR's xy plane, the slide before session 11).
+    #[arg(long, default_value = "ground", requires = "vertical_slide")]
+    slide_reference: String,
 }
 
 /// Frames processed together (bounded memory: features of one chunk are held at once).
@@ -47,6 +51,7 @@ pub fn run(args: Args) -> Result<()> {
     let sensor = lodo_mkp::Sensor::by_name(&args.sensor)?;
     let config = FrontEndConfig {
         vertical_slide: args.vertical_slide,
+        slide_reference: args.slide_reference.parse()?,
         ..FrontEndConfig::preset(preset).with_sensor(&sensor)
     };
     let ids = args.data.ids()?;

@@ -151,6 +151,24 @@ pub fn run(args: Args) -> Result<()> {
         data_dir.display()
     );
     config.model.input.vertical_slide = !slid.is_empty();
+    if let Some(first) = train_seqs.iter().chain(&val_seqs).find(|s| s.vertical_slide) {
+        let other: Vec<&str> = train_seqs
+            .iter()
+            .chain(&val_seqs)
+            .filter(|s| s.slide_reference != first.slide_reference)
+            .map(|s| s.name.as_str())
+            .collect();
+        anyhow::ensure!(
+            other.is_empty(),
+            "the sequences of {} were slid against different planes ({} against the {}'s, {} not): make them all \
+             with the same front end",
+            data_dir.display(),
+            first.name,
+            first.slide_reference,
+            other.join(", ")
+        );
+        config.model.input.slide_reference = first.slide_reference;
+    }
     let data = TrainData { train: &train_seqs, val: &val_seqs };
     let summary = train(&out, &data, &config, &mut Bar { bar: None })?;
     let run_pairs: f64 =

@@ -25,8 +25,9 @@ struct Recipe {
     epochs: usize,
     minutes: f64,
     patience: usize,
-    /// The corpus's MKPs slide on steep surfaces (`lodo corpus --vertical-slide`; the model records it and
-    /// `lodonet` then slides at inference too).
+    /// The corpus's MKPs slide on steep surfaces (`lodo corpus --vertical-slide`, against each scan's ground plane,
+    /// the front end's default since session 11; the model records both and `lodonet` then slides at inference
+    /// the same way).
     vertical_slide: bool,
 }
 

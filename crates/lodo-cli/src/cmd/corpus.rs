@@ -52,7 +52,7 @@ pub struct Args {
     vertical_slide: bool,
     /// What the vertical slide levels against: `ground` (each scan's fitted ground plane) or `sensor` (the
     /// LiDAR's xy plane, the slide before session 11).
-    #[arg(long, default_value = "ground")]
+    #[arg(long, default_value = "ground", requires = "vertical_slide")]
     slide_reference: String,
 }
 

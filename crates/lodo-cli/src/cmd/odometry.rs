@@ -210,15 +210,17 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
         Some(dir) => ModelSource::Dir(dir.clone()),
         None => ModelSource::Shipped,
     });
-    // The vertical slide: as told, else the method's default; lodonet's follows its model's training MKPs.
-    let vertical_slide = match (args.vertical_slide, &model) {
+    // The vertical slide and its plane: as told, else the method's default; lodonet's follow its model's training
+    // MKPs (its config.json, read once).
+    let model_input = model.as_ref().map(ModelSource::config).transpose()?.map(|c| c.model.input);
+    let vertical_slide = match (args.vertical_slide, &model_input) {
         (Some(slide), _) => slide,
-        (None, Some(model)) => method.model_vertical_slide(model.config()?.model.input.vertical_slide),
+        (None, Some(input)) => method.model_vertical_slide(input.vertical_slide),
         (None, None) => method.default_vertical_slide(),
     };
-    let slide_reference: lodo_mkp::SlideReference = match (&args.slide_reference, &model) {
+    let slide_reference: lodo_mkp::SlideReference = match (&args.slide_reference, &model_input) {
         (Some(r), _) => r.parse()?,
-        (None, Some(model)) => method.model_slide_reference(model.config()?.model.input.slide_reference),
+        (None, Some(input)) => method.model_slide_reference(input.slide_reference),
         (None, None) => lodo_mkp::SlideReference::default(),
     };
     if args.slide_reference.is_some() && !vertical_slide {

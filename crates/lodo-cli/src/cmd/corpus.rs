@@ -41,7 +41,7 @@ pub struct Args {
     sensor: String,
     /// Front-end parameter preset: default or light.
     #[arg(long, default_value = "default")]
-    preset: String,
+    preset: Preset,
     /// Worlds made at the same time (each renders with every core; 2 keeps both cores busy during its serial
     /// front-end stages).
     #[arg(long, default_value_t = 2)]
@@ -53,12 +53,12 @@ pub struct Args {
     /// What the vertical slide levels against: `ground` (each scan's fitted ground plane) or `sensor` (the
     /// LiDAR's xy plane, the slide before session 11).
     #[arg(long, default_value = "ground", requires = "vertical_slide")]
-    slide_reference: String,
+    slide_reference: lodo_mkp::SlideReference,
 }
 
 /// The manifest's `slide_reference`: the plane's name with the slide, `null` without.
-fn slide_reference(args: &Args) -> Result<serde_json::Value> {
-    Ok(slide_value(args.vertical_slide, args.slide_reference.parse()?))
+fn slide_reference(args: &Args) -> serde_json::Value {
+    slide_value(args.vertical_slide, args.slide_reference)
 }
 
 fn slide_value(slide: bool, reference: lodo_mkp::SlideReference) -> serde_json::Value {
@@ -154,7 +154,7 @@ pub fn run(args: Args) -> Result<()> {
     if args.worlds > 999 || args.val_worlds > 999 {
         bail!("at most 999 training and 999 validation worlds (three-digit names)");
     }
-    let preset: Preset = args.preset.parse()?;
+    let preset = args.preset;
     let base = SensorModel::load(&args.sensor)?;
     // The front end's range image is the sensor's own (rows, field of view, range limits), as in `lodo preprocess`.
     let range_sensor = lodo_mkp::Sensor::by_name(&base.name).with_context(|| {
@@ -168,7 +168,7 @@ pub fn run(args: Args) -> Result<()> {
     })?;
     let config = FrontEndConfig {
         vertical_slide: args.vertical_slide,
-        slide_reference: args.slide_reference.parse()?,
+        slide_reference: args.slide_reference,
         ..FrontEndConfig::preset(preset).with_sensor(&range_sensor)
     };
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
@@ -256,7 +256,7 @@ pub fn run(args: Args) -> Result<()> {
         "sensor": base.name,
         "preset": preset.to_string(),
         "vertical_slide": args.vertical_slide,
-        "slide_reference": slide_reference(&args)?,
+        "slide_reference": slide_reference(&args),
         "train": train,
         "val": val,
         "worlds": jobs.iter().map(|j| serde_json::json!({
@@ -296,7 +296,7 @@ fn check_existing_manifest(args: &Args, preset: Preset, sensor: &str) -> Result<
         ("sensor", serde_json::json!(sensor)),
         ("preset", serde_json::json!(preset.to_string())),
         ("vertical_slide", serde_json::json!(args.vertical_slide)),
-        ("slide_reference", slide_reference(args)?),
+        ("slide_reference", slide_reference(args)),
     ];
     let old_slide = old.get("vertical_slide").and_then(serde_json::Value::as_bool).unwrap_or(false);
     for (key, want) in &now {

@@ -24,7 +24,7 @@ pub struct Args {
     out: PathBuf,
     /// Front-end parameter preset: default or light.
     #[arg(long, default_value = "default")]
-    preset: String,
+    preset: Preset,
     /// The LiDAR that recorded the scans, for the range image (rows, field of view; `lodo_range::Sensor`):
     /// hdl64e, vlp16, vlp32c, hdl32e, os1-64 or os1-128.
     #[arg(long, default_value = "hdl64e")]
@@ -39,7 +39,7 @@ pub struct Args {
     /// What the vertical slide levels against: `ground` (each scan's fitted ground plane) or `sensor` (the
     /// LiDAR's xy plane, the slide before session 11).
     #[arg(long, default_value = "ground", requires = "vertical_slide")]
-    slide_reference: String,
+    slide_reference: lodo_mkp::SlideReference,
 }
 
 /// Frames processed together (bounded memory: features of one chunk are held at once).
@@ -47,11 +47,11 @@ const CHUNK: usize = 64;
 
 /// Run `lodo preprocess`.
 pub fn run(args: Args) -> Result<()> {
-    let preset: Preset = args.preset.parse()?;
+    let preset = args.preset;
     let sensor = lodo_mkp::Sensor::by_name(&args.sensor)?;
     let config = FrontEndConfig {
         vertical_slide: args.vertical_slide,
-        slide_reference: args.slide_reference.parse()?,
+        slide_reference: args.slide_reference,
         ..FrontEndConfig::preset(preset).with_sensor(&sensor)
     };
     let ids = args.data.ids()?;

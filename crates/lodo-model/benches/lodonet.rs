@@ -3,10 +3,10 @@
 //! `cargo bench -p lodo-model` (with `eval "$(cargo xtask env)"`).
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use lodo_model::LodoConfig;
 use lodo_model::data::{SyntheticSpec, synthetic_sequence};
 use lodo_model::model::Networks;
 use lodo_model::train::{Silent, TrainData, train};
+use lodo_model::{LodoConfig, LodoNet};
 use tch::Tensor;
 
 fn inference(c: &mut Criterion) {
@@ -26,6 +26,20 @@ fn inference(c: &mut Criterion) {
         let mask = Tensor::from_slice(&seq.mask).view([1, 1000]).to_kind(tch::Kind::Float);
         c.bench_function(&format!("infer_pair_1000_mkps_{preset}_1thread"), |b| {
             b.iter(|| nets.predict_batch(&rows, &mask))
+        });
+    }
+    // The whole `LodoNet::predict` of `lodo odometry --method lodonet` (input checks, motion out), plain and
+    // averaged over the pair and its mirror image (the default with a mirror-trained model: a batch of two).
+    tch::manual_seed(1);
+    let config = LodoConfig::fast();
+    let mut model = LodoNet::from_networks(Networks::new(&config.model), config);
+    let seq = synthetic_sequence(&SyntheticSpec { pairs: 1, rows: 1000, ..Default::default() });
+    let rows: Vec<[f32; 6]> = seq.mkps.chunks_exact(6).map(|r| r.try_into().expect("6 values")).collect();
+    for mirror in [false, true] {
+        model.set_mirror_average(mirror);
+        let name = if mirror { "mirror_average" } else { "plain" };
+        c.bench_function(&format!("lodonet_predict_1000_mkps_fast_{name}_1thread"), |b| {
+            b.iter(|| model.predict(&rows, None).expect("predict"))
         });
     }
 }

@@ -6,7 +6,7 @@ use nalgebra::Isometry3;
 use tch::Tensor;
 
 use crate::config::LodoConfig;
-use crate::model::{BatchPrediction, Networks};
+use crate::model::{BatchPrediction, Networks, mirror_image};
 use crate::train::{best_weights_path, read_run_config};
 use crate::{ModelError, Result};
 
@@ -15,6 +15,7 @@ pub struct LodoNet {
     nets: Networks,
     config: LodoConfig,
     weights: PathBuf,
+    mirror_average: bool,
 }
 
 impl LodoNet {
@@ -24,12 +25,30 @@ impl LodoNet {
         Self::from_parts(run.config, &best_weights_path(run_dir))
     }
 
+    /// Average over each pair and its mirror image (both scans reflected through the LiDAR's x–z plane,
+    /// `y → −y`; a reflected pair is an exact pair of the mirrored world). [`Self::predict`]: the selection
+    /// picks the top k on the pair, the geometry prior and the regressors run on those rows and on their mirror
+    /// image, and the mirror image's estimate, reflected back ([`crate::train::mirrored`]), is averaged in. The
+    /// regressors' answer is then exactly mirror-equivariant: a yaw, roll or lateral offset they learned from
+    /// their few training worlds rather than from the MKPs cancels, while pitch, forward and vertical motion
+    /// are untouched. The selection runs once, so it costs little. [`Self::scores`]: the mean of a row's
+    /// score in the pair and in its mirror image (two selection passes). Off by default (the paper has no such
+    /// step; docs/model.md has what it changes).
+    pub fn set_mirror_average(&mut self, on: bool) {
+        self.mirror_average = on;
+    }
+
+    /// See [`Self::set_mirror_average`].
+    pub fn mirror_average(&self) -> bool {
+        self.mirror_average
+    }
+
     /// Networks built from `config` with the weights of a safetensors file.
     pub fn from_parts(config: LodoConfig, weights: &Path) -> Result<Self> {
         config.validate()?;
         let mut nets = Networks::new(&config.model);
         nets.load_weights(weights)?;
-        Ok(Self { nets, config, weights: weights.to_path_buf() })
+        Ok(Self { nets, config, weights: weights.to_path_buf(), mirror_average: false })
     }
 
     /// A model from the bytes of a run folder's `config.json` and `best.safetensors` (e.g. embedded in a
@@ -39,7 +58,7 @@ impl LodoNet {
         run.config.validate()?;
         let mut nets = Networks::new(&run.config.model);
         nets.load_named(&crate::model::tensors_from_bytes(weights, origin)?, origin)?;
-        Ok(Self { nets, config: run.config, weights: origin.to_path_buf() })
+        Ok(Self { nets, config: run.config, weights: origin.to_path_buf(), mirror_average: false })
     }
 
     /// The run configuration in the text of a run folder's `config.json` (what [`Self::from_bytes`] builds the
@@ -51,7 +70,7 @@ impl LodoNet {
 
     /// Wrap freshly trained (or random) networks.
     pub fn from_networks(nets: Networks, config: LodoConfig) -> Self {
-        Self { nets, config, weights: PathBuf::new() }
+        Self { nets, config, weights: PathBuf::new(), mirror_average: false }
     }
 
     /// The configuration it was trained with.
@@ -72,22 +91,38 @@ impl LodoNet {
     /// `next_from_prev` of one pair from its MKP rows (`[x_i, y_i, z_i, x_{i+1}, y_{i+1}, z_{i+1}]`, metres, any
     /// number of rows) and a mask (`true` = real row; `None` = all real). Fails with
     /// [`ModelError::TooFewMkps`] when fewer than `model.min_mkps` rows are real.
+    /// With [`Self::mirror_average`], averaged with the estimate of the selected rows' mirror image.
     pub fn predict(&self, rows: &[[f32; 6]], mask: Option<&[bool]>) -> Result<Isometry3<f64>> {
         let (t, mt) = self.input_tensors(rows, mask)?;
-        let out = Networks::motions(&self.nets.predict_batch(&t, &mt)?)?;
-        out.into_iter().next().ok_or_else(|| ModelError::Input("empty prediction".into()))
+        self.predict_tensor(&t, &mt)?
+            .into_iter()
+            .next()
+            .ok_or_else(|| ModelError::Input("empty prediction".into()))
     }
 
     /// The selection network's score in [0, 1] of every row (the probability that the row is an inlier), with
-    /// the same input rules as [`LodoNet::predict`]: rows masked out or with a non-finite value get −1. Fails with
+    /// the same input rules as [`LodoNet::predict`]: rows masked out or with a non-finite value get −1 (with
+    /// [`Self::mirror_average`], the mean of a row's score in the pair and in its mirror image). Fails with
     /// [`ModelError::TooFewMkps`] when fewer than `model.min_mkps` rows are real.
     pub fn scores(&self, rows: &[[f32; 6]], mask: Option<&[bool]>) -> Result<Vec<f32>> {
         let (t, mt) = self.input_tensors(rows, mask)?;
-        let s = tch::no_grad(|| self.nets.scores(&t, &mt, false));
+        let s = tch::no_grad(|| {
+            if self.mirror_average {
+                let both = Tensor::cat(&[&t, &mirror_image(&t)], 0);
+                self.nets.scores(&both, &Tensor::cat(&[&mt, &mt], 0), false).mean_dim(
+                    0,
+                    false,
+                    tch::Kind::Float,
+                )
+            } else {
+                self.nets.scores(&t, &mt, false)
+            }
+        });
         Ok(Vec::<f32>::try_from(&s.flatten(0, -1))?)
     }
 
-    /// `[1, N, 6]` rows (filler and non-finite rows zeroed) and `[1, N]` mask of one pair, checked.
+    /// `[1, N, 6]` rows (filler and non-finite rows zeroed) and `[1, N]` mask of one pair, checked; with
+    /// [`Self::mirror_average`] `[2, N, 6]` and `[2, N]`, the second the mirror image (`y → −y`).
     fn input_tensors(&self, rows: &[[f32; 6]], mask: Option<&[bool]>) -> Result<(Tensor, Tensor)> {
         if let Some(m) = mask
             && m.len() != rows.len()
@@ -111,7 +146,8 @@ impl LodoNet {
     }
 
     /// Batch inference: rows `[B, N, 6]` f32 and mask `[B, N]` (1 = real) → one `next_from_prev` per pair.
-    /// The caller is responsible for pairs with no real rows (their estimate is meaningless).
+    /// The caller is responsible for pairs with no real rows (their estimate is meaningless). With
+    /// [`Self::mirror_average`] as [`Self::predict`].
     pub fn predict_tensor(&self, rows: &Tensor, mask: &Tensor) -> Result<Vec<Isometry3<f64>>> {
         let (rs, ms) = (rows.size(), mask.size());
         if rs.len() != 3 || rs[2] != 6 || ms.len() != 2 || ms[..] != rs[..2] {
@@ -119,7 +155,20 @@ impl LodoNet {
                 "rows {rs:?} / mask {ms:?}: expected [B, N, 6] and [B, N]"
             )));
         }
-        let pred: BatchPrediction = self.nets.predict_batch(&rows.to_kind(tch::Kind::Float), mask)?;
-        Networks::motions(&pred)
+        let rows = rows.to_kind(tch::Kind::Float);
+        if !self.mirror_average {
+            let pred: BatchPrediction = self.nets.predict_batch(&rows, mask)?;
+            return Networks::motions(&pred);
+        }
+        let out = Networks::motions(&self.nets.predict_batch_and_mirror(&rows, mask)?)?;
+        let (plain, mirror) = out.split_at(rs[0] as usize);
+        Ok(plain.iter().zip(mirror).map(|(m, r)| mean_of_two(m, &crate::train::mirrored(r))).collect())
     }
+}
+
+/// The mean of two motions: translations averaged, rotations half way along the geodesic.
+fn mean_of_two(a: &Isometry3<f64>, b: &Isometry3<f64>) -> Isometry3<f64> {
+    let t = (a.translation.vector + b.translation.vector) / 2.0;
+    let r = a.rotation.try_slerp(&b.rotation, 0.5, 1e-9).unwrap_or(a.rotation);
+    Isometry3::from_parts(t.into(), r)
 }

@@ -256,6 +256,26 @@ impl Networks {
         })
     }
 
+    /// [`Self::predict_batch`] of `B` pairs and of their mirror images (`y → −y` in both scans) with one
+    /// selection: each pair's top k is chosen on the pair itself, and the geometry prior and the regressors see
+    /// it and its mirror image (a batch of `2B` top-k sets, the mirror images last). The selection runs once,
+    /// so this costs little more than [`Self::predict_batch`] (the selection is most of the work).
+    pub fn predict_batch_and_mirror(&self, rows: &Tensor, mask: &Tensor) -> Result<BatchPrediction> {
+        tch::no_grad(|| {
+            let top = self.top_k(rows, mask);
+            let both = TopK {
+                rows: Tensor::cat(&[&top.rows, &mirror_image(&top.rows)], 0),
+                mask: Tensor::cat(&[&top.mask, &top.mask], 0),
+                scores: Tensor::cat(&[&top.scores, &top.scores], 0),
+                index: Tensor::cat(&[&top.index, &top.index], 0),
+            };
+            let prior = self.priors(&both)?;
+            let input = Self::regressor_rows(&both.rows, prior.as_deref());
+            let (rotation_vec, translation_m) = self.regress(&input, &both.mask, false)?;
+            Ok(BatchPrediction { rotation_vec, translation_m, prior })
+        })
+    }
+
     /// Motions (`next_from_prev`) from a batch prediction (`ΔT·T₀` with a geometry prior).
     pub fn motions(pred: &BatchPrediction) -> Result<Vec<Isometry3<f64>>> {
         let r = rotations_of(&pred.rotation_vec)?;
@@ -379,4 +399,10 @@ pub fn write_tensors(path: &Path, tensors: &[(String, Tensor)]) -> Result<()> {
     let tmp = path.with_file_name(tmp_name);
     Tensor::write_safetensors(tensors, &tmp)?;
     std::fs::rename(&tmp, path).map_err(|e| ModelError::io(path, e))
+}
+
+/// MKP rows `[B, N, 6]` reflected through the LiDAR's x–z plane (`y → −y` in both scans): the rows of the same
+/// pair in the mirrored world.
+pub fn mirror_image(rows: &Tensor) -> Tensor {
+    rows * Tensor::from_slice(&[1.0f32, -1.0, 1.0, 1.0, -1.0, 1.0]).view([1, 1, 6]).to_kind(rows.kind())
 }

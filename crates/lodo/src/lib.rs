@@ -225,6 +225,10 @@ pub struct OdometryConfig {
     pub model: ModelSource,
     /// lodonet-kabsch's reweighted Kabsch.
     pub lodonet_kabsch: IrlsConfig,
+    /// The network methods: average every estimate (lodonet) or score (lodonet-kabsch) over the pair and its
+    /// mirror image ([`lodo_model::LodoNet::set_mirror_average`]); `None`: [`Method::default_mirror_average`]
+    /// (on for `lodonet` with a model trained with mirror augmentation, as the shipped one).
+    pub mirror_average: Option<bool>,
     /// cv-prior's motion, repeated for every pair (required by cv-prior; see [`mean_motion`]).
     pub cv_prior_next_from_prev: Option<Isometry3<f64>>,
     /// Scans without points: refused (the default) or passed on as pairs without estimate.
@@ -291,7 +295,7 @@ impl std::fmt::Debug for Odometry {
 }
 
 /// The method's front end: [`OdometryConfig::front_end`], else its default; a network method's default slides
-/// MKPs as its `model` was trained ([`Method::model_vertical_slide`]).
+/// MKPs as its `model` was trained ([`Method::slide`]).
 fn front_end(
     method: Method,
     config: &OdometryConfig,
@@ -303,11 +307,7 @@ fn front_end(
         Some(c) => c.clone(),
         None => {
             let mut c = method.default_front_end().unwrap_or_default();
-            if let Some(model) = model {
-                let input = &model.config().model.input;
-                c.vertical_slide = method.model_vertical_slide(input.vertical_slide);
-                c.slide_reference = method.model_slide_reference(input.slide_reference);
-            }
+            (c.vertical_slide, c.slide_reference) = method.slide(model.map(|m| &m.config().model.input));
             c
         }
     };
@@ -342,7 +342,11 @@ fn network(method: Method, config: &OdometryConfig) -> Result<(lodo_model::LodoN
         }
         _ => return Err(invalid(method, "not a network method")),
     };
-    Ok((config.model.load()?, solver))
+    let mut model = config.model.load()?;
+    model.set_mirror_average(
+        config.mirror_average.unwrap_or_else(|| method.default_mirror_average(model.config())),
+    );
+    Ok((model, solver))
 }
 
 impl Odometry {

@@ -94,11 +94,16 @@ pub struct Args {
     /// was made with). Default: `default`, but `light` for the hybrid, whose MKP estimate only has to land ICP in
     /// the right basin (the ICP refines it).
     #[arg(long)]
-    preset: Option<String>,
+    preset: Option<lodo_mkp::Preset>,
     /// MKP methods and lodonet: the LiDAR that recorded the scans, for the range image (`lodo_range::Sensor`:
     /// hdl64e, the default, vlp16, vlp32c, hdl32e, os1-64, os1-128). The ICP methods need none.
     #[arg(long)]
     sensor: Option<String>,
+    /// Network methods: average each estimate (lodonet) or score (lodonet-kabsch) over the pair and its mirror
+    /// image (`OdometryConfig::mirror_average`; docs/model.md). Default: on for lodonet with a model trained
+    /// with mirror augmentation (the shipped one, the demo's), else off.
+    #[arg(long)]
+    mirror_average: Option<bool>,
     /// lodonet-kabsch only: Geman–McClure kernel scale of the reweighted Kabsch, metres.
     #[arg(long)]
     irls_kernel_m: Option<f64>,
@@ -111,7 +116,7 @@ pub struct Args {
     /// LiDAR's xy plane; `FrontEndConfig::slide_reference`). Default: for lodonet as its model was trained (its
     /// config.json's `input.slide_reference`), else ground.
     #[arg(long)]
-    slide_reference: Option<String>,
+    slide_reference: Option<lodo_mkp::SlideReference>,
     #[command(flatten)]
     correction: super::KittiCorrection,
     /// Print one line per pair.
@@ -188,6 +193,7 @@ fn check_options(args: &Args) -> Result<()> {
     given("--vertical-slide", args.vertical_slide.is_some(), m.uses_front_end())?;
     given("--slide-reference", args.slide_reference.is_some(), m.uses_front_end())?;
     given("--irls-kernel-m", args.irls_kernel_m.is_some(), m == Method::LodonetKabsch)?;
+    given("--mirror-average", args.mirror_average.is_some(), m.uses_model())?;
     given(
         "--ransac-threshold-m",
         (args.ransac_threshold_m - RansacConfig::default().threshold_m).abs() > 0.0,
@@ -202,10 +208,7 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
     let method = args.method;
     // The MKP front end's preset: as told (for lodonet, the one its training data was made with, `lodo preprocess
     // --preset`), else the method's default.
-    let preset: lodo_mkp::Preset = match &args.preset {
-        Some(p) => p.parse()?,
-        None => method.default_preset(),
-    };
+    let preset = args.preset.unwrap_or(method.default_preset());
     let model = method.uses_model().then(|| match &args.model {
         Some(dir) => ModelSource::Dir(dir.clone()),
         None => ModelSource::Shipped,
@@ -213,16 +216,9 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
     // The vertical slide and its plane: as told, else the method's default; lodonet's follow its model's training
     // MKPs (its config.json, read once).
     let model_input = model.as_ref().map(ModelSource::config).transpose()?.map(|c| c.model.input);
-    let vertical_slide = match (args.vertical_slide, &model_input) {
-        (Some(slide), _) => slide,
-        (None, Some(input)) => method.model_vertical_slide(input.vertical_slide),
-        (None, None) => method.default_vertical_slide(),
-    };
-    let slide_reference: lodo_mkp::SlideReference = match (&args.slide_reference, &model_input) {
-        (Some(r), _) => r.parse()?,
-        (None, Some(input)) => method.model_slide_reference(input.slide_reference),
-        (None, None) => lodo_mkp::SlideReference::default(),
-    };
+    let (default_slide, default_reference) = method.slide(model_input.as_ref());
+    let vertical_slide = args.vertical_slide.unwrap_or(default_slide);
+    let slide_reference = args.slide_reference.unwrap_or(default_reference);
     if args.slide_reference.is_some() && !vertical_slide {
         anyhow::bail!(
             "--slide-reference is only used with the vertical slide, which {method:?} does not use here"
@@ -239,6 +235,7 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
         icp: icp_config(args),
         // An empty `.bin` in a KITTI sequence: pairs without estimate, as before the library facade existed.
         empty_scans: lodo::EmptyScans::FallBack,
+        mirror_average: args.mirror_average,
         ..OdometryConfig::default()
     };
     if method.uses_model() {
@@ -278,8 +275,8 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
                 seq.len()
             );
         }
-        if let (Some(want), Some(have)) = (&args.preset, data.metadata.get("preset"))
-            && want != have
+        if let (Some(want), Some(have)) = (args.preset, data.metadata.get("preset"))
+            && want.to_string() != *have
         {
             anyhow::bail!("{}: made with the {have} preset, not {want}", path.display());
         }

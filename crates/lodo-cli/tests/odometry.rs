@@ -97,6 +97,8 @@ fn cv_prior_and_icp_on_a_simulated_pair_of_sequences() {
             "--voxel-m is not used",
         ),
         (vec!["--method", "icp-po2pl", "--preset", "light"], "--preset is not used"),
+        (vec!["--method", "mkp-ransac", "--preset", "fastest"], "unknown preset \"fastest\""),
+        (vec!["--method", "gicp", "--mirror-average", "true"], "--mirror-average is not used"),
         (vec!["--method", "mkp-ransac", "--local-map-scans", "3"], "is not used by MkpRansac"),
         (vec!["--method", "icp-po2pl", "--local-map-scans", "3"], "only with the window map"),
         (

@@ -184,3 +184,31 @@ impl std::str::FromStr for Method {
             .ok_or_else(|| crate::LodoError::UnknownMethod(s.to_string()))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_network_defaults_follow_the_model() {
+        let fast = lodo_model::LodoConfig::fast();
+        let paper = lodo_model::LodoConfig::paper();
+        assert!(
+            Method::Lodonet.default_mirror_average(&fast),
+            "fast preset: trained with mirror augmentation"
+        );
+        assert!(!Method::Lodonet.default_mirror_average(&paper));
+        assert!(!Method::LodonetKabsch.default_mirror_average(&fast));
+        let mut input = fast.model.input;
+        input.vertical_slide = false;
+        input.slide_reference = SlideReference::Sensor;
+        // lodonet as its model was trained, lodonet-kabsch always slides against the ground.
+        assert_eq!(Method::Lodonet.slide(Some(&input)), (false, SlideReference::Sensor));
+        assert_eq!(Method::LodonetKabsch.slide(Some(&input)), (true, SlideReference::Ground));
+        input.vertical_slide = true;
+        assert_eq!(Method::Lodonet.slide(Some(&input)), (true, SlideReference::Sensor));
+        // Without a model: the method's own default.
+        assert_eq!(Method::Lodonet.slide(None), (false, SlideReference::Ground));
+        assert_eq!(Method::LodonetKabsch.slide(None), (true, SlideReference::Ground));
+    }
+}

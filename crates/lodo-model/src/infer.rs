@@ -121,8 +121,7 @@ impl LodoNet {
         Ok(Vec::<f32>::try_from(&s.flatten(0, -1))?)
     }
 
-    /// `[1, N, 6]` rows (filler and non-finite rows zeroed) and `[1, N]` mask of one pair, checked; with
-    /// [`Self::mirror_average`] `[2, N, 6]` and `[2, N]`, the second the mirror image (`y → −y`).
+    /// `[1, N, 6]` rows (filler and non-finite rows zeroed) and `[1, N]` mask of one pair, checked.
     fn input_tensors(&self, rows: &[[f32; 6]], mask: Option<&[bool]>) -> Result<(Tensor, Tensor)> {
         if let Some(m) = mask
             && m.len() != rows.len()

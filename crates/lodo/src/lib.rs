@@ -225,8 +225,9 @@ pub struct OdometryConfig {
     pub model: ModelSource,
     /// lodonet-kabsch's reweighted Kabsch.
     pub lodonet_kabsch: IrlsConfig,
-    /// The network methods: average every estimate (lodonet) or score (lodonet-kabsch) over the pair and its
-    /// mirror image ([`lodo_model::LodoNet::set_mirror_average`]); `None`: [`Method::default_mirror_average`]
+    /// The network methods: average over the pair and its mirror image (lodonet: its regressors on the selected
+    /// MKPs; lodonet-kabsch: its selection's scores; [`lodo_model::LodoNet::set_mirror_average`]); `None`:
+    /// [`Method::default_mirror_average`]
     /// (on for `lodonet` with a model trained with mirror augmentation, as the shipped one).
     pub mirror_average: Option<bool>,
     /// cv-prior's motion, repeated for every pair (required by cv-prior; see [`mean_motion`]).

@@ -98,16 +98,16 @@ impl Method {
     }
 
     /// [`Self::default_vertical_slide`] of a network method with a model whose training MKPs were made with the
-    /// slide or not (`trained_with_slide`, [`lodo_model::config::InputConfig::vertical_slide`]): `lodonet` sees the
-    /// front end its networks were trained on, `lodonet-kabsch` always slides (its solve is geometric).
+    /// slide or not (`trained_with_slide`, [`lodo_model::config::InputConfig::vertical_slide`]): `lodonet` sees
+    /// the front end its networks were trained on, `lodonet-kabsch` always slides (its solve is geometric).
     pub fn model_vertical_slide(self, trained_with_slide: bool) -> bool {
         self == Self::LodonetKabsch || (self == Self::Lodonet && trained_with_slide)
     }
 
     /// The plane a network method's slide levels against ([`FrontEndConfig::slide_reference`]) with a model whose
-    /// training MKPs were slid against `trained` ([`lodo_model::config::InputConfig::slide_reference`]): `lodonet` slides
-    /// as its networks were trained, `lodonet-kabsch` against the ground (the front end's default; its solve is
-    /// geometric).
+    /// training MKPs were slid against `trained` ([`lodo_model::config::InputConfig::slide_reference`]):
+    /// `lodonet` slides as its networks were trained, `lodonet-kabsch` against the ground (the front end's
+    /// default; its solve is geometric).
     pub fn model_slide_reference(self, trained: SlideReference) -> SlideReference {
         if self == Self::Lodonet { trained } else { SlideReference::default() }
     }
@@ -127,8 +127,8 @@ impl Method {
     }
 
     /// Whether a network method averages over each pair and its mirror image unless told otherwise
-    /// ([`crate::OdometryConfig::mirror_average`]) with a model trained with `config`: `lodonet` when the model was
-    /// trained with mirror augmentation ([`lodo_model::config::TrainConfig::mirror`]), which asks its networks to
+    /// ([`crate::OdometryConfig::mirror_average`]) with a model trained with `config`: `lodonet` when the model
+    /// was trained with mirror augmentation ([`lodo_model::config::TrainConfig::mirror`]), which asks its networks to
     /// treat a pair and its mirror image alike and the average makes them do so exactly; `lodonet-kabsch` never
     /// (averaging its selection's scores did not help its solve, docs/model.md).
     pub fn default_mirror_average(self, config: &lodo_model::LodoConfig) -> bool {

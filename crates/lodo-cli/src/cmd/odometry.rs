@@ -99,9 +99,10 @@ pub struct Args {
     /// hdl64e, the default, vlp16, vlp32c, hdl32e, os1-64, os1-128). The ICP methods need none.
     #[arg(long)]
     sensor: Option<String>,
-    /// Network methods: average each estimate (lodonet) or score (lodonet-kabsch) over the pair and its mirror
-    /// image (`OdometryConfig::mirror_average`; docs/model.md). Default: on for lodonet with a model trained
-    /// with mirror augmentation (the shipped one, the demo's), else off.
+    /// Network methods: average over the pair and its mirror image (`OdometryConfig::mirror_average`;
+    /// docs/model.md) — lodonet its regressors on the selected MKPs, lodonet-kabsch its selection's scores.
+    /// Default: on for lodonet with a model trained with mirror augmentation (the shipped one, the demo's), else
+    /// off.
     #[arg(long)]
     mirror_average: Option<bool>,
     /// lodonet-kabsch only: Geman–McClure kernel scale of the reweighted Kabsch, metres.

@@ -165,9 +165,10 @@ impl LodoNet {
     }
 }
 
-/// The mean of two motions: translations averaged, rotations half way along the geodesic.
+/// The mean of two motions: translations averaged, rotations half way along the geodesic (`a`'s rotation for two
+/// half a turn apart, where the geodesic is not unique).
 fn mean_of_two(a: &Isometry3<f64>, b: &Isometry3<f64>) -> Isometry3<f64> {
-    let t = (a.translation.vector + b.translation.vector) / 2.0;
-    let r = a.rotation.try_slerp(&b.rotation, 0.5, 1e-9).unwrap_or(a.rotation);
-    Isometry3::from_parts(t.into(), r)
+    a.try_lerp_slerp(b, 0.5, 1e-9).unwrap_or_else(|| {
+        Isometry3::from_parts(a.translation.vector.lerp(&b.translation.vector, 0.5).into(), a.rotation)
+    })
 }

@@ -247,9 +247,14 @@ impl Networks {
     /// Full inference on a batch: selection, top-k, the geometry prior if configured, rotation, translation (no
     /// gradients).
     pub fn predict_batch(&self, rows: &Tensor, mask: &Tensor) -> Result<BatchPrediction> {
+        self.predict_top(&self.top_k(rows, mask))
+    }
+
+    /// The geometry prior (if configured) and the regressors on a top-k (no gradients): the second half of
+    /// [`Self::predict_batch`].
+    pub fn predict_top(&self, top: &TopK) -> Result<BatchPrediction> {
         tch::no_grad(|| {
-            let top = self.top_k(rows, mask);
-            let prior = self.priors(&top)?;
+            let prior = self.priors(top)?;
             let input = Self::regressor_rows(&top.rows, prior.as_deref());
             let (rotation_vec, translation_m) = self.regress(&input, &top.mask, false)?;
             Ok(BatchPrediction { rotation_vec, translation_m, prior })
@@ -261,19 +266,14 @@ impl Networks {
     /// it and its mirror image (a batch of `2B` top-k sets, the mirror images last). The selection runs once,
     /// so this costs little more than [`Self::predict_batch`] (the selection is most of the work).
     pub fn predict_batch_and_mirror(&self, rows: &Tensor, mask: &Tensor) -> Result<BatchPrediction> {
-        tch::no_grad(|| {
-            let top = self.top_k(rows, mask);
-            let both = TopK {
-                rows: Tensor::cat(&[&top.rows, &mirror_image(&top.rows)], 0),
-                mask: Tensor::cat(&[&top.mask, &top.mask], 0),
-                scores: Tensor::cat(&[&top.scores, &top.scores], 0),
-                index: Tensor::cat(&[&top.index, &top.index], 0),
-            };
-            let prior = self.priors(&both)?;
-            let input = Self::regressor_rows(&both.rows, prior.as_deref());
-            let (rotation_vec, translation_m) = self.regress(&input, &both.mask, false)?;
-            Ok(BatchPrediction { rotation_vec, translation_m, prior })
-        })
+        let top = self.top_k(rows, mask);
+        let both = tch::no_grad(|| TopK {
+            rows: Tensor::cat(&[&top.rows, &mirror_image(&top.rows)], 0),
+            mask: Tensor::cat(&[&top.mask, &top.mask], 0),
+            scores: Tensor::cat(&[&top.scores, &top.scores], 0),
+            index: Tensor::cat(&[&top.index, &top.index], 0),
+        });
+        self.predict_top(&both)
     }
 
     /// Motions (`next_from_prev`) from a batch prediction (`ΔT·T₀` with a geometry prior).

@@ -26,7 +26,7 @@ use crate::adam::Adam;
 use crate::config::RotationLoss;
 use crate::config::{LodoConfig, MotionAugConfig};
 use crate::data::MkpSequence;
-use crate::model::{BatchPrediction, MODULES, Networks, read_tensors, top_k_of_scores, write_tensors};
+use crate::model::{MODULES, Networks, read_tensors, top_k_of_scores, write_tensors};
 use crate::quat::{vector_from_rotation, yaw};
 use crate::{ModelError, Result};
 
@@ -486,10 +486,7 @@ pub fn evaluate(nets: &Networks, seqs: &[MkpSequence], config: &LodoConfig) -> R
             let sel_labels = batch.labels.gather(1, &top.index, false);
             (bce, top, sel_labels)
         });
-        let prior = nets.priors(&top)?;
-        let input = Networks::regressor_rows(&top.rows, prior.as_deref());
-        let (rotation_vec, translation_m) = tch::no_grad(|| nets.regress(&input, &top.mask, false))?;
-        let pred = BatchPrediction { rotation_vec, translation_m, prior };
+        let pred = nets.predict_top(&top)?;
         let (rt, tt) = targets(
             &residual_motions(&batch.motions, pred.prior.as_deref()),
             config.model.rotation.output_scale,

@@ -29,7 +29,7 @@ enum Command {
     Inspect(cmd::inspect::Args),
     /// Run the front end over whole sequences and write MKP datasets (safetensors).
     Preprocess(cmd::preprocess::Args),
-    /// The MKPs' ceiling: oracle selection (ground-truth residual) + Kabsch, its drift and rotation bias.
+    /// The MKPs' ceiling: oracle selection (ground-truth residual, or another trajectory's) + Kabsch, its drift and bias.
     MkpFloor(cmd::floor::Args),
     /// Estimate a trajectory: MKP RANSAC, linearized, ICP variants, GICP, hybrid, or LodoNet (--model RUN_DIR).
     Odometry(cmd::odometry::Args),
@@ -40,6 +40,9 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // `lodo mkp-floor … | head`: end quietly when the reader goes away, as Unix tools do, instead of panicking in
+    // `println!` (Rust ignores SIGPIPE by default).
+    sigpipe::reset();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Corpus(args) => cmd::corpus::run(args),

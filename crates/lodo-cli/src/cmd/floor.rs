@@ -7,8 +7,14 @@
 //! mean signed rotation error per axis (roll, pitch, yaw of `estimate · truth⁻¹`: a bias shows here long before it
 //! shows in the mean absolute error), and the mean vertical residual `(q − T·p)_z` of the oracle rows ahead of and
 //! behind the car, by elevation — the signature of ring-snapped heights (docs/frontend.md, "Pitch bias").
+//!
+//! `--reference RESULTS --kitti ROOT` replaces the ground truth by another trajectory (`RESULTS/XX.txt`, KITTI camera
+//! frame, as `lodo odometry` writes it; `ROOT`'s `calib.txt` takes it to the LiDAR frame) for the selection, the
+//! errors and the biases, and prints the reference's own bias against the ground truth beside them. Where a
+//! dataset's ground truth does not resolve single pairs (kitti-mini 00, docs/methods.md), an independent
+//! estimator's trajectory such as `gicp`'s tells whether a bias is the MKPs' or the ground truth's.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use lodo_kitti::metrics::evaluate_sequence;
@@ -28,6 +34,14 @@ pub struct Args {
     /// Oracle inlier threshold on the ground-truth residual, metres (the selection label's default).
     #[arg(long, default_value_t = 0.3)]
     threshold_m: f32,
+    /// Measure against these trajectories instead of the ground truth: a folder of `XX.txt` (KITTI camera frame,
+    /// `lodo odometry --out` files), one per sequence. Needs `--kitti` for the calibration.
+    #[arg(long, requires = "kitti")]
+    reference: Option<PathBuf>,
+    /// The KITTI dataset root the cache was made from (its `sequences/XX/calib.txt` takes `--reference` to the
+    /// LiDAR frame).
+    #[arg(long)]
+    kitti: Option<PathBuf>,
 }
 
 /// Elevation bins of the vertical-residual breakdown, degrees (lower, upper).
@@ -66,14 +80,42 @@ struct Floor {
     dz_ahead: Mean,
     dz_behind: Mean,
     dz_ahead_by_elevation: [Mean; ELEVATION_BINS_DEG.len()],
+    /// With `--reference`: the mean rotation of reference · ground truth⁻¹ per axis, degrees.
+    reference_bias_deg: Option<Vector3<f64>>,
 }
 
-fn floor(ds: &SequenceDataset, threshold_m: f32) -> Result<Floor> {
-    let (Some(res), Some(gt)) = (ds.residual_m.as_ref(), ds.next_from_prev.as_ref()) else {
+/// Mean of `a[i] · b[i]⁻¹`'s rotation vector, degrees (roll, pitch, yaw about x, y, z for small angles).
+fn rotation_bias_deg(a: &[Isometry3<f64>], b: &[Isometry3<f64>]) -> Vector3<f64> {
+    let sum: Vector3<f64> =
+        a.iter().zip(b).map(|(a, b)| (a.rotation * b.rotation.inverse()).scaled_axis()).sum();
+    sum / a.len().max(1) as f64 * 180.0 / std::f64::consts::PI
+}
+
+/// The LiDAR-frame motions of the trajectory file `path` (KITTI camera frame) through the calibration of
+/// sequence `id` of `kitti`; as many as the dataset's pairs.
+fn reference_motions(path: &Path, kitti: &Path, id: &str, pairs: usize) -> Result<Vec<Isometry3<f64>>> {
+    let calib = lodo_kitti::read_calibration(&kitti.join("sequences").join(id).join("calib.txt"))?;
+    let cam = lodo_kitti::read_poses(path)?;
+    if cam.len() != pairs + 1 {
+        bail!(
+            "{}: {} poses, but the cache has {pairs} pairs (expected {})",
+            path.display(),
+            cam.len(),
+            pairs + 1
+        );
+    }
+    let lidar = lodo_kitti::lidar_poses_from_cam(&cam, &calib.cam_from_lidar);
+    Ok(lodo_kitti::next_from_prev(&lidar))
+}
+
+/// The floor of `ds` against `reference` (per pair, LiDAR frame), or against its own ground truth.
+fn floor(ds: &SequenceDataset, threshold_m: f32, reference: Option<&[Isometry3<f64>]>) -> Result<Floor> {
+    let (Some(res), Some(own_truth)) = (ds.residual_m.as_ref(), ds.next_from_prev.as_ref()) else {
         bail!(
             "the dataset has no ground truth (residual_m / next_from_prev): preprocess a sequence with poses"
         );
     };
+    let gt = reference.unwrap_or(own_truth);
     let r = ds.rows_per_pair;
     let (mut est, mut no_estimate, mut rows_used) = (Vec::with_capacity(gt.len()), 0, 0usize);
     let mut rpy = Vector3::zeros();
@@ -84,8 +126,20 @@ fn floor(ds: &SequenceDataset, threshold_m: f32) -> Result<Floor> {
         let mut rows = Vec::new();
         for k in 0..r {
             let i = p * r + k;
-            if ds.mask[i] == 1 && res[i] >= 0.0 && res[i] < threshold_m {
-                rows.push(std::array::from_fn::<f32, 6, _>(|j| ds.mkps[i * 6 + j]));
+            if ds.mask[i] != 1 || res[i] < 0.0 {
+                continue;
+            }
+            let row = std::array::from_fn::<f32, 6, _>(|j| ds.mkps[i * 6 + j]);
+            let residual_m = match reference {
+                None => res[i],
+                Some(_) => {
+                    let prev = Point3::new(f64::from(row[0]), f64::from(row[1]), f64::from(row[2]));
+                    let next = Point3::new(f64::from(row[3]), f64::from(row[4]), f64::from(row[5]));
+                    (truth * prev - next).norm() as f32
+                }
+            };
+            if residual_m < threshold_m {
+                rows.push(row);
             }
         }
         rows_used += rows.len();
@@ -133,44 +187,60 @@ fn floor(ds: &SequenceDataset, threshold_m: f32) -> Result<Floor> {
         dz_ahead,
         dz_behind,
         dz_ahead_by_elevation: by_elev,
+        reference_bias_deg: reference.map(|r| rotation_bias_deg(r, own_truth)),
     })
 }
 
 /// Run `lodo mkp-floor`.
 pub fn run(args: Args) -> Result<()> {
+    let against = match &args.reference {
+        Some(dir) => format!("the reference trajectories in {}", dir.display()),
+        None => "the ground truth".to_string(),
+    };
     println!(
-        "oracle selection (ground-truth residual < {} m) + Kabsch; rotation bias = mean of estimate · truth⁻¹ \
-         (LiDAR x forward, y left, z up)",
+        "oracle selection (residual against {against} < {} m) + Kabsch; rotation bias = mean of estimate · \
+         reference⁻¹ (LiDAR x forward, y left, z up)",
         args.threshold_m
     );
+    let ref_column =
+        if args.reference.is_some() { " reference vs ground truth, roll / pitch / yaw [°] |" } else { "" };
     println!(
         "| sequence | pairs | oracle rows / pair | per pair t [cm] / r [°] | t_rel [%] / r_rel [°/100 m] | \
-         bias roll / pitch / yaw [°] | no estimate |"
+         bias roll / pitch / yaw [°] | no estimate |{ref_column}"
     );
-    println!("|---|---:|---:|---|---|---|---:|");
+    println!("|---|---:|---:|---|---|---|---:|{}", if ref_column.is_empty() { "" } else { "---|" });
+    let rpy = |v: &Vector3<f64>| format!("{:+.4} / {:+.4} / {:+.4}", v.x, v.y, v.z);
     let mut floors = Vec::new();
     for id in &args.sequences {
         let path = args.data.join(format!("{id}.safetensors"));
         let ds = SequenceDataset::read(&path)?;
-        let f = floor(&ds, args.threshold_m).with_context(|| format!("{}", path.display()))?;
+        let reference = match (&args.reference, &args.kitti) {
+            (Some(dir), Some(kitti)) => {
+                Some(reference_motions(&dir.join(format!("{id}.txt")), kitti, id, ds.n_pairs())?)
+            }
+            _ => None,
+        };
+        let f = floor(&ds, args.threshold_m, reference.as_deref())
+            .with_context(|| format!("{}", path.display()))?;
         let fmt = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{v:.2}"));
         println!(
-            "| {id} | {} | {:.0} | {:.2} / {:.3} | {} / {} | {:+.4} / {:+.4} / {:+.4} | {} |",
+            "| {id} | {} | {:.0} | {:.2} / {:.3} | {} / {} | {} | {} |{}",
             f.pairs,
             f.rows_per_pair,
             f.t_cm,
             f.r_deg,
             fmt(f.t_rel_pct),
             fmt(f.r_rel),
-            f.rpy_bias_deg.x,
-            f.rpy_bias_deg.y,
-            f.rpy_bias_deg.z,
-            f.no_estimate
+            rpy(&f.rpy_bias_deg),
+            f.no_estimate,
+            f.reference_bias_deg.as_ref().map_or(String::new(), |b| format!(" {} |", rpy(b)))
         );
         floors.push((id, f));
     }
     println!();
-    println!("mean vertical residual (q − T_gt·p)_z of the oracle rows, cm (rows):");
+    println!(
+        "mean vertical residual (q − T·p)_z of the oracle rows (T: the motion of {against}), cm (rows):"
+    );
     let bins: Vec<String> =
         ELEVATION_BINS_DEG.iter().map(|(lo, hi)| format!("ahead, {lo:+.0}…{hi:+.0}°")).collect();
     println!("| sequence | ahead (x > 5 m) | behind (x < −5 m) | {} |", bins.join(" | "));

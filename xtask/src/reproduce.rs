@@ -5,6 +5,11 @@
 //! metrics, and put the paper's Table 1 beside our figures. `--ablation aug` and `--ablation topk`
 //! rerun Tables 2 and 3 (one model per setting). Every sequence list is a flag, so the same command runs on a small
 //! stand-in laid out like KITTI (CI runs it on `shared/data/kitti-mini`).
+//!
+//! The front end is the paper's by default (no vertical slide, scans as read). `--vertical-slide` (lodo's slide
+//! against the ground plane, as the shipped model was trained) and `--kitti-vertical-correction-deg 0.205` (the
+//! HDL-64E elevation error of KITTI's scans) are lodo's own additions; such a run keeps its cache, models, results
+//! and report in a folder of its own inside `--out` (`slide-corr0.205/`), so runs of two front ends never mix.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -59,10 +64,44 @@ struct Options {
     ablations: Vec<String>,
     baselines: bool,
     sets: Vec<String>,
+    /// lodo's vertical slide (against the ground) in the front end; the paper has none.
+    vertical_slide: bool,
+    /// Degrees added to every scan point's elevation as it is read (0: as read, the paper's).
+    vertical_correction_deg: f64,
+}
+
+impl Options {
+    /// The front end in words, for the report.
+    fn front_end_description(&self) -> String {
+        let slide = if self.vertical_slide {
+            "lodo's vertical slide against the ground"
+        } else {
+            "the paper's (no slide)"
+        };
+        let scans = if self.vertical_correction_deg != 0.0 {
+            format!("scan elevations raised by {}°", self.vertical_correction_deg)
+        } else {
+            "scans as read".to_string()
+        };
+        format!("{slide}, {scans}")
+    }
+
+    /// The suffix naming this front end's folder inside `--out`: empty for the paper's.
+    fn front_end_tag(&self) -> String {
+        let mut tag = String::new();
+        if self.vertical_slide {
+            tag.push_str("-slide");
+        }
+        if self.vertical_correction_deg != 0.0 {
+            write!(tag, "-corr{}", self.vertical_correction_deg).unwrap_or_default();
+        }
+        tag
+    }
 }
 
 const USAGE: &str = "usage: cargo xtask reproduce --kitti DIR [--out DIR] [--train 00,01,02,03,04,05,06,09,10] \
-[--val 07,08] [--test 07,08] [--minutes M] [--epochs E] [--ablation aug|topk]... [--baselines] [--set KEY=VALUE]...";
+[--val 07,08] [--test 07,08] [--minutes M] [--epochs E] [--ablation aug|topk]... [--baselines] [--set KEY=VALUE]... \
+[--vertical-slide] [--kitti-vertical-correction-deg DEG]";
 
 fn list(v: &str) -> Vec<String> {
     v.split(',').map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect()
@@ -82,6 +121,8 @@ fn parse(args: &[String]) -> Result<Options> {
         ablations: Vec::new(),
         baselines: false,
         sets: Vec::new(),
+        vertical_slide: false,
+        vertical_correction_deg: 0.0,
     };
     let mut kitti = None;
     let mut it = args.iter();
@@ -107,6 +148,16 @@ fn parse(args: &[String]) -> Result<Options> {
             }
             "--baselines" => o.baselines = true,
             "--set" => o.sets.push(value()?),
+            "--vertical-slide" => o.vertical_slide = true,
+            "--kitti-vertical-correction-deg" => {
+                let v: f64 = value()?.parse().context("--kitti-vertical-correction-deg takes a number")?;
+                if !v.is_finite() || v.abs() > 5.0 {
+                    bail!(
+                        "--kitti-vertical-correction-deg {v}: expected a few tenths of a degree (KITTI's is 0.205)"
+                    );
+                }
+                o.vertical_correction_deg = v;
+            }
             "-h" | "--help" => bail!("{USAGE}"),
             other => bail!("unknown argument `{other}`\n{USAGE}"),
         }
@@ -194,10 +245,13 @@ pub fn run(args: &[String]) -> Result<()> {
     check_dataset(&o)?;
     let env = setup::setup()?;
     let lodo = build_lodo(&env)?;
-    let cache = o.out.join("cache");
-    let results = o.out.join("results");
-    let report_dir = o.out.join("report");
-    let mut stages = StageRunner::new(&o.out.join("stages"))?;
+    // lodo's own front ends get a folder of their own inside --out (cache, models, results, report, stages).
+    let tag = o.front_end_tag();
+    let base = if tag.is_empty() { o.out.clone() } else { o.out.join(tag.trim_start_matches('-')) };
+    let cache = base.join("cache");
+    let results = base.join("results");
+    let report_dir = base.join("report");
+    let mut stages = StageRunner::new(&base.join("stages"))?;
 
     // The test sequences too: every LodoNet variant then reads their MKPs from the cache (`--mkp-cache`, the same
     // rows as a live front end) instead of running the front end once per variant.
@@ -207,12 +261,16 @@ pub fn run(args: &[String]) -> Result<()> {
     let mut cmd = env.command(&lodo);
     cmd.arg("preprocess").arg("--kitti").arg(&o.kitti).arg("--sequences").arg(to_preprocess.join(","));
     cmd.arg("--out").arg(&cache);
+    if o.vertical_slide {
+        cmd.arg("--vertical-slide");
+    }
+    correction_arg(&mut cmd, &o);
     stages.run("preprocess", cmd)?;
 
     let mut labels: Vec<String> = Vec::new();
     let mut result_dirs: Vec<PathBuf> = Vec::new();
     for variant in variants(&o) {
-        let run_dir = o.out.join("models").join(&variant.name);
+        let run_dir = base.join("models").join(&variant.name);
         let mut cmd = env.command(&lodo);
         cmd.arg("train").arg("--data").arg(&cache).arg("--train").arg(o.train.join(","));
         cmd.arg("--val").arg(o.val.join(",")).arg("--out").arg(&run_dir);
@@ -246,7 +304,7 @@ pub fn run(args: &[String]) -> Result<()> {
         cmd.arg("--results").arg(dir).arg("--label").arg(label);
     }
     cmd.arg("--out").arg(&report_dir);
-    let _ = std::fs::remove_file(o.out.join("stages").join("eval.done.json"));
+    let _ = std::fs::remove_file(base.join("stages").join("eval.done.json"));
     stages.run("eval", cmd)?;
 
     let comparison = paper_comparison(&report_dir.join("metrics.json"), &o)?;
@@ -282,10 +340,18 @@ fn run_odometry(
         if let Some((model, cache)) = model_and_cache {
             cmd.arg("--model").arg(model).arg("--mkp-cache").arg(cache);
         }
+        correction_arg(&mut cmd, o);
         cmd.arg("--out").arg(dir.join(format!("{seq}.txt")));
         stages.run(&format!("odometry-{label}-{seq}"), cmd)?;
     }
     Ok(())
+}
+
+/// `--kitti-vertical-correction-deg` for `lodo preprocess` / `lodo odometry` when one is asked for.
+fn correction_arg(cmd: &mut std::process::Command, o: &Options) {
+    if o.vertical_correction_deg != 0.0 {
+        cmd.arg("--kitti-vertical-correction-deg").arg(o.vertical_correction_deg.to_string());
+    }
 }
 
 fn fmt_opt(v: Option<f64>) -> String {
@@ -313,6 +379,7 @@ fn paper_comparison(metrics: &Path, o: &Options) -> Result<String> {
         md,
         "t_rel in %, r_rel in deg/100 m, KITTI devkit definitions; \"–\": not reported, or no 100 m segment.\n"
     )?;
+    writeln!(md, "Front end: {}.\n", o.front_end_description())?;
     write!(md, "| seq |")?;
     for m in PAPER_METHODS {
         write!(md, " paper {m} t_rel | paper {m} r_rel |")?;
@@ -396,6 +463,19 @@ mod tests {
         assert_eq!(o.test, list("07,08"));
         assert!(parse(&args("--train 00")).is_err(), "--kitti is required");
         assert!(parse(&args("--kitti /d --ablation nope")).is_err());
+    }
+
+    #[test]
+    fn lodos_front_ends_get_a_folder_of_their_own() {
+        let paper = parse(&args("--kitti /d")).unwrap();
+        assert_eq!(paper.front_end_tag(), "");
+        assert_eq!(paper.front_end_description(), "the paper's (no slide), scans as read");
+        let ours = parse(&args("--kitti /d --vertical-slide --kitti-vertical-correction-deg 0.205")).unwrap();
+        assert_eq!(ours.front_end_tag(), "-slide-corr0.205");
+        assert!(ours.front_end_description().contains("raised by 0.205°"));
+        assert_eq!(parse(&args("--kitti /d --vertical-slide")).unwrap().front_end_tag(), "-slide");
+        assert!(parse(&args("--kitti /d --kitti-vertical-correction-deg 90")).is_err());
+        assert!(parse(&args("--kitti /d --kitti-vertical-correction-deg x")).is_err());
     }
 
     #[test]

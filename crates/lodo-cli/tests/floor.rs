@@ -3,21 +3,8 @@
 //! without `--kitti` is refused, naming the problem.
 #![allow(clippy::unwrap_used)]
 
-use std::process::{Command, Output};
-
-fn lodo() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_lodo"))
-}
-
-fn ok(out: Output) -> String {
-    assert!(
-        out.status.success(),
-        "stdout: {}\nstderr: {}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
+mod common;
+use common::{lodo, ok};
 
 /// The row of sequence 00 in the floor table, split into its cells.
 fn row_00(stdout: &str) -> Vec<String> {

@@ -86,16 +86,17 @@ impl Options {
         format!("{slide}, {scans}")
     }
 
-    /// The suffix naming this front end's folder inside `--out`: empty for the paper's.
-    fn front_end_tag(&self) -> String {
-        let mut tag = String::new();
+    /// The folder inside `--out` that holds a run with lodo's front end (`slide`, `corr0.205`, `slide-corr0.205`);
+    /// `None` for the paper's, whose run fills `--out` itself.
+    fn front_end_folder(&self) -> Option<String> {
+        let mut parts = Vec::new();
         if self.vertical_slide {
-            tag.push_str("-slide");
+            parts.push("slide".to_string());
         }
         if self.vertical_correction_deg != 0.0 {
-            write!(tag, "-corr{}", self.vertical_correction_deg).unwrap_or_default();
+            parts.push(format!("corr{}", self.vertical_correction_deg));
         }
-        tag
+        (!parts.is_empty()).then(|| parts.join("-"))
     }
 }
 
@@ -246,8 +247,7 @@ pub fn run(args: &[String]) -> Result<()> {
     let env = setup::setup()?;
     let lodo = build_lodo(&env)?;
     // lodo's own front ends get a folder of their own inside --out (cache, models, results, report, stages).
-    let tag = o.front_end_tag();
-    let base = if tag.is_empty() { o.out.clone() } else { o.out.join(tag.trim_start_matches('-')) };
+    let base = o.front_end_folder().map_or_else(|| o.out.clone(), |folder| o.out.join(folder));
     let cache = base.join("cache");
     let results = base.join("results");
     let report_dir = base.join("report");
@@ -468,12 +468,15 @@ mod tests {
     #[test]
     fn lodos_front_ends_get_a_folder_of_their_own() {
         let paper = parse(&args("--kitti /d")).unwrap();
-        assert_eq!(paper.front_end_tag(), "");
+        assert_eq!(paper.front_end_folder(), None);
         assert_eq!(paper.front_end_description(), "the paper's (no slide), scans as read");
         let ours = parse(&args("--kitti /d --vertical-slide --kitti-vertical-correction-deg 0.205")).unwrap();
-        assert_eq!(ours.front_end_tag(), "-slide-corr0.205");
+        assert_eq!(ours.front_end_folder().as_deref(), Some("slide-corr0.205"));
         assert!(ours.front_end_description().contains("raised by 0.205°"));
-        assert_eq!(parse(&args("--kitti /d --vertical-slide")).unwrap().front_end_tag(), "-slide");
+        assert_eq!(
+            parse(&args("--kitti /d --vertical-slide")).unwrap().front_end_folder().as_deref(),
+            Some("slide")
+        );
         assert!(parse(&args("--kitti /d --kitti-vertical-correction-deg 90")).is_err());
         assert!(parse(&args("--kitti /d --kitti-vertical-correction-deg x")).is_err());
     }

@@ -105,6 +105,20 @@ fn corpus_is_deterministic_resumable_and_trains_the_network_methods() {
     assert!(!mixed.status.success());
     let err = String::from_utf8_lossy(&mixed.stderr);
     assert!(err.contains("slide_reference") && err.contains("\"ground\""), "{err}");
+    // The slide's steepness bound goes from the corpus (its front end's default) into the model, and another bound
+    // into the same folder is refused too.
+    let default_steepness = f64::from(lodo_mkp::FrontEndConfig::default().slide_steepness);
+    let recorded = config["config"]["model"]["input"]["slide_steepness"].as_f64().unwrap();
+    assert!((recorded - default_steepness).abs() < 1e-6, "{recorded}");
+    let mixed = lodo()
+        .args(["corpus", "--worlds", "1", "--val-worlds", "1", "--frames", "5", "--val-frames", "4"])
+        .args(["--vertical-slide", "--slide-steepness", "0.15", "--out"])
+        .arg(&slid)
+        .output()
+        .unwrap();
+    assert!(!mixed.status.success());
+    let err = String::from_utf8_lossy(&mixed.stderr);
+    assert!(err.contains("slide_steepness") && err.contains("0.15"), "{err}");
 
     // Both network methods on a simulated sequence.
     let data = dir.path().join("data");

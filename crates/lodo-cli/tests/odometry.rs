@@ -101,6 +101,12 @@ fn cv_prior_and_icp_on_a_simulated_pair_of_sequences() {
         (vec!["--method", "gicp", "--mirror-average", "true"], "--mirror-average is not used"),
         (vec!["--method", "mkp-ransac", "--local-map-scans", "3"], "is not used by MkpRansac"),
         (vec!["--method", "icp-po2pl", "--local-map-scans", "3"], "only with the window map"),
+        (vec!["--method", "gicp", "--slide-steepness", "0.3"], "--slide-steepness is not used"),
+        (vec!["--method", "mkp-ransac", "--slide-steepness", "0.3"], "only used with the vertical slide"),
+        (
+            vec!["--method", "mkp-ransac", "--vertical-slide", "true", "--slide-steepness", "2"],
+            "slide_steepness = 2",
+        ),
         (
             vec!["--method", "icp-po2pl", "--mkp-cache", "cache"],
             "--mkp-cache is only used by the network methods",

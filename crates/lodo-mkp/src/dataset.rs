@@ -45,6 +45,19 @@ pub fn slide_reference_of(metadata: &HashMap<String, String>) -> SlideReference 
     }
 }
 
+/// The [`crate::FrontEndConfig::slide_steepness`] a dataset's MKPs were made with, read as
+/// [`made_with_vertical_slide`] reads the slide: [`crate::LEGACY_SLIDE_STEEPNESS`] for a header written before the
+/// setting existed (session 14), whose slide had that bound built in, or whose value does not parse. Meaningful
+/// only where [`made_with_vertical_slide`] is true.
+pub fn slide_steepness_of(metadata: &HashMap<String, String>) -> f32 {
+    metadata
+        .get("config")
+        .and_then(|c| c.split("slide_steepness: ").nth(1))
+        .and_then(|rest| rest.split([',', ' ', '}']).next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(crate::LEGACY_SLIDE_STEEPNESS)
+}
+
 /// Per-pair status recorded in the file's metadata.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum PairStatus {
@@ -351,5 +364,24 @@ mod tests {
         assert!(SequenceDataset::from_bytes(b"not a file").is_err());
         let dir = tempfile::tempdir().expect("tmp");
         assert!(matches!(SequenceDataset::read(&dir.path().join("missing")), Err(MkpError::Io { .. })));
+    }
+
+    #[test]
+    fn the_slide_settings_are_read_back_from_the_config_and_default_to_their_legacy_values() {
+        let meta = |c: &str| HashMap::from([("config".to_string(), c.to_string())]);
+        let config = crate::FrontEndConfig {
+            vertical_slide: true,
+            slide_steepness: 0.3,
+            ..crate::FrontEndConfig::default()
+        };
+        let now = meta(&format!("{config:?}"));
+        assert!(made_with_vertical_slide(&now));
+        assert_eq!(slide_reference_of(&now), SlideReference::Ground);
+        assert_eq!(slide_steepness_of(&now), 0.3);
+        // A header of session 11–13: ground plane, the bound then built in.
+        let old = meta("FrontEndConfig { min_mkps: 3, vertical_slide: true, slide_reference: Ground }");
+        assert_eq!(slide_steepness_of(&old), crate::LEGACY_SLIDE_STEEPNESS);
+        assert_eq!(slide_steepness_of(&HashMap::new()), crate::LEGACY_SLIDE_STEEPNESS);
+        assert_eq!(slide_steepness_of(&meta("slide_steepness: x }")), crate::LEGACY_SLIDE_STEEPNESS);
     }
 }

@@ -94,8 +94,9 @@ pub struct FrontEndConfig {
     pub min_mkps: usize,
     /// Rows of the fixed-size tensor ([`ROWS_PER_PAIR`]).
     pub rows_per_pair: usize,
-    /// Slide the frame-(i+1) point of an MKP on steep surfaces (its column tangent within ≈ 37° of vertical: walls,
-    /// poles, trunks) along that tangent to the height of its frame-i point. Keypoints stay on their laser ring
+    /// Slide the frame-(i+1) point of an MKP on steep surfaces (its column tangent steeper than
+    /// [`Self::slide_steepness`]: walls, poles, trunks, embankments, car bodies) along that tangent to the height of
+    /// its frame-i point. Keypoints stay on their laser ring
     /// while the car moves, so such a point sits higher (lower) on the surface than the physical point of frame i
     /// when the car approaches (leaves) it: a vertical bias that becomes a pitch bias of every MKP method
     /// (docs/frontend.md, "The MKPs' pitch bias"). "The same height" is measured against
@@ -103,7 +104,17 @@ pub struct FrontEndConfig {
     pub vertical_slide: bool,
     /// The plane the vertical slide levels against. Default [`SlideReference::Ground`].
     pub slide_reference: SlideReference,
+    /// The least steepness of a surface the vertical slide moves points on: |cos| of the angle between a point's
+    /// column tangent and the normal of [`Self::slide_reference`]'s plane, in (0, 1]. Default 0.8 (tangents within
+    /// ≈ 37° of vertical). 0.15 (within ≈ 81°) takes the MKPs' pitch bias on kitti-mini 00 against `gicp` from
+    /// −0.0155° to −0.0017° per pair and on the simulated drives to ≤ 0.0014°, but adds noise: the shipped
+    /// model's recipe trained on it drifts more (docs/frontend.md, "The slide's steepness bound").
+    pub slide_steepness: f32,
 }
+
+/// [`FrontEndConfig::slide_steepness`] of sessions 9–13, when it was a constant: what a dataset header or a model
+/// config without the setting was slid at (also today's default).
+pub const LEGACY_SLIDE_STEEPNESS: f32 = 0.8;
 
 /// What "level" means for [`FrontEndConfig::vertical_slide`]: the slide moves the frame-(i+1) point along its
 /// column tangent until its height above this plane (of scan i+1) equals the height of the frame-i point above the
@@ -230,11 +241,17 @@ fn plane_tls<'a>(points: impl Iterator<Item = &'a [f64; 3]>) -> Option<(Vector3<
 
 /// The vertical slide of one MKP: `xb` (scan i+1) moves along its column tangent `t` until its height above the
 /// plane of scan i+1 equals that of `xa` above the plane of scan i (`heights`); unchanged unless `t` is steep
-/// against the plane of scan i+1 (|cos| > [`STEEP_TANGENT_Z`]).
-fn slide(xa: [f32; 3], xb: [f32; 3], t: [f32; 3], heights: (GroundPlane, GroundPlane)) -> [f32; 3] {
+/// against the plane of scan i+1 (|cos| > `steepness`, [`FrontEndConfig::slide_steepness`]).
+fn slide(
+    xa: [f32; 3],
+    xb: [f32; 3],
+    t: [f32; 3],
+    heights: (GroundPlane, GroundPlane),
+    steepness: f32,
+) -> [f32; 3] {
     let (pa, pb) = heights;
     let along = pb.normal[0] * t[0] + pb.normal[1] * t[1] + pb.normal[2] * t[2];
-    if along.abs() <= STEEP_TANGENT_Z {
+    if along.abs() <= steepness {
         return xb;
     }
     let k = (pa.height_m(xa) - pb.height_m(xb)) / along;
@@ -267,6 +284,9 @@ impl FrontEndConfig {
             rows_per_pair: ROWS_PER_PAIR,
             vertical_slide: false,
             slide_reference: SlideReference::Ground,
+            // 0.8 rather than 0.15, which meets the pitch target: the model trained on MKPs slid at 0.15
+            // drifted more than the one trained at 0.8 (docs/frontend.md, "The slide's steepness bound").
+            slide_steepness: 0.8,
         };
         match preset {
             // Sigma 0.7 rather than lodo-keypoints' 0.8: with the ground masked out (about half the valid pixels)
@@ -439,6 +459,12 @@ impl FrameProcessor {
     pub fn new(config: FrontEndConfig) -> Result<Self> {
         if config.rows_per_pair == 0 {
             return Err(MkpError::InvalidConfig("rows_per_pair = 0".into()));
+        }
+        if !(config.slide_steepness > 0.0 && config.slide_steepness <= 1.0) {
+            return Err(MkpError::InvalidConfig(format!(
+                "slide_steepness = {}: must be in (0, 1] (|cos| between a column tangent and the plane's normal)",
+                config.slide_steepness
+            )));
         }
         if let Some(g) = config.exclude_ground.segmentation() {
             g.validate()?;
@@ -615,9 +641,6 @@ fn column_tangent(image: &RangeImage, points: &[[f32; 4]], row: usize, col: usiz
     if n > 1e-6 { [d[0] / n, d[1] / n, d[2] / n] } else { [0.0; 3] }
 }
 
-/// Cosine to the vertical above which a column tangent counts as steep for [`FrontEndConfig::vertical_slide`].
-pub const STEEP_TANGENT_Z: f32 = 0.8;
-
 /// Counters of one pair.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct PairStats {
@@ -729,7 +752,7 @@ pub fn match_frames(
         if config.vertical_slide
             && let Some(t) = next.keypoint_tangent.get(b)
         {
-            xb = slide(xa, xb, *t, heights);
+            xb = slide(xa, xb, *t, heights, config.slide_steepness);
         }
         mkps.rows.push([xa[0], xa[1], xa[2], xb[0], xb[1], xb[2]]);
         mkps.info.push(MkpInfo {
@@ -886,17 +909,35 @@ mod tests {
     }
 
     #[test]
+    fn a_steepness_bound_outside_0_1_is_refused() {
+        for bad in [0.0, -0.5, 1.5, f32::NAN] {
+            let config = FrontEndConfig { slide_steepness: bad, ..FrontEndConfig::default() };
+            assert!(
+                matches!(FrameProcessor::new(config), Err(MkpError::InvalidConfig(m)) if m.contains("slide_steepness"))
+            );
+        }
+        assert!(
+            FrameProcessor::new(FrontEndConfig { slide_steepness: 1.0, ..FrontEndConfig::default() }).is_ok()
+        );
+    }
+
+    #[test]
     fn the_slide_levels_against_the_planes_and_reduces_to_the_sensor_slide_without_them() {
         let (xa, xb, t) = ([20.0, 1.0, -0.50], [19.2, 1.0, -0.62], [0.0, 0.0, 1.0]);
         let level = (GroundPlane::SENSOR_LEVEL, GroundPlane::SENSOR_LEVEL);
-        assert_eq!(slide(xa, xb, t, level), [19.2, 1.0, -0.50]);
-        // A tangent that is not steep: the point stays.
-        assert_eq!(slide(xa, xb, [0.8, 0.0, 0.6], level), xb);
+        assert_eq!(slide(xa, xb, t, level, 0.15), [19.2, 1.0, -0.50]);
+        // A tangent that is not steep enough: the point stays. 0.6 is steep enough for a bound of 0.15, not for the
+        // default 0.8.
+        let shallow = [0.8, 0.0, 0.6];
+        assert_eq!(slide(xa, xb, shallow, level, FrontEndConfig::default().slide_steepness), xb);
+        let slid = slide(xa, xb, shallow, level, 0.15);
+        assert!((slid[2] - xa[2]).abs() < 1e-6 && (slid[0] - (xb[0] + 0.16)).abs() < 1e-5, "{slid:?}");
+        assert_eq!(slide(xa, xb, [0.99, 0.0, 0.141], level, 0.15), xb);
         // The sensor climbs 6 mm in its own frame between the scans (pitched mount): the planes say so.
         let plane_a =
             GroundPlane { normal: [-0.0082, 0.0, 0.99997], offset_m: 1.75, n_points: 500, rms_m: 0.01 };
         let plane_b = GroundPlane { offset_m: 1.75 + 0.0082 * 0.8, ..plane_a };
-        let slid = slide(xa, xb, t, (plane_a, plane_b));
+        let slid = slide(xa, xb, t, (plane_a, plane_b), 0.15);
         assert!((plane_b.height_m(slid) - plane_a.height_m(xa)).abs() < 1e-5);
         assert!(
             (slid[0] - xb[0]).abs() < 1e-6 && (slid[1] - xb[1]).abs() < 1e-6,

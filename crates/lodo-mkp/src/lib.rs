@@ -24,12 +24,14 @@ mod error;
 mod frontend;
 mod mkps;
 
-pub use dataset::{PairStatus, SequenceDataset, made_with_vertical_slide, slide_reference_of};
+pub use dataset::{
+    PairStatus, SequenceDataset, made_with_vertical_slide, slide_reference_of, slide_steepness_of,
+};
 pub use error::MkpError;
 pub use frontend::{
     FrameFeatures, FrameProcessor, FrameStatus, FrameTiming, FrontEnd, FrontEndConfig, GroundExclusion,
-    GroundPlane, NoEstimate, PairFrame, PairOutcome, PairResult, PairStats, Preset, SlideReference,
-    match_frames,
+    GroundPlane, LEGACY_SLIDE_STEEPNESS, NoEstimate, PairFrame, PairOutcome, PairResult, PairStats, Preset,
+    SlideReference, match_frames,
 };
 pub use lodo_keypoints::opencv_single_threaded;
 pub use lodo_range::{GroundConfig, Sensor};

@@ -93,6 +93,16 @@ pub struct InputConfig {
     /// written before session 11, whose slide was the sensor's (= `sensor`).
     #[serde(default = "legacy_slide_reference")]
     pub slide_reference: lodo_mkp::SlideReference,
+    /// How steep a surface the training MKPs' slide moved points on (`lodo_mkp::FrontEndConfig::slide_steepness`,
+    /// set by `lodo train` like [`Self::vertical_slide`]); inference slides the same way. Missing in `config.json`
+    /// files written before session 14, whose slide had `lodo_mkp::LEGACY_SLIDE_STEEPNESS` built in.
+    #[serde(default = "legacy_slide_steepness")]
+    pub slide_steepness: f32,
+}
+
+/// [`InputConfig::slide_steepness`] of a `config.json` without the field.
+fn legacy_slide_steepness() -> f32 {
+    lodo_mkp::LEGACY_SLIDE_STEEPNESS
 }
 
 /// [`InputConfig::slide_reference`] of a `config.json` without the field.
@@ -351,6 +361,7 @@ impl Default for InputConfig {
             diff_scale_m: 1.0,
             vertical_slide: false,
             slide_reference: lodo_mkp::SlideReference::default(),
+            slide_steepness: lodo_mkp::FrontEndConfig::default().slide_steepness,
         }
     }
 }

@@ -37,6 +37,8 @@ pub struct MkpSequence {
     pub vertical_slide: bool,
     /// What that slide levelled against ([`lodo_mkp::slide_reference_of`]).
     pub slide_reference: lodo_mkp::SlideReference,
+    /// How steep a surface that slide moved points on ([`lodo_mkp::slide_steepness_of`]).
+    pub slide_steepness: f32,
 }
 
 impl MkpSequence {
@@ -166,6 +168,9 @@ pub fn load_sequence(path: &Path) -> Result<MkpSequence> {
         slide_reference: metadata
             .as_ref()
             .map_or(lodo_mkp::SlideReference::Sensor, lodo_mkp::slide_reference_of),
+        slide_steepness: metadata
+            .as_ref()
+            .map_or(lodo_mkp::LEGACY_SLIDE_STEEPNESS, lodo_mkp::slide_steepness_of),
     };
     if seq.mkps.iter().any(|v| !v.is_finite()) {
         return Err(ModelError::dataset(path, "mkps holds non-finite values"));
@@ -293,6 +298,7 @@ pub fn synthetic_sequence(spec: &SyntheticSpec) -> MkpSequence {
         next_from_prev: Vec::with_capacity(spec.pairs),
         vertical_slide: false,
         slide_reference: lodo_mkp::SlideReference::default(),
+        slide_steepness: lodo_mkp::FrontEndConfig::default().slide_steepness,
     };
     let gauss = |rng: &mut rand_chacha::ChaCha8Rng, s: f64| -> f64 {
         // Box–Muller.

@@ -124,7 +124,7 @@ pub use error::{LodoError, Result};
 pub use lodo_mkp;
 pub use lodo_model;
 pub use lodo_register;
-pub use method::Method;
+pub use method::{Method, Slide};
 
 use estimate::{
     CachedLodonetEstimator, ConstantMotion, Estimator, HybridEstimator, IcpEstimator, LodonetEstimator,
@@ -308,7 +308,7 @@ fn front_end(
         Some(c) => c.clone(),
         None => {
             let mut c = method.default_front_end().unwrap_or_default();
-            (c.vertical_slide, c.slide_reference) = method.slide(model.map(|m| &m.config().model.input));
+            method.slide(model.map(|m| &m.config().model.input)).apply(&mut c);
             c
         }
     };

@@ -31,6 +31,27 @@ pub enum Method {
     CvPrior,
 }
 
+/// The vertical slide a method uses ([`Method::slide`]): [`FrontEndConfig::vertical_slide`],
+/// [`FrontEndConfig::slide_reference`] and [`FrontEndConfig::slide_steepness`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Slide {
+    /// Slide at all.
+    pub on: bool,
+    /// The plane it levels against.
+    pub reference: SlideReference,
+    /// The least steepness of a surface it moves points on.
+    pub steepness: f32,
+}
+
+impl Slide {
+    /// Set these three fields of `config`.
+    pub fn apply(self, config: &mut FrontEndConfig) {
+        config.vertical_slide = self.on;
+        config.slide_reference = self.reference;
+        config.slide_steepness = self.steepness;
+    }
+}
+
 impl Method {
     /// Every method, in the order above.
     pub const ALL: [Method; 9] = [
@@ -112,17 +133,24 @@ impl Method {
         if self == Self::Lodonet { trained } else { SlideReference::default() }
     }
 
-    /// The vertical slide and its plane the method uses unless told otherwise, given what is known of its model
-    /// (`trained`: its [`lodo_model::config::InputConfig`], `None` without a model): with a model
-    /// [`Self::model_vertical_slide`] and [`Self::model_slide_reference`], without one
-    /// [`Self::default_vertical_slide`] against the ground.
-    pub fn slide(self, trained: Option<&lodo_model::config::InputConfig>) -> (bool, SlideReference) {
+    /// The vertical slide, its plane and its steepness bound the method uses unless told otherwise, given what is
+    /// known of its model (`trained`: its [`lodo_model::config::InputConfig`], `None` without a model): with a
+    /// model [`Self::model_vertical_slide`] and [`Self::model_slide_reference`], `lodonet` at its training MKPs'
+    /// steepness bound; without one [`Self::default_vertical_slide`] against the ground; otherwise the front end's
+    /// default bound.
+    pub fn slide(self, trained: Option<&lodo_model::config::InputConfig>) -> Slide {
+        let default_steepness = FrontEndConfig::default().slide_steepness;
         match trained {
-            Some(input) => (
-                self.model_vertical_slide(input.vertical_slide),
-                self.model_slide_reference(input.slide_reference),
-            ),
-            None => (self.default_vertical_slide(), SlideReference::default()),
+            Some(input) => Slide {
+                on: self.model_vertical_slide(input.vertical_slide),
+                reference: self.model_slide_reference(input.slide_reference),
+                steepness: if self == Self::Lodonet { input.slide_steepness } else { default_steepness },
+            },
+            None => Slide {
+                on: self.default_vertical_slide(),
+                reference: SlideReference::default(),
+                steepness: default_steepness,
+            },
         }
     }
 
@@ -202,13 +230,21 @@ mod tests {
         let mut input = fast.model.input;
         input.vertical_slide = false;
         input.slide_reference = SlideReference::Sensor;
-        // lodonet as its model was trained, lodonet-kabsch always slides against the ground.
-        assert_eq!(Method::Lodonet.slide(Some(&input)), (false, SlideReference::Sensor));
-        assert_eq!(Method::LodonetKabsch.slide(Some(&input)), (true, SlideReference::Ground));
+        input.slide_steepness = lodo_mkp::LEGACY_SLIDE_STEEPNESS;
+        let default_steepness = FrontEndConfig::default().slide_steepness;
+        let slide = |on, reference, steepness| Slide { on, reference, steepness };
+        // lodonet as its model was trained, lodonet-kabsch always slides against the ground at the front end's
+        // default bound.
+        let legacy = lodo_mkp::LEGACY_SLIDE_STEEPNESS;
+        assert_eq!(Method::Lodonet.slide(Some(&input)), slide(false, SlideReference::Sensor, legacy));
+        assert_eq!(
+            Method::LodonetKabsch.slide(Some(&input)),
+            slide(true, SlideReference::Ground, default_steepness)
+        );
         input.vertical_slide = true;
-        assert_eq!(Method::Lodonet.slide(Some(&input)), (true, SlideReference::Sensor));
+        assert_eq!(Method::Lodonet.slide(Some(&input)), slide(true, SlideReference::Sensor, legacy));
         // Without a model: the method's own default.
-        assert_eq!(Method::Lodonet.slide(None), (false, SlideReference::Ground));
-        assert_eq!(Method::LodonetKabsch.slide(None), (true, SlideReference::Ground));
+        assert_eq!(Method::Lodonet.slide(None), slide(false, SlideReference::Ground, default_steepness));
+        assert_eq!(Method::LodonetKabsch.slide(None), slide(true, SlideReference::Ground, default_steepness));
     }
 }

@@ -46,19 +46,23 @@ pub struct Args {
     /// front-end stages).
     #[arg(long, default_value_t = 2)]
     jobs: usize,
-    /// Slide MKPs on steep surfaces to the height of their frame-i point (`FrontEndConfig::vertical_slide`, the
-    /// front end of `lodonet-kabsch`; docs/frontend.md).
-    #[arg(long)]
-    vertical_slide: bool,
-    /// What the vertical slide levels against: `ground` (each scan's fitted ground plane) or `sensor` (the
-    /// LiDAR's xy plane, the slide before session 11).
-    #[arg(long, default_value = "ground", requires = "vertical_slide")]
-    slide_reference: lodo_mkp::SlideReference,
+    #[command(flatten)]
+    slide: super::SlideArgs,
 }
 
 /// The manifest's `slide_reference`: the plane's name with the slide, `null` without.
 fn slide_reference(args: &Args) -> serde_json::Value {
-    slide_value(args.vertical_slide, args.slide_reference)
+    slide_value(args.slide.vertical_slide, args.slide.slide_reference)
+}
+
+/// The manifest's `slide_steepness` (`config`: this run's front end): the bound with the slide, `null` without.
+fn slide_steepness(config: &FrontEndConfig) -> serde_json::Value {
+    if config.vertical_slide { steepness_value(config.slide_steepness) } else { serde_json::Value::Null }
+}
+
+/// An `f32` as the JSON number it reads as (`0.15`, not the `f64` `0.15000000596046448` it widens to).
+fn steepness_value(v: f32) -> serde_json::Value {
+    v.to_string().parse::<f64>().map_or(serde_json::Value::Null, serde_json::Value::from)
 }
 
 fn slide_value(slide: bool, reference: lodo_mkp::SlideReference) -> serde_json::Value {
@@ -166,11 +170,7 @@ pub fn run(args: Args) -> Result<()> {
             SensorModel::BUILT_IN.join(", ")
         )
     })?;
-    let config = FrontEndConfig {
-        vertical_slide: args.vertical_slide,
-        slide_reference: args.slide_reference,
-        ..FrontEndConfig::preset(preset).with_sensor(&range_sensor)
-    };
+    let config = args.slide.apply(FrontEndConfig::preset(preset).with_sensor(&range_sensor));
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     lodo_mkp::opencv_single_threaded();
     let mut jobs = Vec::new();
@@ -185,7 +185,7 @@ pub fn run(args: Args) -> Result<()> {
         let recipe = WorldRecipe::new(val_seed(args.seed), k, &base);
         jobs.push(Job { name: format!("v{k:03}"), recipe, frames: args.val_frames });
     }
-    check_existing_manifest(&args, preset, &base.name)?;
+    check_existing_manifest(&args, &config, preset, &base.name)?;
     let path_of = |name: &str| args.out.join(format!("{name}.safetensors"));
     let (done, todo): (Vec<&Job>, Vec<&Job>) = jobs.iter().partition(|j| path_of(&j.name).is_file());
     if !done.is_empty() {
@@ -255,8 +255,9 @@ pub fn run(args: Args) -> Result<()> {
         "val_frames": args.val_frames,
         "sensor": base.name,
         "preset": preset.to_string(),
-        "vertical_slide": args.vertical_slide,
+        "vertical_slide": args.slide.vertical_slide,
         "slide_reference": slide_reference(&args),
+        "slide_steepness": slide_steepness(&config),
         "train": train,
         "val": val,
         "worlds": jobs.iter().map(|j| serde_json::json!({
@@ -283,7 +284,7 @@ pub fn run(args: Args) -> Result<()> {
 
 /// A rerun into a folder keeps its finished worlds, so they must have been made with the same settings: compare
 /// the folder's `corpus.json` (if any) with this run's.
-fn check_existing_manifest(args: &Args, preset: Preset, sensor: &str) -> Result<()> {
+fn check_existing_manifest(args: &Args, config: &FrontEndConfig, preset: Preset, sensor: &str) -> Result<()> {
     let path = args.out.join("corpus.json");
     let Ok(text) = std::fs::read_to_string(&path) else { return Ok(()) };
     let old: serde_json::Value =
@@ -295,15 +296,19 @@ fn check_existing_manifest(args: &Args, preset: Preset, sensor: &str) -> Result<
         ("val_frames", serde_json::json!(args.val_frames)),
         ("sensor", serde_json::json!(sensor)),
         ("preset", serde_json::json!(preset.to_string())),
-        ("vertical_slide", serde_json::json!(args.vertical_slide)),
+        ("vertical_slide", serde_json::json!(args.slide.vertical_slide)),
         ("slide_reference", slide_reference(args)),
+        ("slide_steepness", slide_steepness(config)),
     ];
     let old_slide = old.get("vertical_slide").and_then(serde_json::Value::as_bool).unwrap_or(false);
     for (key, want) in &now {
         // Manifests written before `vertical_slide` existed were made without it, those before `slide_reference`
-        // existed (session 11) slid against the sensor's plane.
+        // existed (session 11) slid against the sensor's plane, those before `slide_steepness` (session 14) at the
+        // bound then built in.
         let have = old.get(*key).cloned().unwrap_or_else(|| match *key {
             "slide_reference" => slide_value(old_slide, lodo_mkp::SlideReference::Sensor),
+            "slide_steepness" if old_slide => steepness_value(lodo_mkp::LEGACY_SLIDE_STEEPNESS),
+            "slide_steepness" => serde_json::Value::Null,
             _ => serde_json::Value::Bool(false),
         });
         if &have != want {

@@ -34,6 +34,37 @@ pub struct KittiCorrection {
     pub kitti_vertical_correction_deg: f64,
 }
 
+/// `--vertical-slide [--slide-reference PLANE] [--slide-steepness COS]`: the front end's vertical slide, for the
+/// commands that make MKP datasets (`lodo preprocess`, `lodo corpus`).
+#[derive(clap::Args, Clone, Copy, Debug)]
+pub struct SlideArgs {
+    /// Slide MKPs on steep surfaces to the height of their frame-i point (`FrontEndConfig::vertical_slide`, against
+    /// the MKPs' pitch bias: the front end of the shipped model and of `lodonet-kabsch`; docs/frontend.md).
+    #[arg(long)]
+    pub vertical_slide: bool,
+    /// What the vertical slide levels against: `ground` (each scan's fitted ground plane) or `sensor` (the
+    /// LiDAR's xy plane, the slide before session 11).
+    #[arg(long, default_value = "ground", requires = "vertical_slide")]
+    pub slide_reference: lodo_mkp::SlideReference,
+    /// The least steepness of a surface the slide moves points on: |cos| of the angle between a point's column
+    /// tangent and the plane's normal, in (0, 1] (`FrontEndConfig::slide_steepness`). Default: the front end's,
+    /// 0.8 (about 37° from vertical); 0.15 slides shallower surfaces too (docs/frontend.md).
+    #[arg(long, requires = "vertical_slide")]
+    pub slide_steepness: Option<f32>,
+}
+
+impl SlideArgs {
+    /// `config` with these slide settings.
+    pub fn apply(&self, config: lodo_mkp::FrontEndConfig) -> lodo_mkp::FrontEndConfig {
+        lodo_mkp::FrontEndConfig {
+            vertical_slide: self.vertical_slide,
+            slide_reference: self.slide_reference,
+            slide_steepness: self.slide_steepness.unwrap_or(config.slide_steepness),
+            ..config
+        }
+    }
+}
+
 impl KittiCorrection {
     /// Open sequence `id` of the dataset at `root` with the correction applied to every scan it reads.
     pub fn open(&self, root: &std::path::Path, id: &str) -> anyhow::Result<lodo_kitti::Sequence> {

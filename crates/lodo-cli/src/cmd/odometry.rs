@@ -118,6 +118,11 @@ pub struct Args {
     /// config.json's `input.slide_reference`), else ground.
     #[arg(long)]
     slide_reference: Option<lodo_mkp::SlideReference>,
+    /// MKP methods with the slide: the least steepness of a surface it moves points on, |cos| between a point's
+    /// column tangent and the plane's normal (`FrontEndConfig::slide_steepness`). Default: for lodonet as its
+    /// model was trained (its config.json's `input.slide_steepness`), else the front end's.
+    #[arg(long)]
+    slide_steepness: Option<f32>,
     #[command(flatten)]
     correction: super::KittiCorrection,
     /// Print one line per pair.
@@ -193,6 +198,7 @@ fn check_options(args: &Args) -> Result<()> {
     given("--sensor", args.sensor.is_some(), m.uses_front_end())?;
     given("--vertical-slide", args.vertical_slide.is_some(), m.uses_front_end())?;
     given("--slide-reference", args.slide_reference.is_some(), m.uses_front_end())?;
+    given("--slide-steepness", args.slide_steepness.is_some(), m.uses_front_end())?;
     given("--irls-kernel-m", args.irls_kernel_m.is_some(), m == Method::LodonetKabsch)?;
     given("--mirror-average", args.mirror_average.is_some(), m.uses_model())?;
     given(
@@ -214,23 +220,29 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
         Some(dir) => ModelSource::Dir(dir.clone()),
         None => ModelSource::Shipped,
     });
-    // The vertical slide and its plane: as told, else the method's default; lodonet's follow its model's training
-    // MKPs (its config.json, read once).
+    // The vertical slide, its plane and its steepness bound: as told, else the method's default; lodonet's follow
+    // its model's training MKPs (its config.json, read once).
     let model_input = model.as_ref().map(ModelSource::config).transpose()?.map(|c| c.model.input);
-    let (default_slide, default_reference) = method.slide(model_input.as_ref());
-    let vertical_slide = args.vertical_slide.unwrap_or(default_slide);
-    let slide_reference = args.slide_reference.unwrap_or(default_reference);
-    if args.slide_reference.is_some() && !vertical_slide {
-        anyhow::bail!(
-            "--slide-reference is only used with the vertical slide, which {method:?} does not use here"
-        );
+    let default = method.slide(model_input.as_ref());
+    let slide = lodo::Slide {
+        on: args.vertical_slide.unwrap_or(default.on),
+        reference: args.slide_reference.unwrap_or(default.reference),
+        steepness: args.slide_steepness.unwrap_or(default.steepness),
+    };
+    for (flag, given) in [
+        ("--slide-reference", args.slide_reference.is_some()),
+        ("--slide-steepness", args.slide_steepness.is_some()),
+    ] {
+        if given && !slide.on {
+            anyhow::bail!("{flag} is only used with the vertical slide, which {method:?} does not use here");
+        }
     }
     let sensor = lodo_mkp::Sensor::by_name(args.sensor.as_deref().unwrap_or("hdl64e"))?;
     let mut config = OdometryConfig {
-        front_end: method.uses_front_end().then(|| FrontEndConfig {
-            vertical_slide,
-            slide_reference,
-            ..FrontEndConfig::preset(preset).with_sensor(&sensor)
+        front_end: method.uses_front_end().then(|| {
+            let mut c = FrontEndConfig::preset(preset).with_sensor(&sensor);
+            slide.apply(&mut c);
+            c
         }),
         ransac: RansacConfig { threshold_m: args.ransac_threshold_m, ..RansacConfig::default() },
         icp: icp_config(args),
@@ -286,6 +298,7 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
         {
             anyhow::bail!("{}: made for the {have} sensor, not {sensor}", path.display());
         }
+        let (vertical_slide, slide_reference) = (slide.on, slide.reference);
         let cached_slide = lodo_mkp::made_with_vertical_slide(&data.metadata);
         if cached_slide != vertical_slide {
             anyhow::bail!(
@@ -301,6 +314,15 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
                 "{}: slid against the {cached_reference} plane, but {method:?} slides against the {slide_reference} \
                  plane here (make the cache with `lodo preprocess --vertical-slide --slide-reference \
                  {slide_reference}` or pass --slide-reference {cached_reference})",
+                path.display()
+            );
+        }
+        let (cached_steepness, steepness) = (lodo_mkp::slide_steepness_of(&data.metadata), slide.steepness);
+        if vertical_slide && cached_steepness != steepness {
+            anyhow::bail!(
+                "{}: slid at steepness {cached_steepness}, but {method:?} slides at {steepness} here (make the cache \
+                 with `lodo preprocess --vertical-slide --slide-steepness {steepness}` or pass --slide-steepness \
+                 {cached_steepness})",
                 path.display()
             );
         }

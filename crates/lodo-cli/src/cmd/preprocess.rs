@@ -32,14 +32,8 @@ pub struct Args {
     /// Recompute sequences whose file already exists.
     #[arg(long)]
     force: bool,
-    /// Slide MKPs on steep surfaces to the height of their frame-i point (`FrontEndConfig::vertical_slide`; an
-    /// experiment against the MKPs' pitch bias, docs/frontend.md).
-    #[arg(long)]
-    vertical_slide: bool,
-    /// What the vertical slide levels against: `ground` (each scan's fitted ground plane) or `sensor` (the
-    /// LiDAR's xy plane, the slide before session 11).
-    #[arg(long, default_value = "ground", requires = "vertical_slide")]
-    slide_reference: lodo_mkp::SlideReference,
+    #[command(flatten)]
+    slide: super::SlideArgs,
 }
 
 /// Frames processed together (bounded memory: features of one chunk are held at once).
@@ -49,11 +43,7 @@ const CHUNK: usize = 64;
 pub fn run(args: Args) -> Result<()> {
     let preset = args.preset;
     let sensor = lodo_mkp::Sensor::by_name(&args.sensor)?;
-    let config = FrontEndConfig {
-        vertical_slide: args.vertical_slide,
-        slide_reference: args.slide_reference,
-        ..FrontEndConfig::preset(preset).with_sensor(&sensor)
-    };
+    let config = args.slide.apply(FrontEndConfig::preset(preset).with_sensor(&sensor));
     let ids = args.data.ids()?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     lodo_mkp::opencv_single_threaded();

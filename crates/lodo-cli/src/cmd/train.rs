@@ -168,6 +168,22 @@ pub fn run(args: Args) -> Result<()> {
             other.join(", ")
         );
         config.model.input.slide_reference = first.slide_reference;
+        let other: Vec<&str> = train_seqs
+            .iter()
+            .chain(&val_seqs)
+            .filter(|s| s.slide_steepness != first.slide_steepness)
+            .map(|s| s.name.as_str())
+            .collect();
+        anyhow::ensure!(
+            other.is_empty(),
+            "the sequences of {} were slid with different steepness bounds ({} at {}, {} not): make them all with \
+             the same front end",
+            data_dir.display(),
+            first.name,
+            first.slide_steepness,
+            other.join(", ")
+        );
+        config.model.input.slide_steepness = first.slide_steepness;
     }
     let data = TrainData { train: &train_seqs, val: &val_seqs };
     let summary = train(&out, &data, &config, &mut Bar { bar: None })?;

@@ -1,6 +1,6 @@
 //! `lodo mkp-floor --reference` from the outside on a tiny simulated sequence: the ground truth given as the
 //! reference reproduces the floor against the cache's own ground truth, and a reference of the wrong length or
-//! without `--kitti` is refused, naming the problem.
+//! without `--kitti` is refused, naming the problem, as is `--kitti` without a reference.
 #![allow(clippy::unwrap_used)]
 
 mod common;
@@ -57,6 +57,14 @@ fn the_ground_truth_as_reference_gives_the_same_floor() {
     let no_kitti = floor(&[]);
     assert!(!no_kitti.status.success());
     assert!(String::from_utf8_lossy(&no_kitti.stderr).contains("--kitti"));
+    // `--kitti` without a reference would be unused: refused too.
+    let unused = lodo()
+        .args(["mkp-floor", "--sequences", "00", "--kitti", kitti, "--data"])
+        .arg(&cache)
+        .output()
+        .unwrap();
+    assert!(!unused.status.success());
+    assert!(String::from_utf8_lossy(&unused.stderr).contains("--reference"));
     // One pose short: an error naming the file and both counts.
     let poses = std::fs::read_to_string(reference.join("00.txt")).unwrap();
     let short: Vec<&str> = poses.lines().take(5).collect();

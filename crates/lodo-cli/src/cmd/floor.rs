@@ -39,8 +39,8 @@ pub struct Args {
     #[arg(long, requires = "kitti")]
     reference: Option<PathBuf>,
     /// The KITTI dataset root the cache was made from (its `sequences/XX/calib.txt` takes `--reference` to the
-    /// LiDAR frame).
-    #[arg(long)]
+    /// LiDAR frame). Only with `--reference`.
+    #[arg(long, requires = "reference")]
     kitti: Option<PathBuf>,
 }
 

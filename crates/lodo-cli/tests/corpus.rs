@@ -119,6 +119,28 @@ fn corpus_is_deterministic_resumable_and_trains_the_network_methods() {
     assert!(!mixed.status.success());
     let err = String::from_utf8_lossy(&mixed.stderr);
     assert!(err.contains("slide_steepness") && err.contains("0.15"), "{err}");
+    // Datasets slid at two bounds do not train one model.
+    let steep = dir.path().join("steep");
+    ok(lodo()
+        .args(["corpus", "--worlds", "1", "--val-worlds", "1", "--frames", "5", "--val-frames", "4"])
+        .args(["--vertical-slide", "--slide-steepness", "0.15", "--out"])
+        .arg(&steep)
+        .output()
+        .unwrap());
+    let two_bounds = dir.path().join("two-bounds");
+    std::fs::create_dir_all(&two_bounds).unwrap();
+    std::fs::copy(slid.join("t000.safetensors"), two_bounds.join("t000.safetensors")).unwrap();
+    std::fs::copy(steep.join("v000.safetensors"), two_bounds.join("v000.safetensors")).unwrap();
+    let mixed = lodo()
+        .args(["train", "--preset", "tiny", "--train", "t000", "--val", "v000", "--epochs", "1", "--data"])
+        .arg(&two_bounds)
+        .arg("--out")
+        .arg(dir.path().join("two-bounds-run"))
+        .output()
+        .unwrap();
+    assert!(!mixed.status.success());
+    let err = String::from_utf8_lossy(&mixed.stderr);
+    assert!(err.contains("different steepness bounds") && err.contains("v000"), "{err}");
 
     // Both network methods on a simulated sequence.
     let data = dir.path().join("data");

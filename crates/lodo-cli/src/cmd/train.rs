@@ -152,37 +152,31 @@ pub fn run(args: Args) -> Result<()> {
     );
     config.model.input.vertical_slide = !slid.is_empty();
     if let Some(first) = train_seqs.iter().chain(&val_seqs).find(|s| s.vertical_slide) {
-        let other: Vec<&str> = train_seqs
-            .iter()
-            .chain(&val_seqs)
-            .filter(|s| s.slide_reference != first.slide_reference)
-            .map(|s| s.name.as_str())
-            .collect();
+        // The sequences whose slide differs from the first one's in `differs`.
+        let other = |differs: &dyn Fn(&lodo_model::data::MkpSequence) -> bool| -> String {
+            let names: Vec<&str> =
+                train_seqs.iter().chain(&val_seqs).filter(|s| differs(s)).map(|s| s.name.as_str()).collect();
+            names.join(", ")
+        };
+        let planes = other(&|s| s.slide_reference != first.slide_reference);
         anyhow::ensure!(
-            other.is_empty(),
-            "the sequences of {} were slid against different planes ({} against the {}'s, {} not): make them all \
-             with the same front end",
+            planes.is_empty(),
+            "the sequences of {} were slid against different planes ({} against the {}'s, {planes} not): make them \
+             all with the same front end",
             data_dir.display(),
             first.name,
             first.slide_reference,
-            other.join(", ")
         );
-        config.model.input.slide_reference = first.slide_reference;
-        let other: Vec<&str> = train_seqs
-            .iter()
-            .chain(&val_seqs)
-            .filter(|s| s.slide_steepness != first.slide_steepness)
-            .map(|s| s.name.as_str())
-            .collect();
+        let bounds = other(&|s| s.slide_steepness != first.slide_steepness);
         anyhow::ensure!(
-            other.is_empty(),
-            "the sequences of {} were slid with different steepness bounds ({} at {}, {} not): make them all with \
-             the same front end",
+            bounds.is_empty(),
+            "the sequences of {} were slid with different steepness bounds ({} at {}, {bounds} not): make them all \
+             with the same front end",
             data_dir.display(),
             first.name,
             first.slide_steepness,
-            other.join(", ")
         );
+        config.model.input.slide_reference = first.slide_reference;
         config.model.input.slide_steepness = first.slide_steepness;
     }
     let data = TrainData { train: &train_seqs, val: &val_seqs };

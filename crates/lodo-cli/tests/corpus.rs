@@ -16,6 +16,17 @@ fn corpus(out: &Path) -> String {
         .unwrap())
 }
 
+/// `lodo corpus` of one training and one validation world into `out`, with `extra` flags.
+fn one_world_corpus(out: &Path, extra: &[&str]) -> std::process::Output {
+    lodo()
+        .args(["corpus", "--worlds", "1", "--val-worlds", "1", "--frames", "5", "--val-frames", "4"])
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn corpus_is_deterministic_resumable_and_trains_the_network_methods() {
     let dir = tempfile::tempdir().unwrap();
@@ -76,13 +87,7 @@ fn corpus_is_deterministic_resumable_and_trains_the_network_methods() {
     };
     assert!(!slide_of(&run));
     let slid = dir.path().join("slid");
-    ok(lodo()
-        .args(["corpus", "--worlds", "1", "--val-worlds", "1", "--frames", "5", "--val-frames", "4"])
-        .arg("--vertical-slide")
-        .arg("--out")
-        .arg(&slid)
-        .output()
-        .unwrap());
+    ok(one_world_corpus(&slid, &["--vertical-slide"]));
     let slid_run = dir.path().join("slid-run");
     ok(lodo()
         .args(["train", "--preset", "tiny", "--train", "t000", "--val", "v000", "--epochs", "1", "--data"])
@@ -96,12 +101,7 @@ fn corpus_is_deterministic_resumable_and_trains_the_network_methods() {
         serde_json::from_str(&std::fs::read_to_string(slid_run.join("config.json")).unwrap()).unwrap();
     assert_eq!(config["config"]["model"]["input"]["slide_reference"], "ground");
     // The same folder slid against the sensor's plane would mix two front ends: refused.
-    let mixed = lodo()
-        .args(["corpus", "--worlds", "1", "--val-worlds", "1", "--frames", "5", "--val-frames", "4"])
-        .args(["--vertical-slide", "--slide-reference", "sensor", "--out"])
-        .arg(&slid)
-        .output()
-        .unwrap();
+    let mixed = one_world_corpus(&slid, &["--vertical-slide", "--slide-reference", "sensor"]);
     assert!(!mixed.status.success());
     let err = String::from_utf8_lossy(&mixed.stderr);
     assert!(err.contains("slide_reference") && err.contains("\"ground\""), "{err}");
@@ -110,23 +110,13 @@ fn corpus_is_deterministic_resumable_and_trains_the_network_methods() {
     let default_steepness = f64::from(lodo_mkp::FrontEndConfig::default().slide_steepness);
     let recorded = config["config"]["model"]["input"]["slide_steepness"].as_f64().unwrap();
     assert!((recorded - default_steepness).abs() < 1e-6, "{recorded}");
-    let mixed = lodo()
-        .args(["corpus", "--worlds", "1", "--val-worlds", "1", "--frames", "5", "--val-frames", "4"])
-        .args(["--vertical-slide", "--slide-steepness", "0.15", "--out"])
-        .arg(&slid)
-        .output()
-        .unwrap();
+    let mixed = one_world_corpus(&slid, &["--vertical-slide", "--slide-steepness", "0.15"]);
     assert!(!mixed.status.success());
     let err = String::from_utf8_lossy(&mixed.stderr);
     assert!(err.contains("slide_steepness") && err.contains("0.15"), "{err}");
     // Datasets slid at two bounds do not train one model.
     let steep = dir.path().join("steep");
-    ok(lodo()
-        .args(["corpus", "--worlds", "1", "--val-worlds", "1", "--frames", "5", "--val-frames", "4"])
-        .args(["--vertical-slide", "--slide-steepness", "0.15", "--out"])
-        .arg(&steep)
-        .output()
-        .unwrap());
+    ok(one_world_corpus(&steep, &["--vertical-slide", "--slide-steepness", "0.15"]));
     let two_bounds = dir.path().join("two-bounds");
     std::fs::create_dir_all(&two_bounds).unwrap();
     std::fs::copy(slid.join("t000.safetensors"), two_bounds.join("t000.safetensors")).unwrap();

@@ -95,11 +95,10 @@ pub struct FrontEndConfig {
     /// Rows of the fixed-size tensor ([`ROWS_PER_PAIR`]).
     pub rows_per_pair: usize,
     /// Slide the frame-(i+1) point of an MKP on steep surfaces (its column tangent steeper than
-    /// [`Self::slide_steepness`]: walls, poles, trunks, embankments, car bodies) along that tangent to the height of
-    /// its frame-i point. Keypoints stay on their laser ring
-    /// while the car moves, so such a point sits higher (lower) on the surface than the physical point of frame i
-    /// when the car approaches (leaves) it: a vertical bias that becomes a pitch bias of every MKP method
-    /// (docs/frontend.md, "The MKPs' pitch bias"). "The same height" is measured against
+    /// [`Self::slide_steepness`]: walls, poles, trunks) along that tangent to the height of its frame-i point.
+    /// Keypoints stay on their laser ring while the car moves, so such a point sits higher (lower) on the surface
+    /// than the physical point of frame i when the car approaches (leaves) it: a vertical bias that becomes a pitch
+    /// bias of every MKP method (docs/frontend.md, "The MKPs' pitch bias"). "The same height" is measured against
     /// [`Self::slide_reference`]. Default: off (the network methods follow their model; `lodonet-kabsch` slides).
     pub vertical_slide: bool,
     /// The plane the vertical slide levels against. Default [`SlideReference::Ground`].

@@ -50,9 +50,10 @@ pub struct Args {
     slide: super::SlideArgs,
 }
 
-/// The manifest's `slide_reference`: the plane's name with the slide, `null` without.
-fn slide_reference(args: &Args) -> serde_json::Value {
-    slide_value(args.slide.vertical_slide, args.slide.slide_reference)
+/// The manifest's `slide_reference` (`config`: this run's front end): the plane's name with the slide, `null`
+/// without.
+fn slide_reference(config: &FrontEndConfig) -> serde_json::Value {
+    slide_value(config.vertical_slide, config.slide_reference)
 }
 
 /// The manifest's `slide_steepness` (`config`: this run's front end): the bound with the slide, `null` without.
@@ -255,8 +256,8 @@ pub fn run(args: Args) -> Result<()> {
         "val_frames": args.val_frames,
         "sensor": base.name,
         "preset": preset.to_string(),
-        "vertical_slide": args.slide.vertical_slide,
-        "slide_reference": slide_reference(&args),
+        "vertical_slide": config.vertical_slide,
+        "slide_reference": slide_reference(&config),
         "slide_steepness": slide_steepness(&config),
         "train": train,
         "val": val,
@@ -296,8 +297,8 @@ fn check_existing_manifest(args: &Args, config: &FrontEndConfig, preset: Preset,
         ("val_frames", serde_json::json!(args.val_frames)),
         ("sensor", serde_json::json!(sensor)),
         ("preset", serde_json::json!(preset.to_string())),
-        ("vertical_slide", serde_json::json!(args.slide.vertical_slide)),
-        ("slide_reference", slide_reference(args)),
+        ("vertical_slide", serde_json::json!(config.vertical_slide)),
+        ("slide_reference", slide_reference(config)),
         ("slide_steepness", slide_steepness(config)),
     ];
     let old_slide = old.get("vertical_slide").and_then(serde_json::Value::as_bool).unwrap_or(false);

@@ -54,14 +54,12 @@ pub struct SlideArgs {
 }
 
 impl SlideArgs {
-    /// `config` with these slide settings.
-    pub fn apply(&self, config: lodo_mkp::FrontEndConfig) -> lodo_mkp::FrontEndConfig {
-        lodo_mkp::FrontEndConfig {
-            vertical_slide: self.vertical_slide,
-            slide_reference: self.slide_reference,
-            slide_steepness: self.slide_steepness.unwrap_or(config.slide_steepness),
-            ..config
-        }
+    /// `config` with these slide settings (its own steepness bound unless one was given).
+    pub fn apply(&self, mut config: lodo_mkp::FrontEndConfig) -> lodo_mkp::FrontEndConfig {
+        let steepness = self.slide_steepness.unwrap_or(config.slide_steepness);
+        lodo::Slide { on: self.vertical_slide, reference: self.slide_reference, steepness }
+            .apply(&mut config);
+        config
     }
 }
 

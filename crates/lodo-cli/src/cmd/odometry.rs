@@ -298,27 +298,28 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
         {
             anyhow::bail!("{}: made for the {have} sensor, not {sensor}", path.display());
         }
-        let (vertical_slide, slide_reference) = (slide.on, slide.reference);
         let cached_slide = lodo_mkp::made_with_vertical_slide(&data.metadata);
-        if cached_slide != vertical_slide {
+        if cached_slide != slide.on {
             anyhow::bail!(
-                "{}: made with vertical_slide {cached_slide}, but {method:?} uses {vertical_slide} here (make the cache \
-                 with `lodo preprocess{}` or pass --vertical-slide {cached_slide})",
+                "{}: made with vertical_slide {cached_slide}, but {method:?} uses {} here (make the cache with `lodo \
+                 preprocess{}` or pass --vertical-slide {cached_slide})",
                 path.display(),
-                if vertical_slide { " --vertical-slide" } else { "" }
+                slide.on,
+                if slide.on { " --vertical-slide" } else { "" }
             );
         }
         let cached_reference = lodo_mkp::slide_reference_of(&data.metadata);
-        if vertical_slide && cached_reference != slide_reference {
+        if slide.on && cached_reference != slide.reference {
             anyhow::bail!(
-                "{}: slid against the {cached_reference} plane, but {method:?} slides against the {slide_reference} \
-                 plane here (make the cache with `lodo preprocess --vertical-slide --slide-reference \
-                 {slide_reference}` or pass --slide-reference {cached_reference})",
-                path.display()
+                "{}: slid against the {cached_reference} plane, but {method:?} slides against the {reference} plane \
+                 here (make the cache with `lodo preprocess --vertical-slide --slide-reference {reference}` or pass \
+                 --slide-reference {cached_reference})",
+                path.display(),
+                reference = slide.reference,
             );
         }
         let (cached_steepness, steepness) = (lodo_mkp::slide_steepness_of(&data.metadata), slide.steepness);
-        if vertical_slide && cached_steepness != steepness {
+        if slide.on && cached_steepness != steepness {
             anyhow::bail!(
                 "{}: slid at steepness {cached_steepness}, but {method:?} slides at {steepness} here (make the cache \
                  with `lodo preprocess --vertical-slide --slide-steepness {steepness}` or pass --slide-steepness \

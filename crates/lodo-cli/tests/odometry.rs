@@ -127,6 +127,30 @@ fn cv_prior_and_icp_on_a_simulated_pair_of_sequences() {
     }
 }
 
+/// A truncated scan in the middle of a sequence (read on the reader thread, one scan ahead of the estimation)
+/// stops the run with the file named, and no trajectory is written.
+#[test]
+fn a_truncated_scan_stops_the_run_and_names_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    simulate(&data, "0", "5");
+    let bad = data.join("sequences/00/velodyne/000003.bin");
+    let bytes = std::fs::read(&bad).unwrap();
+    std::fs::write(&bad, &bytes[..bytes.len() - 7]).unwrap();
+    let out = dir.path().join("icp.txt");
+    let run = lodo()
+        .args(["odometry", "--method", "icp-po2pl", "--sequence", "00", "--kitti"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(err.contains("000003.bin") && err.contains("not a multiple of 16"), "{err}");
+    assert!(!out.exists(), "a trajectory was written after a read error");
+}
+
 /// Every third frame of the real highway sequence 04 (≈ 3.9 m per pair, the first pair from a standing start):
 /// the hybrid's MKP guess reaches such a motion, and so does the ICP methods' GICP start stage (plain
 /// point-to-plane or point-to-point ICP from the standing-start guess stays stuck in the zero-motion minimum).

@@ -13,7 +13,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use lodo::{Method, ModelSource, OdometryConfig};
-use lodo_kitti::{Scan, Sequence};
+use lodo_kitti::Sequence;
 
 use super::scans::{DEFAULT_PERIOD_S, Scans, TrajectoryFormat, needs_kitti, write_trajectory};
 use lodo_mkp::FrontEndConfig;
@@ -370,7 +370,6 @@ pub fn run(args: Args) -> Result<()> {
     let mut no_estimate: Vec<(&str, usize)> = Vec::new();
     let mut degenerate = 0usize;
     let mut errors: Vec<(f64, f64)> = Vec::new();
-    let mut scan = Scan::default();
     // The scans' own times where there is one per scan and they increase (the library refuses times out of
     // order; `times.txt` is not checked when read), else KITTI's 10 Hz: the methods do not use them.
     let stamps_s = seq.stamps_s().filter(|s| {
@@ -378,18 +377,16 @@ pub fn run(args: Args) -> Result<()> {
             && s[..frames].iter().all(|t| t.is_finite())
             && s[..frames].windows(2).all(|w| w[0] < w[1])
     });
-    let (mut read_s, mut estimate_s) = (0.0, 0.0);
+    let mut estimate_s = 0.0;
     let started = Instant::now();
-    for i in 0..frames {
-        let t0 = Instant::now();
-        seq.read_into(i, &mut scan)?;
+    // Each scan is read on a thread of its own while the one before is estimated.
+    let read_s = seq.for_each_read_ahead(frames, |i, scan| {
         let t1 = Instant::now();
         let stamp_s = stamps_s.map_or(i as f64 * DEFAULT_PERIOD_S, |s| s[i]);
         let step = odometry.push(&scan.points, stamp_s).with_context(|| format!("frame {i}"))?;
         estimate_s += t1.elapsed().as_secs_f64();
-        read_s += (t1 - t0).as_secs_f64();
         bar.inc(1);
-        let Some(motion) = step.next_from_prev else { continue };
+        let Some(motion) = step.next_from_prev else { return Ok(()) };
         degenerate += usize::from(step.degenerate);
         if let Some(why) = &step.fell_back {
             if args.verbose {
@@ -413,7 +410,8 @@ pub fn run(args: Args) -> Result<()> {
                 ));
             }
         }
-    }
+        Ok(())
+    })?;
     bar.finish_and_clear();
     let wall_s = started.elapsed().as_secs_f64();
     let (out_poses, frame) = seq.output_poses(&world_from_lidar);
@@ -422,7 +420,8 @@ pub fn run(args: Args) -> Result<()> {
     let pairs = frames.saturating_sub(1);
     println!("method {:?}, {}: {frames} frames, {pairs} pairs", args.method, seq.label());
     println!(
-        "  speed: {:.1} frames/s end to end ({:.1} frames/s excluding scan reading; {:.1} ms/frame reading)",
+        "  speed: {:.1} frames/s end to end ({:.1} frames/s in the estimation alone; {:.1} ms/frame reading, on a \
+         reader thread one scan ahead)",
         frames as f64 / wall_s,
         frames as f64 / estimate_s.max(1e-9),
         read_s / frames.max(1) as f64 * 1e3

@@ -73,6 +73,38 @@ impl Scans {
         }
     }
 
+    /// Call `f(index, scan)` for the first `frames` scans in order, each read on a reader thread while `f` works on
+    /// the one before (one scan ahead; the buffers go back to the reader). Returns the seconds the reader spent
+    /// reading. The first error, the reader's or `f`'s, stops both and is returned.
+    pub fn for_each_read_ahead(&self, frames: usize, mut f: impl FnMut(usize, &Scan) -> Result<()>) -> Result<f64> {
+        use std::sync::mpsc;
+        std::thread::scope(|s| {
+            let (full_tx, full_rx) = mpsc::sync_channel::<Result<(Scan, f64)>>(1);
+            let (empty_tx, empty_rx) = mpsc::channel::<Scan>();
+            s.spawn(move || {
+                for i in 0..frames {
+                    let mut scan = empty_rx.try_recv().unwrap_or_default();
+                    let started = std::time::Instant::now();
+                    let read = self.read_into(i, &mut scan).map(|()| (scan, started.elapsed().as_secs_f64()));
+                    let failed = read.is_err();
+                    // A closed channel means the caller stopped: nothing more to read.
+                    if full_tx.send(read).is_err() || failed {
+                        break;
+                    }
+                }
+            });
+            let mut read_s = 0.0;
+            for i in 0..frames {
+                let (scan, took_s) = full_rx.recv().context("the scan reader stopped")??;
+                read_s += took_s;
+                f(i, &scan)?;
+                // The reader is gone only after an error of its own, which the next recv reports.
+                let _ = empty_tx.send(scan);
+            }
+            Ok(read_s)
+        })
+    }
+
     /// Ground-truth LiDAR-frame poses (KITTI sequences with `poses/XX.txt` only).
     pub fn lidar_poses(&self) -> Option<Vec<Isometry3<f64>>> {
         match self {

@@ -29,7 +29,8 @@ pub struct Args {
     /// hdl64e, vlp16, vlp32c, hdl32e, os1-64 or os1-128.
     #[arg(long, default_value = "hdl64e")]
     sensor: String,
-    /// Recompute sequences whose file already exists.
+    /// Recompute sequences whose file already exists. Without it such a file is kept when it was made with this
+    /// run's settings (preset, sensor, front-end config, vertical correction) and is an error when it was not.
     #[arg(long)]
     force: bool,
     #[command(flatten)]
@@ -49,8 +50,34 @@ pub fn run(args: Args) -> Result<()> {
     lodo_mkp::opencv_single_threaded();
     for id in ids {
         let path = args.out.join(format!("{id}.safetensors"));
+        // What this run records in the file: an existing file is kept only if it says the same.
+        let made_with: Vec<(&str, String)> = vec![
+            ("sequence", id.clone()),
+            ("preset", preset.to_string()),
+            ("sensor", sensor.name.to_string()),
+            ("config", format!("{config:?}")),
+            ("kitti_vertical_correction_deg", args.data.correction.kitti_vertical_correction_deg.to_string()),
+        ];
         if path.exists() && !args.force {
-            println!("{id}: {} exists, skipped (use --force to recompute)", path.display());
+            let have = SequenceDataset::read(&path)
+                .with_context(|| {
+                    format!("{} exists but cannot be read: pass --force to remake it", path.display())
+                })?
+                .metadata;
+            let differ: Vec<&str> =
+                made_with.iter().filter(|(k, v)| have.get(*k) != Some(v)).map(|(k, _)| *k).collect();
+            if !differ.is_empty() {
+                anyhow::bail!(
+                    "{} was made with other settings than this run ({} differ): pass --force to remake it, or \
+                     choose another --out",
+                    path.display(),
+                    differ.join(", ")
+                );
+            }
+            println!(
+                "{id}: {} exists, made with these settings: skipped (--force recomputes)",
+                path.display()
+            );
             continue;
         }
         let seq = args.data.open(&id)?;
@@ -64,14 +91,7 @@ pub fn run(args: Args) -> Result<()> {
         bar.set_prefix(format!("seq {id}"));
         let start = Instant::now();
         let mut dataset = SequenceDataset::new(config.rows_per_pair, gt.is_some());
-        dataset.metadata.insert("sequence".into(), id.clone());
-        dataset.metadata.insert("preset".into(), preset.to_string());
-        dataset.metadata.insert("sensor".into(), sensor.name.to_string());
-        dataset.metadata.insert("config".into(), format!("{config:?}"));
-        dataset.metadata.insert(
-            "kitti_vertical_correction_deg".into(),
-            args.data.correction.kitti_vertical_correction_deg.to_string(),
-        );
+        dataset.metadata.extend(made_with.into_iter().map(|(k, v)| (k.to_string(), v)));
         let mut prev: Option<FrameFeatures> = None;
         let (mut real, mut good, mut with_mkps) = (0usize, 0usize, 0usize);
         for chunk_start in (0..n).step_by(CHUNK) {

@@ -76,7 +76,11 @@ impl Scans {
     /// Call `f(index, scan)` for the first `frames` scans in order, each read on a reader thread while `f` works on
     /// the one before (one scan ahead; the buffers go back to the reader). Returns the seconds the reader spent
     /// reading. The first error, the reader's or `f`'s, stops both and is returned.
-    pub fn for_each_read_ahead(&self, frames: usize, mut f: impl FnMut(usize, &Scan) -> Result<()>) -> Result<f64> {
+    pub fn for_each_read_ahead(
+        &self,
+        frames: usize,
+        mut f: impl FnMut(usize, &Scan) -> Result<()>,
+    ) -> Result<f64> {
         use std::sync::mpsc;
         std::thread::scope(|s| {
             let (full_tx, full_rx) = mpsc::sync_channel::<Result<(Scan, f64)>>(1);

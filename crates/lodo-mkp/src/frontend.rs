@@ -76,8 +76,12 @@ impl GroundExclusion {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrontEndConfig {
     /// Spherical projection: the sensor's range image ([`Sensor::range_config`]; default the HDL-64E's 64 × 1024,
-    /// with its fit check). Set it with [`FrontEndConfig::with_sensor`].
+    /// with its fit check) at [`Self::column_divisor`]. Set it with [`FrontEndConfig::with_sensor`].
     pub range: lodo_range::RangeConfig,
+    /// The range image has the sensor's columns divided by this ([`Sensor::range_config_at_width`], set by
+    /// [`Self::with_sensor`]): 1, the paper's 64 × 1024 for the HDL-64E; the light preset 2 (64 × 512: the hybrid's
+    /// front end at about half the cost, docs/methods.md). At least 1.
+    pub column_divisor: usize,
     /// Depth completion.
     pub depth: DepthConfig,
     /// Bins of the range histogram behind the 8-bit equalization.
@@ -268,6 +272,7 @@ impl FrontEndConfig {
     pub fn preset(preset: Preset) -> Self {
         let base = Self {
             range: Sensor::default().range_config(),
+            column_divisor: 1,
             depth: DepthConfig::default(),
             hist_bins: 4096,
             sift: SiftConfig::default(),
@@ -309,15 +314,22 @@ impl FrontEndConfig {
                     tiles: 4,
                     ..SiftConfig::default()
                 },
+                // Half the columns since session 15: projection, depth completion and SIFT on 64 × 512 take the
+                // hybrid's CPU per frame down by 14–17 % with the same errors on the KITTI-like drive, on it with
+                // every third frame and on kitti-mini (docs/methods.md, "The hybrid's front end at 64 × 512"). The
+                // matching window stays 24 columns (now ±17° of azimuth).
+                column_divisor: 2,
                 ..base
-            },
+            }
+            .with_sensor(&Sensor::default()),
         }
     }
 
-    /// This config for another sensor: its range image (rows, field of view, width, range limits and fit check,
-    /// [`Sensor::range_config`]); the other parameters unchanged (tuned on the HDL-64E's 64 × 1024 images).
+    /// This config for another sensor: its range image (rows, field of view, range limits and fit check,
+    /// [`Sensor::range_config`]; its width divided by [`Self::column_divisor`]); the other parameters unchanged
+    /// (tuned on the HDL-64E's 64 × 1024 images).
     pub fn with_sensor(self, sensor: &Sensor) -> Self {
-        Self { range: sensor.range_config(), ..self }
+        Self { range: sensor.range_config_at_width(sensor.image_width / self.column_divisor.max(1)), ..self }
     }
 }
 
@@ -458,6 +470,11 @@ impl FrameProcessor {
     pub fn new(config: FrontEndConfig) -> Result<Self> {
         if config.rows_per_pair == 0 {
             return Err(MkpError::InvalidConfig("rows_per_pair = 0".into()));
+        }
+        if config.column_divisor == 0 {
+            return Err(MkpError::InvalidConfig(
+                "column_divisor = 0: at least 1 (the sensor's own columns)".into(),
+            ));
         }
         if !(config.slide_steepness > 0.0 && config.slide_steepness <= 1.0) {
             return Err(MkpError::InvalidConfig(format!(
@@ -905,6 +922,24 @@ mod tests {
         assert!(plane.rms_m < 0.01 && plane.n_points > 1000, "{plane:?}");
         // Too few ground points: no plane.
         assert_eq!(GroundPlane::fit(&image, &pts, &vec![0; ground.len()]), None);
+    }
+
+    #[test]
+    fn the_light_preset_halves_every_sensors_columns() {
+        for sensor in Sensor::ALL {
+            let (default, light) = (
+                FrontEndConfig::preset(Preset::Default).with_sensor(&sensor),
+                FrontEndConfig::preset(Preset::Light).with_sensor(&sensor),
+            );
+            assert_eq!(default.range, sensor.range_config(), "{sensor}");
+            assert_eq!(light.range, sensor.range_config_at_width(sensor.image_width / 2), "{sensor}");
+        }
+        assert_eq!(FrontEndConfig::preset(Preset::Light).range.width, 512);
+        assert_eq!(FrontEndConfig::default().range.width, 1024);
+        let none = FrontEndConfig { column_divisor: 0, ..FrontEndConfig::default() };
+        assert!(
+            matches!(FrameProcessor::new(none), Err(MkpError::InvalidConfig(m)) if m.contains("column_divisor"))
+        );
     }
 
     #[test]

@@ -191,12 +191,19 @@ impl Sensor {
     /// at row centres (uniform rows for equally spaced beams, the elevation table otherwise), 1024 columns, the
     /// model's range limits, and the fit check ([`ScanFit`]) for its firings per column.
     pub fn range_config(&self) -> RangeConfig {
+        self.range_config_at_width(self.image_width)
+    }
+
+    /// [`Self::range_config`] with `width` columns instead of [`Self::image_width`] (wider azimuth bins for fewer
+    /// columns); the fit check expects the firings per column of that width. A width of 0 is taken as 1.
+    pub fn range_config_at_width(&self, width: usize) -> RangeConfig {
+        let width = width.max(1);
         let fit = Some(ScanFit {
-            points_per_pixel: (self.firings_per_rev as f32 / self.image_width as f32).max(1.0),
+            points_per_pixel: (self.firings_per_rev as f32 / width as f32).max(1.0),
             ..ScanFit::default()
         });
         if self.name == Self::HDL64E.name {
-            return RangeConfig { fit, ..RangeConfig::default() };
+            return RangeConfig { width, fit, ..RangeConfig::default() };
         }
         let e = self.elevations_deg;
         let n = e.len();
@@ -204,7 +211,7 @@ impl Sensor {
             if n > 1 { ((e[0] - e[1]) / 2.0, (e[n - 2] - e[n - 1]) / 2.0) } else { (0.5, 0.5) };
         RangeConfig {
             height: n,
-            width: self.image_width,
+            width,
             fov_up_deg: e[0] + half_top,
             fov_down_deg: e[n - 1] - half_bottom,
             min_range_m: self.min_range_m,
@@ -237,6 +244,29 @@ impl std::str::FromStr for Sensor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_narrower_image_expects_more_firings_per_column() {
+        for s in Sensor::ALL {
+            let (full, half) = (s.range_config(), s.range_config_at_width(s.image_width / 2));
+            assert_eq!(half.width, s.image_width / 2, "{s}");
+            assert_eq!(
+                RangeConfig { width: full.width, fit: full.fit, ..half },
+                full,
+                "{s}: only the width and fit"
+            );
+            let ppp = |c: &RangeConfig| c.fit.expect("a sensor's config has a fit check").points_per_pixel;
+            let want = (s.firings_per_rev as f32 / half.width as f32).max(1.0);
+            assert!(
+                (ppp(&half) - want).abs() < 1e-6 && ppp(&half) > ppp(&full),
+                "{s}: {} vs {}",
+                ppp(&half),
+                ppp(&full)
+            );
+            half.validate().expect("valid config");
+        }
+        assert_eq!(Sensor::HDL64E.range_config_at_width(0).width, 1);
+    }
 
     #[test]
     fn tables_are_sane() {

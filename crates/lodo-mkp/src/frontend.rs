@@ -80,7 +80,7 @@ pub struct FrontEndConfig {
     pub range: lodo_range::RangeConfig,
     /// The range image has the sensor's columns divided by this ([`Sensor::range_config_at_width`], set by
     /// [`Self::with_sensor`]): 1, the paper's 64 × 1024 for the HDL-64E; the light preset 2 (64 × 512: the hybrid's
-    /// front end at about half the cost, docs/methods.md). At least 1.
+    /// front end on half the pixels, docs/methods.md). At least 1.
     pub column_divisor: usize,
     /// Depth completion.
     pub depth: DepthConfig,

@@ -1,5 +1,6 @@
 //! `lodo preprocess` from the outside on a tiny simulated sequence: a rerun keeps a file made with its own
-//! settings, refuses one made with others (naming what differs) or one it cannot read, and `--force` remakes it.
+//! settings, refuses one made with others (naming what differs) or one it cannot read (cut short, or not a
+//! dataset), and `--force` remakes it.
 #![allow(clippy::unwrap_used)]
 
 mod common;
@@ -52,10 +53,16 @@ fn a_rerun_keeps_only_files_made_with_its_settings() {
     let remade = lodo_mkp::SequenceDataset::read(&file).unwrap();
     assert!(lodo_mkp::made_with_vertical_slide(&remade.metadata));
 
-    // A file that cannot be read is not taken for a finished one.
-    std::fs::write(&file, b"not a dataset").unwrap();
-    let broken = preprocess(&data, &cache, &["--vertical-slide"]);
-    assert!(!broken.status.success());
-    let err = String::from_utf8_lossy(&broken.stderr);
-    assert!(err.contains("cannot be read") && err.contains("--force"), "{err}");
+    // A file that cannot be read is not taken for a finished one: one cut short (its header intact, so only
+    // its length tells), or not a dataset at all.
+    let whole = std::fs::read(&file).unwrap();
+    for (what, bytes) in
+        [("cut short", &whole[..whole.len() - 100]), ("garbage", b"not a dataset".as_slice())]
+    {
+        std::fs::write(&file, bytes).unwrap();
+        let broken = preprocess(&data, &cache, &["--vertical-slide"]);
+        assert!(!broken.status.success(), "{what}");
+        let err = String::from_utf8_lossy(&broken.stderr);
+        assert!(err.contains("cannot be read") && err.contains("--force"), "{what}: {err}");
+    }
 }

@@ -24,6 +24,10 @@ use crate::frontend::{PairOutcome, PairResult};
 use crate::mkps::residual_m;
 use crate::{MkpError, Result, SlideReference};
 
+/// Metadata keys that describe the file format itself, not what the data was made with: written by
+/// [`SequenceDataset::to_bytes`], not handed back in [`SequenceDataset::metadata`].
+const FORMAT_KEYS: [&str; 3] = ["format", "rows_per_pair", "pair_status"];
+
 /// Value of `residual_m` on filler rows (never a real residual).
 pub const FILLER_RESIDUAL_M: f32 = -1.0;
 
@@ -214,6 +218,47 @@ impl SequenceDataset {
         })
     }
 
+    /// The metadata of a file written by [`SequenceDataset::write`], read from its header alone (the settings it
+    /// was made with, without the tensors: a few kB instead of the whole file). The file's length must match what
+    /// its header describes and the header must name the `mkps` and `mask` tensors, so a truncated file or another
+    /// kind of safetensors file is a [`MkpError::Format`] here too; the tensors themselves are not checked.
+    pub fn read_metadata(path: &Path) -> Result<HashMap<String, String>> {
+        use std::io::Read;
+        let io = |source| MkpError::Io { path: path.to_path_buf(), source };
+        let bad = |message: String| MkpError::Format { path: path.to_path_buf(), message };
+        let mut file = std::fs::File::open(path).map_err(io)?;
+        let file_len = file.metadata().map_err(io)?.len();
+        let mut len_bytes = [0u8; 8];
+        file.read_exact(&mut len_bytes)
+            .map_err(|e| bad(format!("not a safetensors file (no header length: {e})")))?;
+        let header_len = u64::from_le_bytes(len_bytes);
+        // safetensors' own bound on a header (100 MB); ours are a few kB.
+        if header_len > 100_000_000 || 8 + header_len > file_len {
+            return Err(bad(format!("header of {header_len} bytes in a file of {file_len} bytes")));
+        }
+        let mut header = vec![0u8; header_len as usize];
+        file.read_exact(&mut header).map_err(io)?;
+        let header: safetensors::tensor::Metadata =
+            serde_json::from_slice(&header).map_err(|e| bad(format!("header: {e}")))?;
+        let data_len = file_len - 8 - header_len;
+        if header.data_len() as u64 != data_len {
+            return Err(bad(format!(
+                "the header describes {} bytes of tensors, the file holds {data_len} (truncated?)",
+                header.data_len()
+            )));
+        }
+        for name in ["mkps", "mask"] {
+            if header.info(name).is_none() {
+                return Err(bad(format!("no tensor `{name}`")));
+            }
+        }
+        let mut metadata = header.metadata().clone().unwrap_or_default();
+        for k in FORMAT_KEYS {
+            metadata.remove(k);
+        }
+        Ok(metadata)
+    }
+
     /// Parse safetensors bytes.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
         let bad = |m: String| MkpError::Shape(m);
@@ -289,7 +334,7 @@ impl SequenceDataset {
                 .collect(),
         };
         let mut metadata = metadata;
-        for k in ["format", "rows_per_pair", "pair_status"] {
+        for k in FORMAT_KEYS {
             metadata.remove(k);
         }
         Ok(Self { rows_per_pair: r, mkps: f32s(&mbytes), mask, residual_m, next_from_prev, status, metadata })
@@ -357,6 +402,50 @@ mod tests {
         let mut names = st.names();
         names.sort();
         assert_eq!(names, vec!["mask", "mkps"]);
+    }
+
+    #[test]
+    fn the_header_alone_gives_the_same_metadata_and_refuses_truncated_or_foreign_files() {
+        let ok = PairResult {
+            outcome: PairOutcome::Mkps(Mkps { rows: vec![[1.0, 2.0, 3.0, 1.5, 1.9, 3.0]; 3], info: vec![] }),
+            stats: PairStats::default(),
+        };
+        let mut ds = SequenceDataset::new(4, false);
+        ds.push(&ok, None).expect("push");
+        ds.push(&ok, None).expect("push");
+        ds.metadata.insert("sequence".into(), "07".into());
+        ds.metadata.insert("preset".into(), "fast".into());
+        let dir = tempfile::tempdir().expect("tmp");
+        let path = dir.path().join("07.safetensors");
+        ds.write(&path).expect("write");
+        let header = SequenceDataset::read_metadata(&path).expect("header");
+        assert_eq!(header, SequenceDataset::read(&path).expect("read").metadata);
+        assert_eq!(header.get("preset").map(String::as_str), Some("fast"));
+        assert!(!header.contains_key("pair_status"));
+
+        let bytes = std::fs::read(&path).expect("bytes");
+        let is_format_error = |b: &[u8], what: &str| {
+            let p = dir.path().join(what);
+            std::fs::write(&p, b).expect("write");
+            match SequenceDataset::read_metadata(&p) {
+                Err(MkpError::Format { path, .. }) => assert_eq!(path, p, "{what}"),
+                other => panic!("{what}: {other:?}"),
+            }
+        };
+        is_format_error(&bytes[..bytes.len() - 1], "one byte short");
+        is_format_error(&bytes[..20], "header cut");
+        is_format_error(&bytes[..5], "length cut");
+        is_format_error(b"{\"not\": \"safetensors\"}", "json");
+        let foreign = safetensors::serialize(
+            [("weights", TensorView::new(Dtype::F32, vec![1], &[0u8; 4]).expect("view"))],
+            None,
+        )
+        .expect("serialize");
+        is_format_error(&foreign, "foreign tensors");
+        assert!(matches!(
+            SequenceDataset::read_metadata(&dir.path().join("missing")),
+            Err(MkpError::Io { .. })
+        ));
     }
 
     #[test]

@@ -59,11 +59,9 @@ pub fn run(args: Args) -> Result<()> {
             ("kitti_vertical_correction_deg", args.data.correction.kitti_vertical_correction_deg.to_string()),
         ];
         if path.exists() && !args.force {
-            let have = SequenceDataset::read(&path)
-                .with_context(|| {
-                    format!("{} exists but cannot be read: pass --force to remake it", path.display())
-                })?
-                .metadata;
+            let have = SequenceDataset::read_metadata(&path).with_context(|| {
+                format!("{} exists but cannot be read: pass --force to remake it", path.display())
+            })?;
             let differ: Vec<&str> =
                 made_with.iter().filter(|(k, v)| have.get(*k) != Some(v)).map(|(k, _)| *k).collect();
             if !differ.is_empty() {

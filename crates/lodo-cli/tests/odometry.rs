@@ -151,19 +151,9 @@ fn a_truncated_scan_stops_the_run_and_names_the_file() {
     assert!(!out.exists(), "a trajectory was written after a read error");
 }
 
-/// Every third frame of the real highway sequence 04 (≈ 3.9 m per pair, the first pair from a standing start):
-/// the hybrid's MKP guess reaches such a motion, and so does the ICP methods' GICP start stage (plain
-/// point-to-plane or point-to-point ICP from the standing-start guess stays stuck in the zero-motion minimum).
-#[test]
-fn large_motions_from_a_standing_start_on_real_frames() {
-    let Some(mini) =
-        lodo_kitti::testdata::kitti_mini_or_skip("large_motions_from_a_standing_start_on_real_frames")
-    else {
-        return;
-    };
-    let dir = tempfile::tempdir().unwrap();
-    let root = dir.path();
-    let frames = [0usize, 3, 6, 9];
+/// A KITTI layout at `root` holding the given frames of kitti-mini's sequence 04, renumbered (times and poses
+/// kept).
+fn frames_of_04(mini: &std::path::Path, root: &std::path::Path, frames: &[usize]) {
     let seq = root.join("sequences/04");
     std::fs::create_dir_all(seq.join("velodyne")).unwrap();
     std::fs::create_dir_all(root.join("poses")).unwrap();
@@ -182,6 +172,48 @@ fn large_motions_from_a_standing_start_on_real_frames() {
     }
     std::fs::write(seq.join("times.txt"), t).unwrap();
     std::fs::write(root.join("poses/04.txt"), p).unwrap();
+}
+
+/// A sudden change of speed in mid-sequence (frames 0, 1, 2, 3, 6, 9 of the real highway sequence 04: 1.3 m
+/// per pair, then 3.9 m): ICP from constant velocity starts 2.6 m off and does not converge on that pair, so
+/// the hybrid computes its MKP guess there, and only there, and keeps the track.
+#[test]
+fn the_hybrid_keeps_the_track_through_a_sudden_change_of_speed() {
+    let Some(mini) =
+        lodo_kitti::testdata::kitti_mini_or_skip("the_hybrid_keeps_the_track_through_a_sudden_change_of_speed")
+    else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    frames_of_04(&mini, dir.path(), &[0, 1, 2, 3, 6, 9]);
+    // Measured: hybrid 2.4 cm, its guess computed for 1 of 5 pairs; icp-po2pl, which has no such guess, 29.7 cm.
+    let run = odometry_04(dir.path(), "hybrid");
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let out = String::from_utf8_lossy(&run.stdout);
+    let cm = mean_error_cm(&out);
+    assert!(cm < 10.0, "hybrid: {cm} cm through a change from 1.3 to 3.9 m per pair\n{out}");
+    let guesses = out
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("MKP guess (SIFT front end) computed for "))
+        .and_then(|l| l.split(' ').next())
+        .and_then(|n| n.parse::<usize>().ok())
+        .unwrap_or_else(|| panic!("no MKP guess count in\n{out}"));
+    assert!((1..5).contains(&guesses), "MKP guess computed for {guesses} of 5 pairs\n{out}");
+}
+
+/// Every third frame of the real highway sequence 04 (≈ 3.9 m per pair, the first pair from a standing start):
+/// the hybrid's MKP guess reaches such a motion, and so does the ICP methods' GICP start stage (plain
+/// point-to-plane or point-to-point ICP from the standing-start guess stays stuck in the zero-motion minimum).
+#[test]
+fn large_motions_from_a_standing_start_on_real_frames() {
+    let Some(mini) =
+        lodo_kitti::testdata::kitti_mini_or_skip("large_motions_from_a_standing_start_on_real_frames")
+    else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    frames_of_04(&mini, root, &[0, 3, 6, 9]);
     // Measured: hybrid 3.4 cm; icp-po2pl 3.4 cm and icp-po2po 4.9 cm through their GICP start stage (without
     // it 335 and 374 cm, stuck near the standing-start guess).
     for method in ["hybrid", "icp-po2pl", "icp-po2po"] {

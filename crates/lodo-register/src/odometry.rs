@@ -65,6 +65,13 @@ pub struct IcpOdometryConfig {
     pub model_range_m: f64,
     /// Search distance = `sigma_factor`·σ, kernel = σ / `sigma_factor`.
     pub sigma_factor: f64,
+    /// σ never goes below this, metres (default 0.3: a kernel of at least 0.1 m and a search of at least 0.9
+    /// m). KISS-ICP has no such floor. Without it, σ of the first few recorded deviations can be as small as 0.11
+    /// m, the kernel then 4 cm, and on the fresh simulated seed 11 `icp-po2pl` drifted 0.82 % / 0.47 °/100 m
+    /// where it drifts 0.03 % / 0.03 with the floor; on the demo's KITTI-like drive 0.10 % / 0.046 became 0.06 %
+    /// / 0.030. A floor of 0.2 or 0.25 m is not enough (seq 11: 0.18 % at 0.25), 0.35 and 0.45 m do as well as
+    /// 0.3 (docs/methods.md, "The σ floor").
+    pub min_sigma_m: f64,
     /// Lower bound of the search distance, metres (keeps enough matches when σ gets tiny).
     pub min_correspondence_m: f64,
     /// Upper bound of the search distance, metres (bounds the cost of a query).
@@ -106,6 +113,7 @@ impl Default for IcpOdometryConfig {
             min_motion_m: 0.1,
             model_range_m: 100.0,
             sigma_factor: 3.0,
+            min_sigma_m: 0.3,
             min_correspondence_m: 0.5,
             max_correspondence_m: 1.0,
             deskew: false,
@@ -127,6 +135,19 @@ pub struct OdometryStep {
     pub next_from_prev: Isometry3<f64>,
     /// The constant-velocity prediction for this pair.
     pub predicted: Isometry3<f64>,
+    /// [`IcpOdometry::push_prepared_or_guess`] found the result from the prediction doubtful and asked for
+    /// another guess (false on every other path).
+    pub consulted_guess: bool,
+}
+
+/// Where a registration starts.
+enum Guess<'a> {
+    /// The constant-velocity prediction (with the first pair's start stage).
+    ConstantVelocity,
+    /// The caller's guess and its σ.
+    Given(Isometry3<f64>, f64),
+    /// The prediction, then the caller's guess too when the result is doubtful.
+    WhenDoubtful(&'a mut dyn FnMut() -> Option<(Isometry3<f64>, f64)>),
 }
 
 /// A scan made ready for [`IcpOdometry::push_prepared`] by [`IcpOdometry::prepare`].
@@ -292,6 +313,27 @@ impl IcpOdometry {
         input: PreparedInput,
         guess: Option<(Isometry3<f64>, f64)>,
     ) -> Result<Option<OdometryStep>> {
+        match guess {
+            Some((g, sigma)) => self.step(input, Guess::Given(g, sigma)),
+            None => self.step(input, Guess::ConstantVelocity),
+        }
+    }
+
+    /// [`Self::push_prepared`] from constant velocity, asking `guess` for another initial guess (with its σ)
+    /// only when the result is doubtful: no estimate, not converged, degenerate, or (after the first pair, whose
+    /// prediction is no motion) a translation more than half the search distance away from the prediction, where
+    /// ICP may have been pulled into the wrong basin.
+    /// Then ICP also starts from that guess and the lower RMS residual wins, as with a given guess. The hybrid
+    /// computes its SIFT guess this way, only for the pairs that need it ([`OdometryStep::consulted_guess`]).
+    pub fn push_prepared_or_guess(
+        &mut self,
+        input: PreparedInput,
+        guess: &mut dyn FnMut() -> Option<(Isometry3<f64>, f64)>,
+    ) -> Result<Option<OdometryStep>> {
+        self.step(input, Guess::WhenDoubtful(guess))
+    }
+
+    fn step(&mut self, input: PreparedInput, guess: Guess<'_>) -> Result<Option<OdometryStep>> {
         let PreparedInput { scan, kept, map_target, scans_seen } = input;
         if scans_seen != self.scans_seen {
             return Err(RegisterError::InvalidInput(format!(
@@ -329,7 +371,7 @@ impl IcpOdometry {
             }
         };
         let predicted = self.last_motion;
-        let cv_sigma = self.threshold.sigma_m();
+        let cv_sigma = self.threshold.sigma_m().max(self.config.min_sigma_m);
         let config = &self.config;
         let icp_for = |sigma: f64| {
             let mut icp = config.icp.clone();
@@ -338,45 +380,64 @@ impl IcpOdometry {
             icp.kernel_m = (sigma / config.sigma_factor).max(1e-3);
             icp
         };
+        let from_prediction = |icp: &IcpConfig| {
+            let start = match config.start_method {
+                Some(method) if method != icp.method && first_pair => {
+                    // No estimate from the start stage is not fatal: the configured cost starts from the
+                    // prediction as usual.
+                    let start = IcpConfig { method, ..icp.clone() };
+                    register(&predicted, &start).map_or(predicted, |reg| reg.next_from_prev)
+                }
+                _ => predicted,
+            };
+            register(&start, icp)
+        };
+        // Of two registrations, the one with the lower RMS residual (match counts favour zero motion: a LiDAR's
+        // ground rings move with it).
+        let better = |a: Result<Registration>, b: Result<Registration>| match (a, b) {
+            (Ok(a), Ok(b)) => Ok(if b.rmse_m < a.rmse_m { b } else { a }),
+            (Ok(a), Err(_)) => Ok(a),
+            (Err(_), b) => b,
+        };
+        let mut consulted_guess = false;
         let estimate = match guess {
-            None => {
-                let icp = icp_for(cv_sigma);
-                let start = match config.start_method {
-                    Some(method) if method != icp.method && first_pair => {
-                        // No estimate from the start stage is not fatal: the configured cost starts from the
-                        // prediction as usual.
-                        let start = IcpConfig { method, ..icp.clone() };
-                        register(&predicted, &start).map_or(predicted, |reg| reg.next_from_prev)
-                    }
-                    _ => predicted,
-                };
-                register(&start, &icp)
-            }
-            Some((g, sigma)) => {
+            Guess::ConstantVelocity => from_prediction(&icp_for(cv_sigma)),
+            Guess::Given(g, sigma) => {
                 // Never search tighter than the motion model's own uncertainty: until σ has settled (first
                 // pairs) a wrong guess must still be recoverable.
                 let icp = icp_for(sigma.max(cv_sigma));
                 let from_guess = register(&g, &icp);
                 // A caller's guess can be wrong (bad matches): when it disagrees with constant velocity by more
-                // than half the search distance, also start from constant velocity and keep the result with the
-                // lower RMS residual (match counts favour zero motion: a LiDAR's ground rings move with it).
+                // than half the search distance, also start from constant velocity and keep the better result.
                 let apart =
                     (g.inverse() * predicted).translation.vector.norm() > icp.max_correspondence_m * 0.5;
-                if apart {
-                    let from_cv = register(&predicted, &icp);
-                    match (from_guess, from_cv) {
-                        (Ok(a), Ok(b)) => {
-                            if b.rmse_m < a.rmse_m {
-                                Ok(b)
-                            } else {
-                                Ok(a)
-                            }
-                        }
-                        (Ok(a), Err(_)) => Ok(a),
-                        (Err(_), b) => b,
+                if apart { better(from_guess, register(&predicted, &icp)) } else { from_guess }
+            }
+            Guess::WhenDoubtful(ask) => {
+                let icp = icp_for(cv_sigma);
+                let from_cv = from_prediction(&icp);
+                // The first pair's prediction is no motion at all, so its distance from the result says nothing
+                // (the start stage is there for that pair).
+                let doubtful = match &from_cv {
+                    Err(_) => true,
+                    Ok(reg) => {
+                        !reg.converged
+                            || reg.degeneracy.is_some()
+                            || (!first_pair
+                                && (reg.next_from_prev.inverse() * predicted).translation.vector.norm()
+                                    > icp.max_correspondence_m * 0.5)
                     }
-                } else {
-                    from_guess
+                };
+                match doubtful.then(ask).flatten() {
+                    Some((g, sigma)) => {
+                        consulted_guess = true;
+                        let from_guess = register(&g, &icp_for(sigma.max(cv_sigma)));
+                        better(from_cv, from_guess)
+                    }
+                    None => {
+                        consulted_guess = doubtful;
+                        from_cv
+                    }
                 }
             }
         };
@@ -414,7 +475,20 @@ impl IcpOdometry {
             }
             None => {}
         }
-        Ok(Some(OdometryStep { estimate, next_from_prev: motion, predicted }))
+        Ok(Some(OdometryStep { estimate, next_from_prev: motion, predicted, consulted_guess }))
+    }
+
+    /// Add a scan like [`Self::push`], asking `guess` for another initial guess only when the result from
+    /// constant velocity is doubtful ([`Self::push_prepared_or_guess`]).
+    pub fn push_or_guess(
+        &mut self,
+        points: impl IntoIterator<Item = [f32; 3]> + Send,
+        guess: &mut dyn FnMut() -> Option<(Isometry3<f64>, f64)>,
+    ) -> Result<Option<OdometryStep>> {
+        let (mut voxel_map, pending) = (self.voxel_map.take(), self.pending_insert.take());
+        let ((), input) = rayon::join(|| update_map(voxel_map.as_mut(), pending), || self.prepare(points));
+        self.voxel_map = voxel_map;
+        self.push_prepared_or_guess(input?, guess)
     }
 
     /// [`Self::push_with_guess`] with the constant-velocity guess.

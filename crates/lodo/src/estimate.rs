@@ -47,6 +47,10 @@ impl PairEstimate {
 pub(crate) trait Estimator {
     /// Process the next scan; `None` for the first scan, then the estimate of the pair (previous, this).
     fn push(&mut self, points: &[[f32; 4]]) -> Result<Option<PairEstimate>>;
+    /// The hybrid: the pairs so far for which it computed its MKP guess; `None` for the other methods.
+    fn mkp_guesses(&self) -> Option<usize> {
+        None
+    }
 }
 
 /// "No estimate" for a front-end pair without MKPs, with the front end's reason.
@@ -189,38 +193,89 @@ impl Estimator for IcpEstimator {
     }
 }
 
-/// The hybrid: MKP estimate (RANSAC inliers as weights) as the initial guess of a short point-to-plane ICP;
-/// constant velocity when the MKPs give no estimate.
+/// The hybrid: point-to-plane ICP against the local map from constant velocity; where that result is doubtful
+/// (no estimate, not converged, degenerate, or far from the prediction: [`IcpOdometry::push_or_guess`]), the MKP
+/// estimate (RANSAC on the SIFT front end's pair) as a second initial guess, and the lower RMS wins. The front
+/// end runs only for those pairs, on the previous scan (kept) and this one.
 pub(crate) struct HybridEstimator {
     pub front_end: FrontEnd,
     pub ransac: RansacConfig,
     pub odometry: IcpOdometry,
     /// σ assumed for the MKP guess (search 3σ, kernel σ/3), metres.
     pub guess_sigma_m: f64,
+    /// The previous scan, for the front end when a pair needs its guess.
+    pub prev_points: Vec<[f32; 4]>,
+    /// The front end holds the previous scan's features (it ran on the pair before).
+    pub front_end_has_prev: bool,
+    /// Pairs for which the MKP guess was computed.
+    pub guesses: usize,
+}
+
+impl HybridEstimator {
+    pub(crate) fn new(
+        front_end: FrontEnd,
+        ransac: RansacConfig,
+        odometry: IcpOdometry,
+        guess_sigma_m: f64,
+    ) -> Self {
+        Self {
+            front_end,
+            ransac,
+            odometry,
+            guess_sigma_m,
+            prev_points: Vec::new(),
+            front_end_has_prev: false,
+            guesses: 0,
+        }
+    }
 }
 
 impl Estimator for HybridEstimator {
     fn push(&mut self, points: &[[f32; 4]]) -> Result<Option<PairEstimate>> {
-        // The SIFT front end with its RANSAC and the ICP's side (the previous scan's voxel-map update, then this
-        // scan's preparation) do not depend on each other: run them side by side on the two cores, then register
-        // from the MKP guess.
-        let (front_end, ransac_config, sigma) = (&mut self.front_end, &self.ransac, self.guess_sigma_m);
-        let odometry = &mut self.odometry;
-        let (guess, prepared) = rayon::join(
-            || -> Result<Option<(Isometry3<f64>, f64)>> {
-                Ok(front_end.push(points)?.and_then(|pair| {
+        let Self {
+            front_end,
+            ransac: ransac_config,
+            odometry,
+            guess_sigma_m,
+            prev_points,
+            front_end_has_prev,
+            guesses,
+        } = self;
+        let mut front_end_error = None;
+        let mut ran = false;
+        let mut guess = || {
+            ran = true;
+            let pair = (|| {
+                if !*front_end_has_prev {
+                    front_end.reset();
+                    front_end.push(prev_points)?;
+                }
+                front_end.push(points)
+            })();
+            match pair {
+                Ok(pair) => pair.and_then(|pair| {
                     pair.mkps()
                         .and_then(|m| ransac(&m.rows, None, ransac_config).ok())
-                        .map(|est| (est.registration.next_from_prev, sigma))
-                }))
-            },
-            || {
-                odometry.flush_map();
-                odometry.prepare(xyz(points))
-            },
-        );
-        let guess = guess?;
-        icp_step(odometry.push_prepared(prepared?, guess)?)
+                        .map(|est| (est.registration.next_from_prev, *guess_sigma_m))
+                }),
+                Err(e) => {
+                    front_end_error = Some(e);
+                    None
+                }
+            }
+        };
+        let step = odometry.push_or_guess(xyz(points), &mut guess);
+        if let Some(e) = front_end_error {
+            return Err(e.into());
+        }
+        *front_end_has_prev = ran;
+        *guesses += usize::from(ran);
+        prev_points.clear();
+        prev_points.extend_from_slice(points);
+        icp_step(step?)
+    }
+    fn mkp_guesses(&self) -> Option<usize> {
+        Some(self.guesses)
     }
 }
 

@@ -363,12 +363,12 @@ impl Odometry {
             Method::IcpPo2po | Method::IcpPo2pl | Method::Gicp => {
                 Box::new(IcpEstimator { odometry: icp_odometry(method, config)? })
             }
-            Method::Hybrid => Box::new(HybridEstimator {
-                front_end: front_end(method, config, None)?,
+            Method::Hybrid => Box::new(HybridEstimator::new(
+                front_end(method, config, None)?,
                 ransac,
-                odometry: icp_odometry(method, config)?,
-                guess_sigma_m: config.hybrid.guess_sigma_m,
-            }),
+                icp_odometry(method, config)?,
+                config.hybrid.guess_sigma_m,
+            )),
             Method::Lodonet | Method::LodonetKabsch => {
                 let (model, solver) = network(method, config)?;
                 Box::new(LodonetEstimator {
@@ -423,6 +423,12 @@ impl Odometry {
     /// Scans pushed so far.
     pub fn frames(&self) -> usize {
         self.frames
+    }
+
+    /// The hybrid: for how many pairs so far ICP from constant velocity was doubtful and the SIFT front end
+    /// computed its MKP guess; `None` for the other methods.
+    pub fn mkp_guesses(&self) -> Option<usize> {
+        self.estimator.mkp_guesses()
     }
 
     /// Pose of the last scan pushed (identity before and after the first).

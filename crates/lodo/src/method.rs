@@ -175,8 +175,8 @@ impl Method {
     /// The ICP odometry the method uses unless [`crate::OdometryConfig::icp`] says otherwise; `None` for methods
     /// without ICP. All of them register against lodo-register's persistent voxel map with a constant-velocity
     /// guess (its defaults) with their cost, but icp-po2po against the last scan only (point-to-point against
-    /// the centroids of a multi-scan map is biased by the map's sampling); the hybrid point to plane with at
-    /// most 15 iterations (it starts from the MKP estimate).
+    /// the centroids of a multi-scan map is biased by the map's sampling); the hybrid point to plane, as
+    /// `icp-po2pl` (it starts from constant velocity too, and from its MKP estimate only where that is doubtful).
     pub fn default_icp(self) -> Option<IcpOdometryConfig> {
         let method = match self {
             Self::IcpPo2po => IcpMethod::PointToPoint,
@@ -189,9 +189,6 @@ impl Method {
         if method == IcpMethod::PointToPoint {
             cfg.voxel_map = None;
             cfg.local_map_scans = 1;
-        }
-        if self == Self::Hybrid {
-            cfg.icp.max_iterations = 15;
         }
         Some(cfg)
     }

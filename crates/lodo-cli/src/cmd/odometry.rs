@@ -431,6 +431,12 @@ pub fn run(args: Args) -> Result<()> {
     for (label, n) in &no_estimate {
         println!("    {n} × {label}");
     }
+    if let Some(guesses) = odometry.mkp_guesses() {
+        println!(
+            "  MKP guess (SIFT front end) computed for {guesses} of {pairs} pairs (where ICP from constant velocity \
+             was doubtful)"
+        );
+    }
     if degenerate > 0 {
         println!(
             "  degenerate geometry flagged in {degenerate} pairs (unconstrained directions kept at the guess)"

@@ -179,9 +179,9 @@ fn frames_of_04(mini: &std::path::Path, root: &std::path::Path, frames: &[usize]
 /// the hybrid computes its MKP guess there, and only there, and keeps the track.
 #[test]
 fn the_hybrid_keeps_the_track_through_a_sudden_change_of_speed() {
-    let Some(mini) =
-        lodo_kitti::testdata::kitti_mini_or_skip("the_hybrid_keeps_the_track_through_a_sudden_change_of_speed")
-    else {
+    let Some(mini) = lodo_kitti::testdata::kitti_mini_or_skip(
+        "the_hybrid_keeps_the_track_through_a_sudden_change_of_speed",
+    ) else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();

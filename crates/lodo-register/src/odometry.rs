@@ -250,8 +250,8 @@ impl IcpOdometry {
 
     /// The part of [`Self::push_with_guess`] that does not need the guess: filtering, deskewing and the voxel grid
     /// of the new scan, and the local map's target grid (voxel normals are computed later, when ICP first matches
-    /// a voxel). It borrows the tracker immutably, so a caller can run it while it computes the guess (the hybrid
-    /// runs it beside the SIFT front end), then hand it to [`Self::push_prepared`].
+    /// a voxel). It borrows the tracker immutably, so a caller can run it while it computes a guess, then hand it
+    /// to [`Self::push_prepared`].
     pub fn prepare(&self, points: impl IntoIterator<Item = [f32; 3]>) -> Result<PreparedInput> {
         let deskew = if self.config.deskew && self.prev.is_some() {
             // Time s ∈ [0, 1] from azimuth; the point moves to the mid-sweep frame: exp((s − ½)·log(prev_from_next)).
@@ -306,8 +306,8 @@ impl IcpOdometry {
     }
 
     /// Register a scan made ready by [`Self::prepare`] (see [`Self::push_with_guess`]). The previous scan goes
-    /// into the voxel map first, unless [`Self::flush_map`] has put it there (the hybrid does, beside its front
-    /// end); this scan is inserted at the start of the next push.
+    /// into the voxel map first, unless [`Self::flush_map`] has put it there; this scan is inserted at the start
+    /// of the next push.
     pub fn push_prepared(
         &mut self,
         input: PreparedInput,

@@ -1,4 +1,4 @@
-//! The hybrid (SIFT MKPs + RANSAC as the guess of a short point-to-plane ICP) on a KITTI sequence through the
+//! The hybrid (point-to-plane ICP, SIFT MKPs + RANSAC as a second guess where ICP is doubtful) on a KITTI sequence through the
 //! `lodo` facade, each pair compared with the ground truth:
 //!
 //! ```sh

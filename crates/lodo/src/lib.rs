@@ -4,7 +4,7 @@
 //! [`Odometry`] drives every [`Method`]: LodoNet (range image → SIFT keypoints → matched keypoint pairs (MKPs)
 //! → PointNet networks; the model trained on simulated data is embedded, [`shipped`]), the MKP methods (RANSAC +
 //! Kabsch, the paper's linearized system), ICP point-to-point / point-to-plane / GICP against a local map, the
-//! hybrid (MKP guess, then ICP), and the sensorless `cv-prior` baseline. When a method has no estimate for a
+//! hybrid (point-to-plane ICP, with an MKP guess where ICP from constant velocity is doubtful), and the sensorless `cv-prior` baseline. When a method has no estimate for a
 //! pair (too few MKPs, no RANSAC consensus, too few ICP matches) the previous motion is repeated (constant
 //! velocity) and the [`Step`] says so ([`Step::fell_back`]).
 //!

@@ -202,8 +202,8 @@ fn the_hybrid_keeps_the_track_through_a_sudden_change_of_speed() {
 }
 
 /// Every third frame of the real highway sequence 04 (≈ 3.9 m per pair, the first pair from a standing start):
-/// the hybrid's MKP guess reaches such a motion, and so does the ICP methods' GICP start stage (plain
-/// point-to-plane or point-to-point ICP from the standing-start guess stays stuck in the zero-motion minimum).
+/// the ICP methods' GICP start stage reaches such a motion, the hybrid's included (plain point-to-plane or
+/// point-to-point ICP from the standing-start guess stays stuck in the zero-motion minimum).
 #[test]
 fn large_motions_from_a_standing_start_on_real_frames() {
     let Some(mini) =

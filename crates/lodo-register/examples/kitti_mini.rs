@@ -3,7 +3,9 @@
 //!
 //! `cargo run --release -p lodo-register --example kitti_mini -- [DIR] [po2po|po2pl|gicp]`; settings from the
 //! environment: `VOX_T`, `VOX_S`, `MINR`, `RANGE`, `SIGMA0`, `MINCORR`, `WINDOW=1` (the window of the last
-//! scans instead of the voxel map), `MAP` (window scans), `MAPVOX`, `DESKEW=1`, `START=none` (no GICP start stage), `VCORR` (KISS-ICP's KITTI vertical-angle correction, degrees).
+//! scans instead of the voxel map), `MAP` (window scans), `MAPVOX`, the voxel map's `MAP_VOXEL`, `MAP_MAXPTS`,
+//! `MAP_INSERT`, `MAP_MINNORMAL`, `DESKEW=1`, `START=none` (no GICP start stage), `VCORR` (KISS-ICP's KITTI
+//! vertical-angle correction, degrees).
 
 use std::time::Instant;
 
@@ -42,6 +44,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     env("MINCORR", &mut cfg.min_correspondence_m)?;
     env("MAP", &mut cfg.local_map_scans)?;
     env("MAPVOX", &mut cfg.local_map_voxel_m)?;
+    if let Some(map) = cfg.voxel_map.as_mut() {
+        env("MAP_VOXEL", &mut map.voxel_m)?;
+        env("MAP_MAXPTS", &mut map.max_points_per_voxel)?;
+        env("MAP_INSERT", &mut map.insert_voxel_m)?;
+        env("MAP_MINNORMAL", &mut map.min_points_for_normal)?;
+    }
     if std::env::var("WINDOW").is_ok() {
         cfg.voxel_map = None; // the window of the last MAP scans instead of the persistent voxel map
     }

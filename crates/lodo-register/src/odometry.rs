@@ -241,11 +241,20 @@ impl IcpOdometry {
         points: impl IntoIterator<Item = [f32; 3]> + Send,
         guess: Option<(Isometry3<f64>, f64)>,
     ) -> Result<Option<OdometryStep>> {
-        // The previous scan's map update and this scan's preparation do not depend on each other: side by side.
+        let input = self.update_map_and_prepare(points)?;
+        self.push_prepared(input, guess)
+    }
+
+    /// The previous scan's voxel-map update and this scan's preparation, which do not depend on each other: side
+    /// by side.
+    fn update_map_and_prepare(
+        &mut self,
+        points: impl IntoIterator<Item = [f32; 3]> + Send,
+    ) -> Result<PreparedInput> {
         let (mut voxel_map, pending) = (self.voxel_map.take(), self.pending_insert.take());
         let ((), input) = rayon::join(|| update_map(voxel_map.as_mut(), pending), || self.prepare(points));
         self.voxel_map = voxel_map;
-        self.push_prepared(input?, guess)
+        input
     }
 
     /// The part of [`Self::push_with_guess`] that does not need the guess: filtering, deskewing and the voxel grid
@@ -485,10 +494,8 @@ impl IcpOdometry {
         points: impl IntoIterator<Item = [f32; 3]> + Send,
         guess: &mut dyn FnMut() -> Option<(Isometry3<f64>, f64)>,
     ) -> Result<Option<OdometryStep>> {
-        let (mut voxel_map, pending) = (self.voxel_map.take(), self.pending_insert.take());
-        let ((), input) = rayon::join(|| update_map(voxel_map.as_mut(), pending), || self.prepare(points));
-        self.voxel_map = voxel_map;
-        self.push_prepared_or_guess(input?, guess)
+        let input = self.update_map_and_prepare(points)?;
+        self.push_prepared_or_guess(input, guess)
     }
 
     /// [`Self::push_with_guess`] with the constant-velocity guess.

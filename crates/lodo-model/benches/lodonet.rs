@@ -29,15 +29,21 @@ fn inference(c: &mut Criterion) {
         });
     }
     // The whole `LodoNet::predict` of `lodo odometry --method lodonet` (input checks, motion out), plain and
-    // averaged over the pair and its mirror image (the default with a mirror-trained model: a batch of two).
+    // averaged over the pair and its mirror image (the default with a mirror-trained model: a batch of two), and
+    // with the selection averaged too (`--mirror-selection`: a second selection pass).
     tch::manual_seed(1);
     let config = LodoConfig::fast();
     let mut model = LodoNet::from_networks(Networks::new(&config.model), config);
     let seq = synthetic_sequence(&SyntheticSpec { pairs: 1, rows: 1000, ..Default::default() });
     let rows: Vec<[f32; 6]> = seq.mkps.chunks_exact(6).map(|r| r.try_into().expect("6 values")).collect();
-    for mirror in [false, true] {
+    for (mirror, selection) in [(false, false), (true, false), (true, true)] {
         model.set_mirror_average(mirror);
-        let name = if mirror { "mirror_average" } else { "plain" };
+        model.set_mirror_selection(selection);
+        let name = match (mirror, selection) {
+            (false, _) => "plain",
+            (true, false) => "mirror_average",
+            (true, true) => "mirror_average_and_selection",
+        };
         c.bench_function(&format!("lodonet_predict_1000_mkps_fast_{name}_1thread"), |b| {
             b.iter(|| model.predict(&rows, None).expect("predict"))
         });

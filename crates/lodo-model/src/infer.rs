@@ -16,6 +16,7 @@ pub struct LodoNet {
     config: LodoConfig,
     weights: PathBuf,
     mirror_average: bool,
+    mirror_selection: bool,
 }
 
 impl LodoNet {
@@ -43,12 +44,33 @@ impl LodoNet {
         self.mirror_average
     }
 
+    /// With [`Self::set_mirror_average`] on, [`Self::predict`] also averages the selection: each row's score is
+    /// the mean of its scores in the pair and in its mirror image (two selection passes) before the top k are
+    /// picked, so the whole estimate, selection included, is mirror-equivariant. A selection network can learn a
+    /// yaw offset of its own, which the regressors' average does not cancel (docs/model.md, "A rerun of the
+    /// shipped recipe"). Off by default: the shipped model drifts less without it, and the second selection
+    /// pass about doubles the inference time. [`Self::scores`] averages with the mirror average alone.
+    pub fn set_mirror_selection(&mut self, on: bool) {
+        self.mirror_selection = on;
+    }
+
+    /// See [`Self::set_mirror_selection`].
+    pub fn mirror_selection(&self) -> bool {
+        self.mirror_selection
+    }
+
     /// Networks built from `config` with the weights of a safetensors file.
     pub fn from_parts(config: LodoConfig, weights: &Path) -> Result<Self> {
         config.validate()?;
         let mut nets = Networks::new(&config.model);
         nets.load_weights(weights)?;
-        Ok(Self { nets, config, weights: weights.to_path_buf(), mirror_average: false })
+        Ok(Self {
+            nets,
+            config,
+            weights: weights.to_path_buf(),
+            mirror_average: false,
+            mirror_selection: false,
+        })
     }
 
     /// A model from the bytes of a run folder's `config.json` and `best.safetensors` (e.g. embedded in a
@@ -58,7 +80,13 @@ impl LodoNet {
         run.config.validate()?;
         let mut nets = Networks::new(&run.config.model);
         nets.load_named(&crate::model::tensors_from_bytes(weights, origin)?, origin)?;
-        Ok(Self { nets, config: run.config, weights: origin.to_path_buf(), mirror_average: false })
+        Ok(Self {
+            nets,
+            config: run.config,
+            weights: origin.to_path_buf(),
+            mirror_average: false,
+            mirror_selection: false,
+        })
     }
 
     /// The run configuration in the text of a run folder's `config.json` (what [`Self::from_bytes`] builds the
@@ -70,7 +98,7 @@ impl LodoNet {
 
     /// Wrap freshly trained (or random) networks.
     pub fn from_networks(nets: Networks, config: LodoConfig) -> Self {
-        Self { nets, config, weights: PathBuf::new(), mirror_average: false }
+        Self { nets, config, weights: PathBuf::new(), mirror_average: false, mirror_selection: false }
     }
 
     /// The configuration it was trained with.
@@ -159,7 +187,8 @@ impl LodoNet {
             let pred: BatchPrediction = self.nets.predict_batch(&rows, mask)?;
             return Networks::motions(&pred);
         }
-        let out = Networks::motions(&self.nets.predict_batch_and_mirror(&rows, mask)?)?;
+        let out =
+            Networks::motions(&self.nets.predict_batch_and_mirror(&rows, mask, self.mirror_selection)?)?;
         let (plain, mirror) = out.split_at(rs[0] as usize);
         Ok(plain.iter().zip(mirror).map(|(m, r)| mean_of_two(m, &crate::train::mirrored(r))).collect())
     }

@@ -264,9 +264,24 @@ impl Networks {
     /// [`Self::predict_batch`] of `B` pairs and of their mirror images (`y → −y` in both scans) with one
     /// selection: each pair's top k is chosen on the pair itself, and the geometry prior and the regressors see
     /// it and its mirror image (a batch of `2B` top-k sets, the mirror images last). The selection runs once,
-    /// so this costs little more than [`Self::predict_batch`] (the selection is most of the work).
-    pub fn predict_batch_and_mirror(&self, rows: &Tensor, mask: &Tensor) -> Result<BatchPrediction> {
-        let top = self.top_k(rows, mask);
+    /// so this costs little more than [`Self::predict_batch`] (the selection is most of the work). With
+    /// `mirror_selection` the top k are chosen by each row's mean score in the pair and in its mirror image
+    /// instead (two selection passes), which makes the whole prediction mirror-equivariant.
+    pub fn predict_batch_and_mirror(
+        &self,
+        rows: &Tensor,
+        mask: &Tensor,
+        mirror_selection: bool,
+    ) -> Result<BatchPrediction> {
+        let top = if mirror_selection {
+            tch::no_grad(|| {
+                let scores =
+                    (self.scores(rows, mask, false) + self.scores(&mirror_image(rows), mask, false)) * 0.5;
+                top_k_of_scores(rows, mask, &scores, self.config.selection.top_k)
+            })
+        } else {
+            self.top_k(rows, mask)
+        };
         let both = tch::no_grad(|| TopK {
             rows: Tensor::cat(&[&top.rows, &mirror_image(&top.rows)], 0),
             mask: Tensor::cat(&[&top.mask, &top.mask], 0),

@@ -841,3 +841,39 @@ fn the_mirror_average_makes_the_estimate_mirror_equivariant() {
     let (t, r) = gap(&model);
     assert!(t > 1e-4 || r > 1e-5, "random networks happened to be equivariant: {t} m, {r} rad");
 }
+
+/// With a top k smaller than the pair, the regressors' mirror average alone leaves the selection free to pick
+/// other rows in the mirror image; averaging the selection too (`set_mirror_selection`) makes the whole
+/// estimate mirror-equivariant, geometry prior included.
+#[test]
+fn the_mirror_selection_makes_the_estimate_equivariant_when_the_selection_chooses() {
+    let _rng = torch_rng();
+    let mut c = tiny();
+    c.model.selection.top_k = 16;
+    tch::manual_seed(12);
+    let nets = Networks::new(&c.model);
+    tch::no_grad(|| {
+        for (_, mut t) in nets.named_weights() {
+            let _ = t.f_add_(&(t.randn_like() * 0.1));
+        }
+    });
+    let mut model = LodoNet::from_networks(nets, c);
+    assert!(!model.mirror_selection(), "off by default");
+    model.set_mirror_average(true);
+    let seq = synthetic_sequence(&spec(1, 9));
+    assert!(seq.rows > 16);
+    let rows: Vec<[f32; 6]> = seq.pair_mkps(0).chunks_exact(6).map(|r| r.try_into().unwrap()).collect();
+    let mirror: Vec<[f32; 6]> = rows.iter().map(|r| [r[0], -r[1], r[2], r[3], -r[4], r[5]]).collect();
+    let mask: Vec<bool> = seq.pair_mask(0).iter().map(|&m| m != 0).collect();
+    let gap = |model: &LodoNet| {
+        let a = model.predict(&rows, Some(&mask)).unwrap();
+        let b = lodo_model::train::mirrored(&model.predict(&mirror, Some(&mask)).unwrap());
+        let e = a.inverse() * b;
+        (e.translation.vector.norm(), e.rotation.angle())
+    };
+    let (t, r) = gap(&model);
+    assert!(t > 1e-4 || r > 1e-5, "the random selection happened to pick mirrored rows: {t} m, {r} rad");
+    model.set_mirror_selection(true);
+    let (t, r) = gap(&model);
+    assert!(t < 1e-5 && r < 1e-5, "not equivariant with the selection averaged: {t} m, {r} rad");
+}

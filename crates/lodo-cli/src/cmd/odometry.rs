@@ -105,6 +105,10 @@ pub struct Args {
     /// off.
     #[arg(long)]
     mirror_average: Option<bool>,
+    /// lodonet with the mirror average: average its selection's scores over the pair and its mirror image too
+    /// (two selection passes; `OdometryConfig::mirror_selection`, docs/model.md). Off by default.
+    #[arg(long)]
+    mirror_selection: bool,
     /// lodonet-kabsch only: Geman–McClure kernel scale of the reweighted Kabsch, metres.
     #[arg(long)]
     irls_kernel_m: Option<f64>,
@@ -201,6 +205,7 @@ fn check_options(args: &Args) -> Result<()> {
     given("--slide-steepness", args.slide_steepness.is_some(), m.uses_front_end())?;
     given("--irls-kernel-m", args.irls_kernel_m.is_some(), m == Method::LodonetKabsch)?;
     given("--mirror-average", args.mirror_average.is_some(), m.uses_model())?;
+    given("--mirror-selection", args.mirror_selection, m == Method::Lodonet)?;
     given(
         "--ransac-threshold-m",
         (args.ransac_threshold_m - RansacConfig::default().threshold_m).abs() > 0.0,
@@ -249,6 +254,7 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
         // An empty `.bin` in a KITTI sequence: pairs without estimate, as before the library facade existed.
         empty_scans: lodo::EmptyScans::FallBack,
         mirror_average: args.mirror_average,
+        mirror_selection: args.mirror_selection,
         ..OdometryConfig::default()
     };
     if method.uses_model() {

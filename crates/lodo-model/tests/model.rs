@@ -790,6 +790,42 @@ fn a_config_written_before_slide_reference_slid_against_the_sensor() {
     assert_eq!(old.slide_reference, lodo_mkp::SlideReference::Sensor);
 }
 
+/// Networks of `c` with random weights (seeded), wrapped for inference.
+fn random_model(c: LodoConfig, seed: i64) -> LodoNet {
+    tch::manual_seed(seed);
+    let nets = Networks::new(&c.model);
+    tch::no_grad(|| {
+        for (_, mut t) in nets.named_weights() {
+            let _ = t.f_add_(&(t.randn_like() * 0.1));
+        }
+    });
+    LodoNet::from_networks(nets, c)
+}
+
+/// One synthetic pair of 64 rows and its mirror image (`y → −y` in both scans).
+struct MirrorPair {
+    rows: Vec<[f32; 6]>,
+    mirror: Vec<[f32; 6]>,
+    mask: Vec<bool>,
+}
+
+impl MirrorPair {
+    fn new(seq: &lodo_model::data::MkpSequence) -> Self {
+        let rows: Vec<[f32; 6]> = seq.pair_mkps(0).chunks_exact(6).map(|r| r.try_into().unwrap()).collect();
+        let mirror = rows.iter().map(|r| [r[0], -r[1], r[2], r[3], -r[4], r[5]]).collect();
+        let mask = seq.pair_mask(0).iter().map(|&m| m != 0).collect();
+        Self { rows, mirror, mask }
+    }
+
+    /// How far the mirror image's estimate, reflected back, is from the pair's: metres, radians.
+    fn gap(&self, model: &LodoNet) -> (f64, f64) {
+        let a = model.predict(&self.rows, Some(&self.mask)).unwrap();
+        let b = lodo_model::train::mirrored(&model.predict(&self.mirror, Some(&self.mask)).unwrap());
+        let e = a.inverse() * b;
+        (e.translation.vector.norm(), e.rotation.angle())
+    }
+}
+
 /// With the mirror average the regressors' answer is exactly mirror-equivariant (with every row selected and no
 /// geometry prior, the mirror image's estimate is the estimate reflected) and the scores mirror-invariant,
 /// whatever the weights; without it, random weights are not.
@@ -799,31 +835,18 @@ fn the_mirror_average_makes_the_estimate_mirror_equivariant() {
     let mut c = tiny();
     c.model.geometry_prior = None;
     c.model.selection.top_k = 64;
-    tch::manual_seed(11);
-    let nets = Networks::new(&c.model);
-    tch::no_grad(|| {
-        for (_, mut t) in nets.named_weights() {
-            let _ = t.f_add_(&(t.randn_like() * 0.1));
-        }
-    });
-    let mut model = LodoNet::from_networks(nets, c);
+    let mut model = random_model(c, 11);
     assert!(!model.mirror_average(), "off by default");
     model.set_mirror_average(true);
     let seq = synthetic_sequence(&spec(1, 9));
     assert_eq!(seq.rows, 64);
-    let rows: Vec<[f32; 6]> = seq.pair_mkps(0).chunks_exact(6).map(|r| r.try_into().unwrap()).collect();
-    let mirror: Vec<[f32; 6]> = rows.iter().map(|r| [r[0], -r[1], r[2], r[3], -r[4], r[5]]).collect();
-    let mask: Vec<bool> = seq.pair_mask(0).iter().map(|&m| m != 0).collect();
-    let gap = |model: &LodoNet| {
-        let a = model.predict(&rows, Some(&mask)).unwrap();
-        let b = lodo_model::train::mirrored(&model.predict(&mirror, Some(&mask)).unwrap());
-        let e = a.inverse() * b;
-        (e.translation.vector.norm(), e.rotation.angle())
-    };
-    let (t, r) = gap(&model);
+    let pair = MirrorPair::new(&seq);
+    let (t, r) = pair.gap(&model);
     assert!(t < 1e-6 && r < 1e-6, "mirror average not equivariant: {t} m, {r} rad");
-    let (s, s_mirror) =
-        (model.scores(&rows, Some(&mask)).unwrap(), model.scores(&mirror, Some(&mask)).unwrap());
+    let (s, s_mirror) = (
+        model.scores(&pair.rows, Some(&pair.mask)).unwrap(),
+        model.scores(&pair.mirror, Some(&pair.mask)).unwrap(),
+    );
     for (a, b) in s.iter().zip(&s_mirror) {
         assert!((a - b).abs() < 1e-6, "scores {a} and {b} of a row and its mirror image");
     }
@@ -834,11 +857,11 @@ fn the_mirror_average_makes_the_estimate_mirror_equivariant() {
             &Tensor::from_slice(&seq.mask).view([1, seq.rows as i64]).to_kind(Kind::Float),
         )
         .unwrap();
-    let single = model.predict(&rows, Some(&mask)).unwrap();
+    let single = model.predict(&pair.rows, Some(&pair.mask)).unwrap();
     assert_relative_eq!(batch[0].to_homogeneous(), single.to_homogeneous(), epsilon = 1e-6);
     // Off, the random networks are not equivariant (so the check above can fail).
     model.set_mirror_average(false);
-    let (t, r) = gap(&model);
+    let (t, r) = pair.gap(&model);
     assert!(t > 1e-4 || r > 1e-5, "random networks happened to be equivariant: {t} m, {r} rad");
 }
 
@@ -850,30 +873,15 @@ fn the_mirror_selection_makes_the_estimate_equivariant_when_the_selection_choose
     let _rng = torch_rng();
     let mut c = tiny();
     c.model.selection.top_k = 16;
-    tch::manual_seed(12);
-    let nets = Networks::new(&c.model);
-    tch::no_grad(|| {
-        for (_, mut t) in nets.named_weights() {
-            let _ = t.f_add_(&(t.randn_like() * 0.1));
-        }
-    });
-    let mut model = LodoNet::from_networks(nets, c);
+    let mut model = random_model(c, 12);
     assert!(!model.mirror_selection(), "off by default");
     model.set_mirror_average(true);
     let seq = synthetic_sequence(&spec(1, 9));
     assert!(seq.rows > 16);
-    let rows: Vec<[f32; 6]> = seq.pair_mkps(0).chunks_exact(6).map(|r| r.try_into().unwrap()).collect();
-    let mirror: Vec<[f32; 6]> = rows.iter().map(|r| [r[0], -r[1], r[2], r[3], -r[4], r[5]]).collect();
-    let mask: Vec<bool> = seq.pair_mask(0).iter().map(|&m| m != 0).collect();
-    let gap = |model: &LodoNet| {
-        let a = model.predict(&rows, Some(&mask)).unwrap();
-        let b = lodo_model::train::mirrored(&model.predict(&mirror, Some(&mask)).unwrap());
-        let e = a.inverse() * b;
-        (e.translation.vector.norm(), e.rotation.angle())
-    };
-    let (t, r) = gap(&model);
+    let pair = MirrorPair::new(&seq);
+    let (t, r) = pair.gap(&model);
     assert!(t > 1e-4 || r > 1e-5, "the random selection happened to pick mirrored rows: {t} m, {r} rad");
     model.set_mirror_selection(true);
-    let (t, r) = gap(&model);
+    let (t, r) = pair.gap(&model);
     assert!(t < 1e-5 && r < 1e-5, "not equivariant with the selection averaged: {t} m, {r} rad");
 }

@@ -32,7 +32,7 @@ impl LodoNet {
     /// image, and the mirror image's estimate, reflected back ([`crate::train::mirrored`]), is averaged in. The
     /// regressors' answer is then exactly mirror-equivariant: a yaw, roll or lateral offset they learned from
     /// their few training worlds rather than from the MKPs cancels, while pitch, forward and vertical motion
-    /// are untouched. The selection runs once, so it costs little. [`Self::scores`]: the mean of a row's
+    /// are untouched. The selection runs once (unless [`Self::set_mirror_selection`]), so it costs little. [`Self::scores`]: the mean of a row's
     /// score in the pair and in its mirror image (two selection passes). Off by default (the paper has no such
     /// step; docs/model.md has what it changes).
     pub fn set_mirror_average(&mut self, on: bool) {
@@ -49,7 +49,8 @@ impl LodoNet {
     /// picked, so the whole estimate, selection included, is mirror-equivariant. A selection network can learn a
     /// yaw offset of its own, which the regressors' average does not cancel (docs/model.md, "A rerun of the
     /// shipped recipe"). Off by default: the shipped model drifts less without it, and the second selection
-    /// pass about doubles the inference time. [`Self::scores`] averages with the mirror average alone.
+    /// pass adds about 60 % to the inference time (criterion, one core, 1000 rows: 2.96 → 4.70 ms).
+    /// [`Self::scores`] averages with the mirror average alone.
     pub fn set_mirror_selection(&mut self, on: bool) {
         self.mirror_selection = on;
     }

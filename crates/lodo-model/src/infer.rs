@@ -65,13 +65,7 @@ impl LodoNet {
         config.validate()?;
         let mut nets = Networks::new(&config.model);
         nets.load_weights(weights)?;
-        Ok(Self {
-            nets,
-            config,
-            weights: weights.to_path_buf(),
-            mirror_average: false,
-            mirror_selection: false,
-        })
+        Ok(Self { weights: weights.to_path_buf(), ..Self::from_networks(nets, config) })
     }
 
     /// A model from the bytes of a run folder's `config.json` and `best.safetensors` (e.g. embedded in a
@@ -81,13 +75,7 @@ impl LodoNet {
         run.config.validate()?;
         let mut nets = Networks::new(&run.config.model);
         nets.load_named(&crate::model::tensors_from_bytes(weights, origin)?, origin)?;
-        Ok(Self {
-            nets,
-            config: run.config,
-            weights: origin.to_path_buf(),
-            mirror_average: false,
-            mirror_selection: false,
-        })
+        Ok(Self { weights: origin.to_path_buf(), ..Self::from_networks(nets, run.config) })
     }
 
     /// The run configuration in the text of a run folder's `config.json` (what [`Self::from_bytes`] builds the

@@ -156,6 +156,11 @@ fn corpus_is_deterministic_resumable_and_trains_the_network_methods() {
     for (args, needle) in [
         (vec!["--method", "lodonet", "--irls-kernel-m", "0.2"], "--irls-kernel-m is not used"),
         (vec!["--method", "lodonet-kabsch", "--irls-kernel-m=-1"], "positive"),
+        (vec!["--method", "lodonet-kabsch", "--mirror-selection", "true"], "--mirror-selection is not used"),
+        (
+            vec!["--method", "lodonet", "--mirror-average", "false", "--mirror-selection", "true"],
+            "mirror selection needs",
+        ),
     ] {
         let run_out = lodo()
             .arg("odometry")

@@ -231,8 +231,9 @@ pub struct OdometryConfig {
     /// (on for `lodonet` with a model trained with mirror augmentation, as the shipped one).
     pub mirror_average: Option<bool>,
     /// lodonet with the mirror average: average its selection's scores over the pair and its mirror image too
-    /// ([`lodo_model::LodoNet::set_mirror_selection`]; off by default).
-    pub mirror_selection: bool,
+    /// ([`lodo_model::LodoNet::set_mirror_selection`]), which makes the whole estimate mirror-equivariant; `None`:
+    /// [`Method::default_mirror_selection`] (on wherever the mirror average is).
+    pub mirror_selection: Option<bool>,
     /// cv-prior's motion, repeated for every pair (required by cv-prior; see [`mean_motion`]).
     pub cv_prior_next_from_prev: Option<Isometry3<f64>>,
     /// Scans without points: refused (the default) or passed on as pairs without estimate.
@@ -349,11 +350,13 @@ fn network(method: Method, config: &OdometryConfig) -> Result<(lodo_model::LodoN
     let mut model = config.model.load()?;
     let mirror_average =
         config.mirror_average.unwrap_or_else(|| method.default_mirror_average(model.config()));
-    if config.mirror_selection && !(method == Method::Lodonet && mirror_average) {
+    if config.mirror_selection == Some(true) && !(method == Method::Lodonet && mirror_average) {
         return Err(invalid(method, "the mirror selection needs lodonet with the mirror average on"));
     }
     model.set_mirror_average(mirror_average);
-    model.set_mirror_selection(config.mirror_selection);
+    model.set_mirror_selection(
+        config.mirror_selection.unwrap_or_else(|| method.default_mirror_selection(mirror_average)),
+    );
     Ok((model, solver))
 }
 

@@ -163,6 +163,14 @@ impl Method {
         self == Self::Lodonet && config.train.mirror.is_some_and(|f| f > 0.0)
     }
 
+    /// Whether `lodonet` averages its selection's scores over each pair and its mirror image too unless told
+    /// otherwise ([`crate::OdometryConfig::mirror_selection`]), given whether it averages its regressors
+    /// (`mirror_average`): wherever it does, so that the whole estimate is mirror-equivariant and no yaw offset
+    /// of one training run's selection reaches the trajectory (docs/model.md). Other methods never.
+    pub fn default_mirror_selection(self, mirror_average: bool) -> bool {
+        self == Self::Lodonet && mirror_average
+    }
+
     /// The front end the method uses unless [`crate::OdometryConfig::front_end`] says otherwise
     /// ([`Self::default_preset`] with [`Self::default_vertical_slide`]); `None` for methods without one.
     pub fn default_front_end(self) -> Option<FrontEndConfig> {
@@ -224,6 +232,9 @@ mod tests {
         );
         assert!(!Method::Lodonet.default_mirror_average(&paper));
         assert!(!Method::LodonetKabsch.default_mirror_average(&fast));
+        assert!(Method::Lodonet.default_mirror_selection(true));
+        assert!(!Method::Lodonet.default_mirror_selection(false));
+        assert!(!Method::LodonetKabsch.default_mirror_selection(true));
         let mut input = fast.model.input;
         input.vertical_slide = false;
         input.slide_reference = SlideReference::Sensor;

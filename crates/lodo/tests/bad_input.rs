@@ -115,6 +115,15 @@ fn bad_configs_are_refused() {
     cfg.lodonet_kabsch.kernel_m = -1.0;
     let err = Odometry::new(Method::LodonetKabsch, &cfg).unwrap_err();
     assert!(err.to_string().contains("positive"), "{err}");
+    let mut mirror = config();
+    mirror.mirror_selection = Some(true);
+    let err = Odometry::new(Method::LodonetKabsch, &mirror).unwrap_err();
+    assert!(err.to_string().contains("mirror selection"), "{err}");
+    mirror.mirror_average = Some(false);
+    let err = Odometry::new(Method::Lodonet, &mirror).unwrap_err();
+    assert!(err.to_string().contains("mirror selection"), "{err}");
+    mirror.mirror_average = None;
+    Odometry::new(Method::Lodonet, &mirror).unwrap();
     cfg.model = ModelSource::Dir("/nonexistent/lodo-model".into());
     let err = Odometry::new(Method::Lodonet, &cfg).unwrap_err();
     assert!(matches!(err, LodoError::LoadModel { .. }), "{err:?}");

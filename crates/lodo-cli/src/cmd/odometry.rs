@@ -106,9 +106,10 @@ pub struct Args {
     #[arg(long)]
     mirror_average: Option<bool>,
     /// lodonet with the mirror average: average its selection's scores over the pair and its mirror image too
-    /// (two selection passes; `OdometryConfig::mirror_selection`, docs/model.md). Off by default.
+    /// (two selection passes; `OdometryConfig::mirror_selection`, docs/model.md), which makes the estimate
+    /// mirror-equivariant. Default: on wherever the mirror average is.
     #[arg(long)]
-    mirror_selection: bool,
+    mirror_selection: Option<bool>,
     /// lodonet-kabsch only: Geman–McClure kernel scale of the reweighted Kabsch, metres.
     #[arg(long)]
     irls_kernel_m: Option<f64>,
@@ -205,7 +206,7 @@ fn check_options(args: &Args) -> Result<()> {
     given("--slide-steepness", args.slide_steepness.is_some(), m.uses_front_end())?;
     given("--irls-kernel-m", args.irls_kernel_m.is_some(), m == Method::LodonetKabsch)?;
     given("--mirror-average", args.mirror_average.is_some(), m.uses_model())?;
-    given("--mirror-selection", args.mirror_selection, m == Method::Lodonet)?;
+    given("--mirror-selection", args.mirror_selection.is_some(), m == Method::Lodonet)?;
     given(
         "--ransac-threshold-m",
         (args.ransac_threshold_m - RansacConfig::default().threshold_m).abs() > 0.0,

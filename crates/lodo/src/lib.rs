@@ -350,13 +350,13 @@ fn network(method: Method, config: &OdometryConfig) -> Result<(lodo_model::LodoN
     let mut model = config.model.load()?;
     let mirror_average =
         config.mirror_average.unwrap_or_else(|| method.default_mirror_average(model.config()));
-    if config.mirror_selection == Some(true) && !(method == Method::Lodonet && mirror_average) {
+    // The mirror selection is on by default exactly where it can do anything.
+    let selectable = method.default_mirror_selection(mirror_average);
+    if config.mirror_selection == Some(true) && !selectable {
         return Err(invalid(method, "the mirror selection needs lodonet with the mirror average on"));
     }
     model.set_mirror_average(mirror_average);
-    model.set_mirror_selection(
-        config.mirror_selection.unwrap_or_else(|| method.default_mirror_selection(mirror_average)),
-    );
+    model.set_mirror_selection(config.mirror_selection.unwrap_or(selectable));
     Ok((model, solver))
 }
 

@@ -6,7 +6,7 @@ use nalgebra::Isometry3;
 use tch::Tensor;
 
 use crate::config::LodoConfig;
-use crate::model::{BatchPrediction, Networks, mirror_image};
+use crate::model::{BatchPrediction, Networks};
 use crate::train::{best_weights_path, read_run_config};
 use crate::{ModelError, Result};
 
@@ -123,18 +123,11 @@ impl LodoNet {
     /// [`ModelError::TooFewMkps`] when fewer than `model.min_mkps` rows are real.
     pub fn scores(&self, rows: &[[f32; 6]], mask: Option<&[bool]>) -> Result<Vec<f32>> {
         let (t, mt) = self.input_tensors(rows, mask)?;
-        let s = tch::no_grad(|| {
-            if self.mirror_average {
-                let both = Tensor::cat(&[&t, &mirror_image(&t)], 0);
-                self.nets.scores(&both, &Tensor::cat(&[&mt, &mt], 0), false).mean_dim(
-                    0,
-                    false,
-                    tch::Kind::Float,
-                )
-            } else {
-                self.nets.scores(&t, &mt, false)
-            }
-        });
+        let s = if self.mirror_average {
+            self.nets.mirror_mean_scores(&t, &mt)
+        } else {
+            tch::no_grad(|| self.nets.scores(&t, &mt, false))
+        };
         Ok(Vec::<f32>::try_from(&s.flatten(0, -1))?)
     }
 

@@ -183,6 +183,15 @@ impl Networks {
         &s * &mask_f + (mask_f - 1.0)
     }
 
+    /// Each row's selection score averaged over the pair and its mirror image (`y → −y` in both scans), `[B, N]`,
+    /// without gradients: two selection passes, whose mean is mirror-invariant. Filler rows get −1 as in
+    /// [`Self::scores`].
+    pub fn mirror_mean_scores(&self, rows: &Tensor, mask: &Tensor) -> Tensor {
+        tch::no_grad(|| {
+            (self.scores(rows, mask, false) + self.scores(&mirror_image(rows), mask, false)) * 0.5
+        })
+    }
+
     /// Top-k rows by score (`k = min(top_k, N)`): `(rows [B, k, 6], mask [B, k])`, without gradients.
     pub fn select_top_k(&self, rows: &Tensor, mask: &Tensor) -> (Tensor, Tensor) {
         let top = self.top_k(rows, mask);
@@ -275,9 +284,7 @@ impl Networks {
     ) -> Result<BatchPrediction> {
         let top = if mirror_selection {
             tch::no_grad(|| {
-                let scores =
-                    (self.scores(rows, mask, false) + self.scores(&mirror_image(rows), mask, false)) * 0.5;
-                top_k_of_scores(rows, mask, &scores, self.config.selection.top_k)
+                top_k_of_scores(rows, mask, &self.mirror_mean_scores(rows, mask), self.config.selection.top_k)
             })
         } else {
             self.top_k(rows, mask)

@@ -48,9 +48,11 @@ impl LodoNet {
     /// the mean of its scores in the pair and in its mirror image (two selection passes) before the top k are
     /// picked, so the whole estimate, selection included, is mirror-equivariant. A selection network can learn a
     /// yaw offset of its own, which the regressors' average does not cancel (docs/model.md, "A rerun of the
-    /// shipped recipe"). Off by default: the shipped model drifts less without it, and the second selection
-    /// pass adds about 60 % to the inference time (criterion, one core, 1000 rows: 2.96 → 4.70 ms).
-    /// [`Self::scores`] averages with the mirror average alone.
+    /// shipped recipe"). Off by default here, as the paper has no such step; `lodo`'s `lodonet` method turns it
+    /// on wherever it turns on the mirror average (`Method::default_mirror_selection`, since session 19). The
+    /// second selection pass adds about 45–60 % to the inference time (criterion, one core, 1000 rows: 2.83 →
+    /// 4.13 ms in session 19, 2.96 → 4.70 ms in session 18). [`Self::scores`] averages with the mirror average
+    /// alone.
     pub fn set_mirror_selection(&mut self, on: bool) {
         self.mirror_selection = on;
     }

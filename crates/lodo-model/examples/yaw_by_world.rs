@@ -106,9 +106,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .iter()
                 .zip(&mask)
                 .filter(|(r, m)| {
-                    let a = Point3::new(r[0] as f64, r[1] as f64, r[2] as f64);
-                    let b = Point3::new(r[3] as f64, r[4] as f64, r[5] as f64);
-                    **m && (b - gt * a).norm() < 0.3
+                    **m && f64::from(lodo_mkp::residual_m(r, gt)) < lodo_mkp::DEFAULT_RESIDUAL_THRESHOLD_M
                 })
                 .map(|(r, _)| *r)
                 .collect();

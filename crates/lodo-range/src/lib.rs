@@ -31,10 +31,12 @@ pub struct ReadmeDoctests;
 pub mod fastmath;
 mod fit;
 mod ground;
+pub mod profile;
 mod sensor;
 use fastmath::{floor_small, small_to_u32};
 pub use fit::{Misfit, ScanFit};
 pub use ground::{GroundConfig, segment_ground};
+pub use profile::circular_shifts;
 pub use sensor::Sensor;
 
 /// Index value of a void pixel in [`RangeImage::index`].

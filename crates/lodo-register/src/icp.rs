@@ -210,6 +210,30 @@ pub fn register_to_map(
     register_to(map, next, guess_next_from_map, config, true)
 }
 
+/// How many of `next`'s source points (every `stride`-th) land within `max_d` (capped at the target's exact
+/// search radius) of a target point at the guess `guess_next_from_target`: a cheap score of an initial guess,
+/// without any ICP step.
+pub(crate) fn support(
+    target: &impl Target,
+    next: &PreparedScan,
+    guess_next_from_target: &Isometry3<f64>,
+    max_d: f32,
+    stride: usize,
+) -> usize {
+    let pose = guess_next_from_target.inverse().cast::<f32>();
+    let max_d = max_d.min(target.max_search_radius_m());
+    next.source
+        .par_chunks(512 * stride.max(1))
+        .map(|chunk| {
+            chunk
+                .iter()
+                .step_by(stride.max(1))
+                .filter(|q| target.nearest(&(pose * nalgebra::Point3::from(**q)).coords, max_d).is_some())
+                .count()
+        })
+        .sum()
+}
+
 /// The Gauss–Newton loop of [`register`] and [`register_to_map`]; `about_sensor`: linearize about the guessed
 /// sensor position instead of the target frame's origin.
 fn register_to(

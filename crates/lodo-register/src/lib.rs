@@ -15,8 +15,9 @@
 //! [`RegisterError`], never NaN or a panic; directions a scan pair cannot constrain (a featureless corridor) are
 //! flagged in [`Registration::degeneracy`] and kept at the initial guess.
 //!
-//! Architecture invariant: depends on no other lodo crate (it works on plain arrays) and on neither OpenCV nor
-//! libtorch.
+//! Architecture invariant: depends on no other lodo crate but `lodo-range` (its profile correlation,
+//! [`lodo_range::circular_shifts`], for the yaw hypotheses of [`recovery`]; it works on plain arrays) and on
+//! neither OpenCV nor libtorch.
 
 mod error;
 pub mod geometry;
@@ -27,6 +28,7 @@ mod linearized;
 mod map;
 mod odometry;
 mod ransac;
+pub mod recovery;
 mod types;
 
 pub use error::RegisterError;
@@ -37,6 +39,7 @@ pub use linearized::{LinearizedConfig, linearized};
 pub use map::{VoxelMap, VoxelMapConfig};
 pub use odometry::{AdaptiveThreshold, IcpOdometry, IcpOdometryConfig, OdometryStep, PreparedInput};
 pub use ransac::{RansacConfig, RansacEstimate, ransac};
+pub use recovery::RecoveryConfig;
 pub use types::{Degeneracy, Mkp, Registration};
 
 /// Result alias for this crate.

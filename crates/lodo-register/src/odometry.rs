@@ -11,8 +11,12 @@
 use nalgebra::Isometry3;
 
 use crate::grid::{PrepareConfig, PreparedScan};
+use crate::icp::support;
 use crate::icp::{IcpConfig, IcpMethod, register, register_to_map};
 use crate::map::{VoxelMap, VoxelMapConfig, thin};
+use crate::recovery::{
+    RecoveryConfig, azimuth_profile, best_fit, hypotheses, scale_motion, yaw_candidates_rad,
+};
 use crate::{RegisterError, Registration, Result};
 
 /// KISS-ICP's adaptive threshold: σ = RMS of past motion-model deviations larger than `min_motion_m`
@@ -102,6 +106,12 @@ pub struct IcpOdometryConfig {
     /// 3.9 m a pair: lost by 3.4 m); GICP's full covariances can (3.4 cm, like KISS-ICP's 3.8 cm there), and on
     /// ordinary starts the result is the same. Later pairs start from the motion of the one before.
     pub start_method: Option<IcpMethod>,
+    /// Recover doubtful pairs from guess-free hypotheses (no motion, the azimuth profiles' yaw, the prediction
+    /// scaled, forward steps; [`crate::recovery`]) where the registration from the prediction gives no
+    /// estimate, does not converge, is degenerate, lands more than half the search distance from the prediction,
+    /// or is the first pair; a recovered registration replaces it only when it fits clearly better (RMS residual
+    /// below 0.9 × its own with at least 0.6 × its matches). `None`: never (the constant-velocity result stands).
+    pub recovery: Option<RecoveryConfig>,
 }
 
 impl Default for IcpOdometryConfig {
@@ -121,6 +131,7 @@ impl Default for IcpOdometryConfig {
             local_map_scans: 20,
             local_map_voxel_m: 0.3,
             start_method: Some(IcpMethod::Gicp),
+            recovery: Some(RecoveryConfig::default()),
         }
     }
 }
@@ -138,6 +149,9 @@ pub struct OdometryStep {
     /// [`IcpOdometry::push_prepared_or_guess`] found the result from the prediction doubtful and asked for
     /// another guess (false on every other path).
     pub consulted_guess: bool,
+    /// The result from the prediction was doubtful and a guess-free hypothesis of the recovery
+    /// ([`IcpOdometryConfig::recovery`]) registered clearly better: the estimate is that one.
+    pub recovered: bool,
 }
 
 /// Where a registration starts.
@@ -182,6 +196,12 @@ pub struct IcpOdometry {
     pending_insert: Option<(Vec<[f32; 3]>, Isometry3<f64>)>,
     /// Scans taken so far (ties a [`PreparedInput`] to the state it was prepared from).
     scans_seen: u64,
+    /// The time of the next scan, when the caller gave one ([`Self::stamp_next`]).
+    next_stamp_s: Option<f64>,
+    /// The time of the latest scan, when it had one.
+    prev_stamp_s: Option<f64>,
+    /// The length of the interval [`Self::last_motion`] took, seconds, when both its scans had times.
+    last_dt_s: Option<f64>,
 }
 
 impl IcpOdometry {
@@ -200,6 +220,9 @@ impl IcpOdometry {
             map_from_prev: Isometry3::identity(),
             pending_insert: None,
             scans_seen: 0,
+            next_stamp_s: None,
+            prev_stamp_s: None,
+            last_dt_s: None,
         })
     }
 
@@ -222,9 +245,21 @@ impl IcpOdometry {
         &self.config
     }
 
-    /// The constant-velocity prediction for the next pair (identity before any motion).
+    /// The constant-velocity prediction for the next pair (identity before any motion): the last motion, scaled
+    /// to the next interval when the scans have times ([`Self::stamp_next`]).
     pub fn predicted(&self) -> Isometry3<f64> {
-        self.last_motion
+        let dt_s = self.next_stamp_s.zip(self.prev_stamp_s).map(|(next, prev)| next - prev);
+        match dt_s.zip(self.last_dt_s) {
+            Some((dt_s, last_dt_s)) => scale_motion(&self.last_motion, dt_s / last_dt_s),
+            None => self.last_motion,
+        }
+    }
+
+    /// The time of the next scan pushed, seconds: with times, constant velocity is per second, not per scan (a
+    /// dropped frame predicts twice the motion). Call it before each push, or never (per scan, as without
+    /// times); the times must increase.
+    pub fn stamp_next(&mut self, stamp_s: f64) {
+        self.next_stamp_s = Some(stamp_s).filter(|t| t.is_finite());
     }
 
     /// Current σ of the adaptive threshold, metres.
@@ -353,6 +388,10 @@ impl IcpOdometry {
         }
         self.scans_seen += 1;
         self.flush_map();
+        let predicted = self.predicted();
+        let stamp_s = self.next_stamp_s.take();
+        let dt_s = stamp_s.zip(self.prev_stamp_s).map(|(next, prev)| next - prev).filter(|dt| *dt > 0.0);
+        self.prev_stamp_s = stamp_s;
         let Some(prev_scan) = self.prev.replace(scan) else {
             if let Some(kept) = kept {
                 match self.voxel_map {
@@ -366,12 +405,12 @@ impl IcpOdometry {
         // The first pair: two scans taken, no motion estimated yet.
         let first_pair = self.scans_seen == 2;
         // The target: the previous scan, or the local map of the last scans in the previous scan's frame.
-        let prev = map_target.unwrap_or(prev_scan);
+        let prev: &PreparedScan = map_target.as_ref().unwrap_or(&prev_scan);
         let (voxel_map, map_from_prev) = (self.voxel_map.as_ref(), self.map_from_prev);
         // One registration from a guess of `next_from_prev`: against the previous scan / window, or against the
         // voxel map (whose frame is the first scan's), the result brought back to `next_from_prev`.
         let register = |guess: &Isometry3<f64>, icp: &IcpConfig| match voxel_map {
-            None => register(&prev, next, guess, icp),
+            None => register(prev, next, guess, icp),
             Some(map) => {
                 register_to_map(map, next, &(guess * map_from_prev.inverse()), icp).map(|mut reg| {
                     reg.next_from_prev *= map_from_prev;
@@ -379,7 +418,6 @@ impl IcpOdometry {
                 })
             }
         };
-        let predicted = self.last_motion;
         let cv_sigma = self.threshold.sigma_m().max(self.config.min_sigma_m);
         let config = &self.config;
         let icp_for = |sigma: f64| {
@@ -408,9 +446,28 @@ impl IcpOdometry {
             (Ok(a), Err(_)) => Ok(a),
             (Err(_), b) => b,
         };
+        // A result from the prediction is doubtful when it is missing, not converged or degenerate, on the first
+        // pair (whose prediction, no motion, is no prediction at all), or more than half the search distance
+        // from the prediction, where ICP may have been pulled into the wrong basin.
+        let doubtful = |r: &Result<Registration>, icp: &IcpConfig| match r {
+            Err(_) => true,
+            Ok(reg) => {
+                first_pair
+                    || !reg.converged
+                    || reg.degeneracy.is_some()
+                    || (reg.next_from_prev.inverse() * predicted).translation.vector.norm()
+                        > icp.max_correspondence_m * 0.5
+            }
+        };
         let mut consulted_guess = false;
-        let estimate = match guess {
-            Guess::ConstantVelocity => from_prediction(&icp_for(cv_sigma)),
+        let mut from_cv_doubtful = false;
+        let mut estimate = match guess {
+            Guess::ConstantVelocity => {
+                let icp = icp_for(cv_sigma);
+                let from_cv = from_prediction(&icp);
+                from_cv_doubtful = doubtful(&from_cv, &icp);
+                from_cv
+            }
             Guess::Given(g, sigma) => {
                 // Never search tighter than the motion model's own uncertainty: until σ has settled (first
                 // pairs) a wrong guess must still be recoverable.
@@ -425,31 +482,65 @@ impl IcpOdometry {
             Guess::WhenDoubtful(ask) => {
                 let icp = icp_for(cv_sigma);
                 let from_cv = from_prediction(&icp);
-                // The first pair's prediction is no motion at all, so its distance from the result says nothing
-                // (the start stage is there for that pair).
-                let doubtful = match &from_cv {
-                    Err(_) => true,
-                    Ok(reg) => {
-                        !reg.converged
-                            || reg.degeneracy.is_some()
-                            || (!first_pair
-                                && (reg.next_from_prev.inverse() * predicted).translation.vector.norm()
-                                    > icp.max_correspondence_m * 0.5)
-                    }
-                };
-                match doubtful.then(ask).flatten() {
+                from_cv_doubtful = doubtful(&from_cv, &icp);
+                match from_cv_doubtful.then(ask).flatten() {
                     Some((g, sigma)) => {
                         consulted_guess = true;
                         let from_guess = register(&g, &icp_for(sigma.max(cv_sigma)));
                         better(from_cv, from_guess)
                     }
                     None => {
-                        consulted_guess = doubtful;
+                        consulted_guess = from_cv_doubtful;
                         from_cv
                     }
                 }
             }
         };
+        let mut recovered = false;
+        if from_cv_doubtful && let Some(recovery) = &config.recovery {
+            let icp = icp_for(cv_sigma);
+            // Hypotheses scored by the share of the new scan's points near the target, the best few refined:
+            // first with a wide kernel, then with the pair's own settings (so their residuals compare).
+            let yaws = yaw_candidates_rad(
+                &azimuth_profile(prev_scan.source.iter().copied()),
+                &azimuth_profile(next.source.iter().copied()),
+                recovery.yaw_peaks,
+            );
+            let support_m = recovery.support_m as f32;
+            let score = |h: &Isometry3<f64>| match voxel_map {
+                None => support(prev, next, h, support_m, 2),
+                Some(map) => support(map, next, &(h * map_from_prev.inverse()), support_m, 2),
+            };
+            let mut scored: Vec<(usize, Isometry3<f64>)> =
+                hypotheses(&predicted, &yaws, recovery).into_iter().map(|h| (score(&h), h)).collect();
+            scored.sort_by(|a, b| b.0.cmp(&a.0));
+            let wide = IcpConfig {
+                max_correspondence_m: config.max_correspondence_m,
+                kernel_m: config.max_correspondence_m / 3.0,
+                ..icp.clone()
+            };
+            let refined: Vec<Registration> = scored
+                .iter()
+                .take(recovery.refine)
+                .filter_map(|(_, h)| {
+                    let coarse = register(h, &wide).map_or(*h, |reg| reg.next_from_prev);
+                    register(&coarse, &icp).ok()
+                })
+                .collect();
+            if let Some(best) = best_fit(refined, recovery.min_support_share) {
+                let clearly_better = match &estimate {
+                    Err(_) => true,
+                    Ok(reg) => {
+                        best.rmse_m < 0.9 * reg.rmse_m
+                            && best.inliers as f64 >= recovery.min_support_share * reg.inliers as f64
+                    }
+                };
+                if clearly_better {
+                    estimate = Ok(best);
+                    recovered = true;
+                }
+            }
+        }
         let motion = match &estimate {
             Ok(reg) => {
                 self.threshold.update(&predicted, &reg.next_from_prev);
@@ -484,7 +575,10 @@ impl IcpOdometry {
             }
             None => {}
         }
-        Ok(Some(OdometryStep { estimate, next_from_prev: motion, predicted, consulted_guess }))
+        if dt_s.is_some() || stamp_s.is_none() {
+            self.last_dt_s = dt_s;
+        }
+        Ok(Some(OdometryStep { estimate, next_from_prev: motion, predicted, consulted_guess, recovered }))
     }
 
     /// Add a scan like [`Self::push`], asking `guess` for another initial guess only when the result from

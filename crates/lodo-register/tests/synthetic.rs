@@ -468,3 +468,70 @@ fn deferred_voxel_map_update_changes_nothing_but_timing() {
     }
     assert_eq!(pairs, 7);
 }
+
+/// A sudden turn: 5 scans straight at 0.5 m per scan, then one scan turned by 40° (a handheld sensor swung
+/// round). From constant velocity ICP lands in the wrong basin; the recovery's yaw hypotheses (the azimuth
+/// profiles' shift) find the turn, and without recovery the pair is lost.
+#[test]
+fn recovery_finds_a_sudden_turn_that_constant_velocity_misses() {
+    use lodo_register::{IcpOdometry, IcpOdometryConfig};
+    let world = street(51, false);
+    let straight = motion(0.0, 0.0, [0.5, 0.0, 0.0]); // prev_from_next
+    let turn = motion(40.0, 0.0, [0.5, 0.05, 0.0]);
+    let mut poses = vec![Isometry3::translation(-6.0, 0.0, 0.0)];
+    for _ in 0..5 {
+        let last = poses[poses.len() - 1];
+        poses.push(last * straight);
+    }
+    let last = poses[poses.len() - 1];
+    poses.push(last * turn);
+    let last_pair_error = |recovery: bool| {
+        let mut cfg = IcpOdometryConfig::default();
+        if !recovery {
+            cfg.recovery = None;
+        }
+        let mut odo = IcpOdometry::new(cfg).unwrap();
+        let mut last = None;
+        for (i, p) in poses.iter().enumerate() {
+            last = odo.push(view(&world, p, 0.01, 900 + i as u64)).unwrap().or(last);
+        }
+        let step = last.expect("pairs");
+        (err(&step.next_from_prev, &turn.inverse()), step.recovered)
+    };
+    let ((t_on, r_on), recovered) = last_pair_error(true);
+    let ((t_off, r_off), not_recovered) = last_pair_error(false);
+    assert!(recovered && !not_recovered);
+    assert!(t_on < 0.05 && r_on < 0.2f64.to_radians(), "with recovery: t {t_on} r {}", r_on.to_degrees());
+    assert!(t_off > 0.2 || r_off > 2f64.to_radians(), "without: t {t_off} r {}", r_off.to_degrees());
+}
+
+/// With times, constant velocity is per second: after a dropped frame (twice the interval) the prediction is
+/// twice the last motion; without times it is the last motion whatever the gap.
+#[test]
+fn the_prediction_follows_the_time_between_scans() {
+    use lodo_register::{IcpOdometry, IcpOdometryConfig};
+    let world = street(61, false);
+    let step = motion(1.0, 0.0, [0.6, 0.0, 0.0]); // prev_from_next
+    let mut odo = IcpOdometry::new(IcpOdometryConfig::default()).unwrap();
+    let mut plain = IcpOdometry::new(IcpOdometryConfig::default()).unwrap();
+    let mut world_from_sensor = Isometry3::translation(-8.0, 0.0, 0.0);
+    for i in 0..3 {
+        odo.stamp_next(i as f64 * 0.1);
+        odo.push(view(&world, &world_from_sensor, 0.01, 300 + i)).unwrap();
+        plain.push(view(&world, &world_from_sensor, 0.01, 300 + i)).unwrap();
+        world_from_sensor *= step;
+    }
+    // The scan at 0.3 s is dropped: the next one is at 0.4 s.
+    odo.stamp_next(0.4);
+    let last = plain.predicted();
+    assert_eq!(odo.predicted(), lodo_register::recovery::scale_motion(&last, 2.0));
+    let (t, r) = err(&odo.predicted(), &(step * step).inverse());
+    assert!(t < 0.03 && r < 0.05f64.to_radians(), "the prediction is two steps: t {t} r {}", r.to_degrees());
+    let (t, _) = err(&last, &step.inverse());
+    assert!(t < 0.02, "the last motion is one step: {t}");
+    // And the pair registers from that prediction.
+    world_from_sensor *= step;
+    let s = odo.push(view(&world, &world_from_sensor, 0.01, 400)).unwrap().unwrap();
+    let (t, r) = err(&s.next_from_prev, &(step * step).inverse());
+    assert!(t < 0.03 && r < 0.1f64.to_radians(), "t {t} r {}", r.to_degrees());
+}

@@ -338,6 +338,10 @@ pub struct MatchConfig {
     pub mutual: bool,
     /// Half-width of the search window in columns (circular).
     pub window_cols: usize,
+    /// Where the window is centred in the second frame: this many columns right of the first frame's keypoint
+    /// (circular; 0 = the same column). A yaw of ψ between the frames shifts the whole image by ψ · width / 360°,
+    /// so a search guided by an estimate of that shift finds matches a window at 0 would miss.
+    pub col_offset: i32,
     /// Half-height of the search window in rows.
     pub window_rows: usize,
     /// Candidates whose SIFT sizes differ by more than this factor are skipped (0 = no check): consecutive scans
@@ -347,7 +351,14 @@ pub struct MatchConfig {
 
 impl Default for MatchConfig {
     fn default() -> Self {
-        Self { ratio: 0.8, mutual: true, window_cols: 24, window_rows: 2, max_scale_ratio: 2.0 }
+        Self {
+            ratio: 0.8,
+            mutual: true,
+            window_cols: 24,
+            col_offset: 0,
+            window_rows: 2,
+            max_scale_ratio: 2.0,
+        }
     }
 }
 
@@ -491,7 +502,8 @@ fn match_window(a: &Features, b: &Features, config: &MatchConfig, s: &mut MatchS
         let r0 = (ra as i64 - wr).max(0) as usize;
         let r1 = (ra as i64 + wr).min(h as i64 - 1) as usize;
         // The window's columns as at most two contiguous ranges (it may straddle the seam).
-        let (c0, c1) = (ca as i64 - wc, ca as i64 + wc);
+        let centre = (ca as i64 + i64::from(config.col_offset)).rem_euclid(w as i64);
+        let (c0, c1) = (centre - wc, centre + wc);
         let mut ranges = [(0usize, 0usize); 2];
         let n_ranges = if 2 * wc + 1 >= w as i64 {
             // The window spans the whole row: visit every column exactly once.
@@ -618,6 +630,33 @@ mod tests {
             })
             .count();
         assert!(good * 10 >= m.len() * 8, "{good} of {} matches consistent", m.len());
+    }
+
+    #[test]
+    fn a_column_offset_finds_the_matches_of_a_large_shift() {
+        let (h, w) = (64, 256);
+        let cfg = SiftConfig::default();
+        let a = detect(&blobs(h, w, 0.0), h, w, None, &cfg).expect("detect a");
+        // A turn of about 70°: 50 columns of 256, twice the window's half-width.
+        let b = detect(&blobs(h, w, 50.0), h, w, None, &cfg).expect("detect b");
+        let consistent = |m: &[Match]| {
+            m.iter()
+                .filter(|mm| {
+                    let (ka, kb) = (a.keypoints[mm.a as usize], b.keypoints[mm.b as usize]);
+                    let dx = (kb.x - ka.x - 50.0).rem_euclid(w as f32);
+                    dx.min(w as f32 - dx) < 1.5 && (kb.y - ka.y).abs() < 1.5
+                })
+                .count()
+        };
+        let at_zero = match_features(&a, &b, &MatchConfig::default()).expect("match");
+        let guided =
+            match_features(&a, &b, &MatchConfig { col_offset: 50, ..Default::default() }).expect("match");
+        assert_eq!(consistent(&at_zero), 0, "the window at 0 cannot reach a 50-column shift");
+        assert!(consistent(&guided) > 20, "only {} consistent matches", consistent(&guided));
+        // Offsets are circular: −206 is the same centre as +50.
+        let wrapped =
+            match_features(&a, &b, &MatchConfig { col_offset: -206, ..Default::default() }).unwrap();
+        assert_eq!(wrapped, guided);
     }
 
     #[test]

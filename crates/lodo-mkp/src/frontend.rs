@@ -94,6 +94,9 @@ pub struct FrontEndConfig {
     pub exclude_ground: GroundExclusion,
     /// Matching parameters.
     pub matching: MatchConfig,
+    /// A second look at a pair with few MKPs: the window guided by the yaw between the frames
+    /// ([`MatchSearch`]); `None`: never.
+    pub search: Option<MatchSearch>,
     /// Fewer MKPs than this in a pair → [`NoEstimate::TooFewMkps`]. Default 3 (a rigid motion needs 3 points).
     pub min_mkps: usize,
     /// Rows of the fixed-size tensor ([`ROWS_PER_PAIR`]).
@@ -113,6 +116,30 @@ pub struct FrontEndConfig {
     /// −0.0155° to −0.0017° per pair and on the simulated drives to ≤ 0.0014°, but adds noise: the shipped
     /// model's recipe trained on it drifts more (docs/frontend.md, "The slide's steepness bound").
     pub slide_steepness: f32,
+}
+
+/// [`FrontEndConfig::search`]: where a pair has fewer than [`Self::below_mkps`] MKPs from the window at the
+/// same column (a fast turn or a large motion moved its features farther than the window reaches), match again
+/// with a wider window centred on each of the [`Self::shifts`] best column shifts between the frames' column
+/// profiles ([`lodo_range::circular_shifts`]: the yaw, found without a guess), and keep the pass with the most
+/// MKPs ([`PairStats::col_offset`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MatchSearch {
+    /// Pairs with fewer MKPs than this are searched (default 120; ordinary KITTI pairs have 190–330).
+    pub below_mkps: usize,
+    /// Column shifts tried, best first (default 3).
+    pub shifts: usize,
+    /// Half-width of the searching window in columns (default 48, twice the ordinary window: near structure
+    /// moves farther in azimuth than the yaw alone when the sensor moves a few metres).
+    pub window_cols: usize,
+    /// Half-height of the searching window in rows (default 2: a handheld sensor pitches and rolls).
+    pub window_rows: usize,
+}
+
+impl Default for MatchSearch {
+    fn default() -> Self {
+        Self { below_mkps: 120, shifts: 3, window_cols: 48, window_rows: 2 }
+    }
 }
 
 /// [`FrontEndConfig::slide_steepness`] of sessions 9–13, when it was a constant: what a dataset header or a model
@@ -284,6 +311,7 @@ impl FrontEndConfig {
             // 2 rows were 26 % (seq 00) / 14 % (04) good, and without those candidates more of the others pass the
             // ratio test; matching also gets ~30 % cheaper (docs/frontend.md, "Session 2: seq 04").
             matching: MatchConfig { ratio: 0.85, window_rows: 1, ..MatchConfig::default() },
+            search: Some(MatchSearch::default()),
             min_mkps: 3,
             rows_per_pair: ROWS_PER_PAIR,
             vertical_slide: false,
@@ -351,6 +379,9 @@ pub enum FrameStatus {
     EmptyScan,
     /// Every point was out of range or outside the vertical field of view.
     AllOutOfRange,
+    /// The scan did not fit the configured sensor's range image ([`RangeImage::check_fit`]), after earlier scans
+    /// of the stream did: only [`FrontEnd::push`] gives this status (a first scan that does not fit is an error).
+    DoesNotFit,
 }
 
 /// Why a pair has no MKPs (and so no motion estimate).
@@ -368,6 +399,11 @@ pub enum NoEstimate {
         /// Points it had.
         n_points: usize,
     },
+    /// One of the scans did not fit the range image (after earlier scans of the stream did).
+    DoesNotFit {
+        /// Which one.
+        frame: PairFrame,
+    },
     /// Fewer MKPs on real pixels than [`FrontEndConfig::min_mkps`].
     TooFewMkps {
         /// MKPs found.
@@ -378,11 +414,12 @@ pub enum NoEstimate {
 }
 
 impl NoEstimate {
-    /// A short machine-readable tag (`empty_scan`, `all_out_of_range`, `too_few_mkps`).
+    /// A short machine-readable tag (`empty_scan`, `all_out_of_range`, `does_not_fit`, `too_few_mkps`).
     pub fn tag(&self) -> &'static str {
         match self {
             Self::EmptyScan { .. } => "empty_scan",
             Self::AllOutOfRange { .. } => "all_out_of_range",
+            Self::DoesNotFit { .. } => "does_not_fit",
             Self::TooFewMkps { .. } => "too_few_mkps",
         }
     }
@@ -395,6 +432,7 @@ impl std::fmt::Display for NoEstimate {
             Self::AllOutOfRange { frame, n_points } => {
                 write!(f, "all {n_points} points of the {frame:?} scan are out of range / field of view")
             }
+            Self::DoesNotFit { frame } => write!(f, "the {frame:?} scan does not fit the range image"),
             Self::TooFewMkps { found, min } => write!(f, "{found} MKPs on real pixels, fewer than {min}"),
         }
     }
@@ -443,9 +481,35 @@ pub struct FrameFeatures {
     pub ground_plane: Option<GroundPlane>,
     /// Stage timings.
     pub timing: FrameTiming,
+    /// The raw range image's mean range per column ([`RangeImage::column_profile`]; empty for an unusable
+    /// frame): what [`FrontEndConfig::search`] finds the yaw between two frames with.
+    pub column_profile: Vec<f32>,
 }
 
 impl FrameFeatures {
+    /// A frame without keypoints, and why (`status`), for an image of `(height, width)`.
+    fn unusable(
+        status: FrameStatus,
+        project: ProjectStats,
+        (height, width): (usize, usize),
+        timing: FrameTiming,
+    ) -> Self {
+        Self {
+            status,
+            project,
+            fill_ratio: 1.0,
+            features: Features { height, width, ..Default::default() },
+            keypoint_point: Vec::new(),
+            keypoint_xyz: Vec::new(),
+            keypoint_ground: Vec::new(),
+            keypoint_tangent: Vec::new(),
+            n_ground_pixels: 0,
+            ground_plane: None,
+            timing,
+            column_profile: Vec::new(),
+        }
+    }
+
     /// Keypoints whose pixel holds a real measurement.
     pub fn n_real_keypoints(&self) -> usize {
         self.keypoint_point.iter().filter(|&&p| p != VOID).count()
@@ -529,19 +593,7 @@ impl FrameProcessor {
         let project = self.image.project(points)?;
         timing.project_s = t.elapsed().as_secs_f64();
         let (h, w) = (self.image.height(), self.image.width());
-        let empty = |status| FrameFeatures {
-            status,
-            project,
-            fill_ratio: 1.0,
-            features: Features { height: h, width: w, ..Default::default() },
-            keypoint_point: Vec::new(),
-            keypoint_xyz: Vec::new(),
-            keypoint_ground: Vec::new(),
-            keypoint_tangent: Vec::new(),
-            n_ground_pixels: 0,
-            ground_plane: None,
-            timing,
-        };
+        let empty = |status| FrameFeatures::unusable(status, project, (h, w), timing);
         self.equalized.clear();
         self.ground.clear();
         if points.is_empty() {
@@ -631,6 +683,7 @@ impl FrameProcessor {
             n_ground_pixels,
             ground_plane,
             timing,
+            column_profile: self.image.column_profile(),
         })
     }
 }
@@ -670,6 +723,11 @@ pub struct PairStats {
     pub real_mkps: usize,
     /// MKPs dropped as in-place ground matches ([`GroundExclusion::StaticMatches`]; 0 otherwise).
     pub dropped_ground: usize,
+    /// The column offset of the matching window the MKPs come from: 0 for the ordinary window, else the guided
+    /// search's ([`FrontEndConfig::search`]).
+    pub col_offset: i32,
+    /// The guided search ran for this pair (its MKPs replaced the ordinary window's only where it found more).
+    pub searched: bool,
     /// Seconds spent matching.
     pub match_s: f64,
 }
@@ -717,6 +775,7 @@ fn frame_problem(f: &FrameFeatures, which: PairFrame) -> Option<NoEstimate> {
         FrameStatus::AllOutOfRange => {
             Some(NoEstimate::AllOutOfRange { frame: which, n_points: f.project.n_points })
         }
+        FrameStatus::DoesNotFit => Some(NoEstimate::DoesNotFit { frame: which }),
     }
 }
 
@@ -736,8 +795,48 @@ pub fn match_frames(
     }
     let t = Instant::now();
     let matches = match_features(&prev.features, &next.features, &config.matching)?;
-    stats.match_s = t.elapsed().as_secs_f64();
     stats.matches = matches.len();
+    let (mut mkps, mut dropped_ground) = lift_matches(prev, next, &matches, config);
+    if let Some(search) = config.search.filter(|s| mkps.len() < s.below_mkps) {
+        stats.searched = true;
+        for shift in lodo_range::circular_shifts(&prev.column_profile, &next.column_profile, search.shifts) {
+            // next(c) ≈ prev(c + shift): a keypoint of column c in frame i is near column c − shift in frame i+1.
+            let col_offset = (-shift).round() as i32;
+            let matching = MatchConfig {
+                col_offset,
+                window_cols: search.window_cols,
+                window_rows: search.window_rows,
+                ..config.matching
+            };
+            let matches = match_features(&prev.features, &next.features, &matching)?;
+            let (found, dropped) = lift_matches(prev, next, &matches, config);
+            if found.len() > mkps.len() {
+                (mkps, dropped_ground) = (found, dropped);
+                stats.matches = matches.len();
+                stats.col_offset = col_offset;
+            }
+        }
+    }
+    stats.match_s = t.elapsed().as_secs_f64();
+    stats.dropped_ground = dropped_ground;
+    stats.real_mkps = mkps.len();
+    let outcome = if mkps.len() < config.min_mkps {
+        PairOutcome::NoEstimate(NoEstimate::TooFewMkps { found: mkps.len(), min: config.min_mkps })
+    } else {
+        PairOutcome::Mkps(mkps)
+    };
+    Ok(PairResult { outcome, stats })
+}
+
+/// The matches whose both pixels hold real points (duplicates of the same point pair removed) as MKPs, and how
+/// many were dropped as in-place ground matches.
+fn lift_matches(
+    prev: &FrameFeatures,
+    next: &FrameFeatures,
+    matches: &[lodo_keypoints::Match],
+    config: &FrontEndConfig,
+) -> (Mkps, usize) {
+    let mut dropped_ground = 0;
     let mut mkps = Mkps::default();
     let mut seen = HashSet::with_capacity(matches.len());
     // Heights above which the slide levels the two points: both scans' ground planes, or the sensor's xy plane
@@ -746,7 +845,7 @@ pub fn match_frames(
         (Some(a), Some(b)) => (a, b),
         _ => (GroundPlane::SENSOR_LEVEL, GroundPlane::SENSOR_LEVEL),
     };
-    for m in &matches {
+    for m in matches {
         let (a, b) = (m.a as usize, m.b as usize);
         let (pa, pb) = (prev.keypoint_point[a], next.keypoint_point[b]);
         if pa == VOID || pb == VOID || !seen.insert((pa, pb)) {
@@ -760,7 +859,7 @@ pub fn match_frames(
             let w = prev.features.width as f32;
             let dc = (ka.x - kb.x).abs() % w;
             if both_ground && dc.min(w - dc) < min_col_shift_px {
-                stats.dropped_ground += 1;
+                dropped_ground += 1;
                 continue;
             }
         }
@@ -780,13 +879,7 @@ pub fn match_frames(
             ratio: m.ratio,
         });
     }
-    stats.real_mkps = mkps.len();
-    let outcome = if mkps.len() < config.min_mkps {
-        PairOutcome::NoEstimate(NoEstimate::TooFewMkps { found: mkps.len(), min: config.min_mkps })
-    } else {
-        PairOutcome::Mkps(mkps)
-    };
-    Ok(PairResult { outcome, stats })
+    (mkps, dropped_ground)
 }
 
 /// The streaming front end: push scans in order, get the MKPs of each consecutive pair.
@@ -794,12 +887,14 @@ pub fn match_frames(
 pub struct FrontEnd {
     processor: FrameProcessor,
     prev: Option<FrameFeatures>,
+    /// A scan of this stream has fitted the range image: a later misfit is one bad scan, not the wrong sensor.
+    has_fitted: bool,
 }
 
 impl FrontEnd {
     /// A front end with `config` (e.g. [`FrontEndConfig::default`] or [`FrontEndConfig::preset`]).
     pub fn new(config: FrontEndConfig) -> Result<Self> {
-        Ok(Self { processor: FrameProcessor::new(config)?, prev: None })
+        Ok(Self { processor: FrameProcessor::new(config)?, prev: None, has_fitted: false })
     }
 
     /// The configuration.
@@ -809,8 +904,23 @@ impl FrontEnd {
 
     /// Process the next scan. `Ok(None)` for the first frame; afterwards the result of the pair (previous, this).
     /// Each frame's features are computed once and kept for the next pair.
+    ///
+    /// A scan that does not fit the range image ([`RangeImage::check_fit`]) is an error until one scan has fitted
+    /// (the configured sensor is not the scans' sensor); after that it is one bad scan (a sensor tilted to the
+    /// sky, a half-occluded sweep): its frame gets [`FrameStatus::DoesNotFit`] and both pairs it is part of
+    /// [`NoEstimate::DoesNotFit`], and the stream goes on.
     pub fn push(&mut self, points: &[[f32; 4]]) -> Result<Option<PairResult>> {
-        let next = self.processor.process(points)?;
+        let next = match self.processor.process(points) {
+            Ok(next) => next,
+            Err(MkpError::Range(lodo_range::RangeError::ScanDoesNotFit { .. })) if self.has_fitted => {
+                let image = &self.processor.image;
+                let project = ProjectStats { n_points: points.len(), ..Default::default() };
+                let shape = (image.height(), image.width());
+                FrameFeatures::unusable(FrameStatus::DoesNotFit, project, shape, FrameTiming::default())
+            }
+            Err(e) => return Err(e),
+        };
+        self.has_fitted |= next.status == FrameStatus::Ok;
         let result = match &self.prev {
             Some(prev) => Some(match_frames(prev, &next, self.processor.config())?),
             None => None,
@@ -824,7 +934,7 @@ impl FrontEnd {
         self.prev.as_ref()
     }
 
-    /// Forget the previous frame (the next push starts a new sequence).
+    /// Forget the previous frame (the next push starts a new sequence; a scan that fitted before still counts).
     pub fn reset(&mut self) {
         self.prev = None;
     }

@@ -30,11 +30,11 @@ pub use dataset::{
 pub use error::MkpError;
 pub use frontend::{
     FrameFeatures, FrameProcessor, FrameStatus, FrameTiming, FrontEnd, FrontEndConfig, GroundExclusion,
-    GroundPlane, LEGACY_SLIDE_STEEPNESS, NoEstimate, PairFrame, PairOutcome, PairResult, PairStats, Preset,
-    SlideReference, match_frames,
+    GroundPlane, LEGACY_SLIDE_STEEPNESS, MatchSearch, NoEstimate, PairFrame, PairOutcome, PairResult,
+    PairStats, Preset, SlideReference, match_frames,
 };
 pub use lodo_keypoints::opencv_single_threaded;
-pub use lodo_range::{GroundConfig, Sensor};
+pub use lodo_range::{GroundConfig, RangeError, Sensor};
 pub use mkps::{DEFAULT_RESIDUAL_THRESHOLD_M, MkpInfo, Mkps, ROWS_PER_PAIR, residual_m};
 
 /// Result alias for this crate.

@@ -196,3 +196,58 @@ fn real_pairs_golden() {
     }
     check_golden("real.json", &Value::Object(values));
 }
+
+/// A scan that does not fit the range image after others did (a quarter of its rings: a sensor with fewer
+/// beams, or one tilted so most of them miss) is one bad scan: both pairs it is part of have no estimate and the
+/// stream goes on; as the first scan of a stream it is an error (the configured sensor is wrong).
+#[test]
+fn a_misfit_scan_after_a_fitting_one_is_skipped_not_fatal() {
+    let good = simulate(&Isometry3::identity());
+    let next = simulate(&Isometry3::translation(0.5, 0.0, 0.0));
+    let sparse: Vec<[f32; 4]> = good
+        .iter()
+        .copied()
+        .filter(|p| {
+            let pitch_deg = f64::from(p[2]).atan2(f64::from(p[0]).hypot(f64::from(p[1]))).to_degrees();
+            ((2.0 - pitch_deg) * 63.0 / 26.8).round() as i64 % 4 == 0
+        })
+        .collect();
+    let mut fe = FrontEnd::new(FrontEndConfig::default()).expect("front end");
+    let err = fe.push(&sparse).expect_err("a first scan that does not fit is an error");
+    assert!(err.to_string().contains("does not fit"), "{err}");
+    assert!(fe.push(&good).expect("push").is_none());
+    let r = fe.push(&sparse).expect("a later misfit is no error").expect("pair");
+    assert_eq!(r.no_estimate(), Some(NoEstimate::DoesNotFit { frame: PairFrame::Next }));
+    let r = fe.push(&next).expect("push").expect("pair");
+    assert_eq!(r.no_estimate(), Some(NoEstimate::DoesNotFit { frame: PairFrame::Prev }));
+    let r = fe.push(&good).expect("push").expect("pair");
+    assert!(r.mkps().is_some_and(|m| m.len() > 50), "{:?}", r.stats);
+}
+
+/// A turn of 60° between two scans: the ordinary window (±24 columns, ±8°) finds few MKPs, the guided search
+/// (the column profiles' shift) finds the turn and many good MKPs; without the search the pair is lost.
+#[test]
+fn the_guided_search_matches_across_a_fast_turn() {
+    let prev_pose = Isometry3::identity();
+    let next_pose = Isometry3::from_parts(
+        Translation3::new(0.3, 0.0, 0.0),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, 60f64.to_radians()),
+    );
+    let (a, b) = (simulate(&prev_pose), simulate(&next_pose));
+    let next_from_prev = next_pose.inverse() * prev_pose;
+    let run = |search| {
+        let mut fe = FrontEnd::new(FrontEndConfig { search, ..FrontEndConfig::default() }).unwrap();
+        fe.push(&a).unwrap();
+        fe.push(&b).unwrap().unwrap()
+    };
+    let searched = run(Some(lodo_mkp::MatchSearch::default()));
+    assert!(searched.stats.searched, "{:?}", searched.stats);
+    // 60° of 1024 columns: about 171 columns.
+    assert!((searched.stats.col_offset.abs() - 171).abs() <= 4, "{:?}", searched.stats);
+    let m = searched.mkps().expect("mkps");
+    let good = m.count_good(&next_from_prev, DEFAULT_RESIDUAL_THRESHOLD_M);
+    assert!(good >= 50 && good * 10 >= m.len() * 7, "{good} good of {}", m.len());
+    let plain = run(None);
+    let plain_good = plain.mkps().map_or(0, |m| m.count_good(&next_from_prev, DEFAULT_RESIDUAL_THRESHOLD_M));
+    assert!(plain_good < 10, "{plain_good} good MKPs without the search");
+}

@@ -10,6 +10,25 @@ use crate::model::{BatchPrediction, Networks};
 use crate::train::{best_weights_path, read_run_config};
 use crate::{ModelError, Result};
 
+/// libtorch's thread use for this process, once set ([`set_inference_threads`]).
+static INFERENCE_THREADS: std::sync::OnceLock<i32> = std::sync::OnceLock::new();
+
+/// Set libtorch's intra-op and inter-op thread counts for this process, once, before the first tensor op:
+/// inference on one pair's 100–1,000 rows gains little from more threads, and libtorch's OpenMP threads spin
+/// while they wait, so two processes with a thread per core each keep preempting each other (two `lodonet` runs
+/// at once on 2 cores: 2–10× slower; docs/model.md, "Several runs at once"). The first call decides (libtorch
+/// cannot change its inter-op pool once work has run); it returns the count in force, which differs from `n`
+/// when an earlier call set another. `n` is at least 1. `lodo train` sets its own (`train.threads`).
+pub fn set_inference_threads(n: usize) -> usize {
+    let n = i32::try_from(n.max(1)).unwrap_or(i32::MAX);
+    let applied = *INFERENCE_THREADS.get_or_init(|| {
+        tch::set_num_threads(n);
+        tch::set_num_interop_threads(n);
+        n
+    });
+    applied as usize
+}
+
 /// A trained LodoNet (selection, rotation, translation) ready for inference on the CPU.
 pub struct LodoNet {
     nets: Networks,

@@ -27,7 +27,7 @@ pub mod train;
 
 pub use config::LodoConfig;
 pub use error::ModelError;
-pub use infer::LodoNet;
+pub use infer::{LodoNet, set_inference_threads};
 pub use stream::{MkpFrontEnd, MotionEstimate, MotionSource, Odometry};
 
 /// Result alias for this crate.

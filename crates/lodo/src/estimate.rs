@@ -19,6 +19,8 @@ pub(crate) enum PairEstimate {
         next_from_prev: Isometry3<f64>,
         /// The solver found directions the data do not constrain (and kept its initial guess there).
         degenerate: bool,
+        /// The estimate from the prediction was doubtful and a guess-free recovery replaced it.
+        recovered: bool,
     },
     /// No motion, and why.
     NoEstimate(NoEstimate),
@@ -29,10 +31,14 @@ impl PairEstimate {
         Self::NoEstimate(NoEstimate { label, message: message.to_string() })
     }
     fn motion(next_from_prev: Isometry3<f64>) -> Self {
-        Self::Motion { next_from_prev, degenerate: false }
+        Self::Motion { next_from_prev, degenerate: false, recovered: false }
     }
     fn registered(reg: &Registration) -> Self {
-        Self::Motion { next_from_prev: reg.next_from_prev, degenerate: reg.degeneracy.is_some() }
+        Self::Motion {
+            next_from_prev: reg.next_from_prev,
+            degenerate: reg.degeneracy.is_some(),
+            recovered: false,
+        }
     }
     fn from_register(r: lodo_register::Result<Registration>) -> Result<Self> {
         match r {
@@ -43,20 +49,30 @@ impl PairEstimate {
     }
 }
 
-/// One odometry method: gets every scan (`[x, y, z, intensity]`, checked finite and non-empty) in order.
+/// One odometry method: gets every scan (`[x, y, z, intensity]`, checked finite and non-empty) in order, with
+/// its time (seconds, strictly increasing).
 pub(crate) trait Estimator {
     /// Process the next scan; `None` for the first scan, then the estimate of the pair (previous, this).
-    fn push(&mut self, points: &[[f32; 4]]) -> Result<Option<PairEstimate>>;
+    fn push(&mut self, points: &[[f32; 4]], stamp_s: f64) -> Result<Option<PairEstimate>>;
     /// The hybrid: the pairs so far for which it computed its MKP guess; `None` for the other methods.
     fn mkp_guesses(&self) -> Option<usize> {
+        None
+    }
+    /// The hybrid: the guesses its front end could not make because a scan did not fit the range image (ICP
+    /// alone decided those pairs); `None` for the other methods.
+    fn front_end_misfits(&self) -> Option<usize> {
         None
     }
 }
 
 /// "No estimate" for a front-end pair without MKPs, with the front end's reason.
 fn no_mkps(pair: &lodo_mkp::PairResult) -> PairEstimate {
-    let reason = pair.no_estimate().map(|r| r.to_string()).unwrap_or_default();
-    PairEstimate::no_estimate("front end: no MKPs", reason)
+    let reason = pair.no_estimate();
+    let label = match reason {
+        Some(lodo_mkp::NoEstimate::DoesNotFit { .. }) => "front end: scan does not fit the range image",
+        _ => "front end: no MKPs",
+    };
+    PairEstimate::no_estimate(label, reason.map(|r| r.to_string()).unwrap_or_default())
 }
 
 fn xyz(points: &[[f32; 4]]) -> impl ExactSizeIterator<Item = [f32; 3]> + '_ {
@@ -72,7 +88,7 @@ pub(crate) struct MkpEstimator {
 }
 
 impl Estimator for MkpEstimator {
-    fn push(&mut self, points: &[[f32; 4]]) -> Result<Option<PairEstimate>> {
+    fn push(&mut self, points: &[[f32; 4]], _stamp_s: f64) -> Result<Option<PairEstimate>> {
         let Some(pair) = self.front_end.push(points)? else { return Ok(None) };
         let Some(mkps) = pair.mkps() else { return Ok(Some(no_mkps(&pair))) };
         let est = match ransac(&mkps.rows, None, &self.ransac) {
@@ -103,23 +119,52 @@ pub(crate) struct LodonetEstimator {
     pub front_end: FrontEnd,
     pub model: lodo_model::LodoNet,
     pub solver: NetSolver,
+    /// The geometric check of the network's motion ([`lodonet_estimate`]), when on.
+    pub check: Option<RansacConfig>,
 }
 
 impl Estimator for LodonetEstimator {
-    fn push(&mut self, points: &[[f32; 4]]) -> Result<Option<PairEstimate>> {
+    fn push(&mut self, points: &[[f32; 4]], _stamp_s: f64) -> Result<Option<PairEstimate>> {
         let Some(pair) = self.front_end.push(points)? else { return Ok(None) };
         let Some(mkps) = pair.mkps() else { return Ok(Some(no_mkps(&pair))) };
         let rows = &mkps.rows[..mkps.rows.len().min(self.front_end.config().rows_per_pair)];
-        lodonet_estimate(&self.model, rows, self.solver).map(Some)
+        lodonet_estimate(&self.model, rows, self.solver, self.check.as_ref()).map(Some)
     }
 }
 
-/// The network method's motion for one pair's MKP rows, or "no estimate" when there are too few.
+/// A network motion is doubtful when fewer than this share of RANSAC's inliers on the same rows agree with it.
+pub(crate) const NETWORK_CHECK_SHARE: f64 = 0.7;
+
+/// The network method's motion for one pair's MKP rows, or "no estimate" when there are too few. With `check`,
+/// the motion is checked against RANSAC on the same rows: where fewer than [`NETWORK_CHECK_SHARE`] of RANSAC's
+/// inliers agree with the network's motion (within RANSAC's threshold) the pair lies outside what the network
+/// learned (a motion larger than its training's, a scene unlike it), and RANSAC's motion stands instead
+/// (`recovered`).
 fn lodonet_estimate(
     model: &lodo_model::LodoNet,
     rows: &[[f32; 6]],
     solver: NetSolver,
+    check: Option<&RansacConfig>,
 ) -> Result<PairEstimate> {
+    let estimate = lodonet_solve(model, rows, solver)?;
+    let (Some(config), PairEstimate::Motion { next_from_prev, .. }) = (check, &estimate) else {
+        return Ok(estimate);
+    };
+    let Ok(geometric) = ransac(rows, None, config) else { return Ok(estimate) };
+    let threshold_m = config.threshold_m as f32;
+    let agree = rows.iter().filter(|r| lodo_mkp::residual_m(r, next_from_prev) < threshold_m).count();
+    if (agree as f64) < NETWORK_CHECK_SHARE * geometric.registration.inliers as f64 {
+        let mut replaced = PairEstimate::registered(&geometric.registration);
+        if let PairEstimate::Motion { recovered, .. } = &mut replaced {
+            *recovered = true;
+        }
+        return Ok(replaced);
+    }
+    Ok(estimate)
+}
+
+/// The network's own motion for one pair's rows.
+fn lodonet_solve(model: &lodo_model::LodoNet, rows: &[[f32; 6]], solver: NetSolver) -> Result<PairEstimate> {
     let too_few = |e| Ok(PairEstimate::no_estimate("lodonet: too few MKPs", e));
     match solver {
         NetSolver::Regress => match model.predict(rows, None) {
@@ -153,12 +198,14 @@ pub(crate) struct CachedLodonetEstimator {
     pub data: lodo_mkp::SequenceDataset,
     pub model: lodo_model::LodoNet,
     pub solver: NetSolver,
+    /// See [`LodonetEstimator::check`].
+    pub check: Option<RansacConfig>,
     pub pairs_done: usize,
     pub seen_first: bool,
 }
 
 impl Estimator for CachedLodonetEstimator {
-    fn push(&mut self, _points: &[[f32; 4]]) -> Result<Option<PairEstimate>> {
+    fn push(&mut self, _points: &[[f32; 4]], _stamp_s: f64) -> Result<Option<PairEstimate>> {
         if !std::mem::replace(&mut self.seen_first, true) {
             return Ok(None);
         }
@@ -171,15 +218,17 @@ impl Estimator for CachedLodonetEstimator {
             }
             None => return Err(LodoError::CacheExhausted { pairs: self.data.n_pairs(), asked: p }),
         }
-        lodonet_estimate(&self.model, &self.data.pair_rows(p), self.solver).map(Some)
+        lodonet_estimate(&self.model, &self.data.pair_rows(p), self.solver, self.check.as_ref()).map(Some)
     }
 }
 
 fn icp_step(step: Option<lodo_register::OdometryStep>) -> Result<Option<PairEstimate>> {
-    match step {
-        None => Ok(None),
-        Some(s) => PairEstimate::from_register(s.estimate).map(Some),
+    let Some(step) = step else { return Ok(None) };
+    let mut estimate = PairEstimate::from_register(step.estimate)?;
+    if let PairEstimate::Motion { recovered, .. } = &mut estimate {
+        *recovered = step.recovered;
     }
+    Ok(Some(estimate))
 }
 
 /// ICP (against a local map, or scan to scan) with a constant-velocity guess.
@@ -188,7 +237,8 @@ pub(crate) struct IcpEstimator {
 }
 
 impl Estimator for IcpEstimator {
-    fn push(&mut self, points: &[[f32; 4]]) -> Result<Option<PairEstimate>> {
+    fn push(&mut self, points: &[[f32; 4]], stamp_s: f64) -> Result<Option<PairEstimate>> {
+        self.odometry.stamp_next(stamp_s);
         icp_step(self.odometry.push(xyz(points))?)
     }
 }
@@ -209,6 +259,8 @@ pub(crate) struct HybridEstimator {
     pub front_end_has_prev: bool,
     /// Pairs for which the MKP guess was computed.
     pub guesses: usize,
+    /// Guesses not made because a scan did not fit the front end's range image.
+    pub misfits: usize,
 }
 
 impl HybridEstimator {
@@ -226,12 +278,14 @@ impl HybridEstimator {
             prev_points: Vec::new(),
             front_end_has_prev: false,
             guesses: 0,
+            misfits: 0,
         }
     }
 }
 
 impl Estimator for HybridEstimator {
-    fn push(&mut self, points: &[[f32; 4]]) -> Result<Option<PairEstimate>> {
+    fn push(&mut self, points: &[[f32; 4]], stamp_s: f64) -> Result<Option<PairEstimate>> {
+        self.odometry.stamp_next(stamp_s);
         let Self {
             front_end,
             ransac: ransac_config,
@@ -240,9 +294,12 @@ impl Estimator for HybridEstimator {
             prev_points,
             front_end_has_prev,
             guesses,
+            misfits,
         } = self;
         let mut front_end_error = None;
         let mut ran = false;
+        // The front end holds this scan's features afterwards (so the next pair needs no reset).
+        let mut holds_this = false;
         let mut guess = || {
             ran = true;
             let pair = (|| {
@@ -250,7 +307,9 @@ impl Estimator for HybridEstimator {
                     front_end.reset();
                     front_end.push(prev_points)?;
                 }
-                front_end.push(points)
+                let pair = front_end.push(points)?;
+                holds_this = true;
+                Ok(pair)
             })();
             match pair {
                 Ok(pair) => pair.and_then(|pair| {
@@ -258,6 +317,11 @@ impl Estimator for HybridEstimator {
                         .and_then(|m| ransac(&m.rows, None, ransac_config).ok())
                         .map(|est| (est.registration.next_from_prev, *guess_sigma_m))
                 }),
+                // A scan from a sensor the range image does not fit: no guess, ICP alone decides the pair.
+                Err(lodo_mkp::MkpError::Range(lodo_mkp::RangeError::ScanDoesNotFit { .. })) => {
+                    *misfits += 1;
+                    None
+                }
                 Err(e) => {
                     front_end_error = Some(e);
                     None
@@ -268,7 +332,7 @@ impl Estimator for HybridEstimator {
         if let Some(e) = front_end_error {
             return Err(e.into());
         }
-        *front_end_has_prev = ran;
+        *front_end_has_prev = holds_this;
         *guesses += usize::from(ran);
         prev_points.clear();
         prev_points.extend_from_slice(points);
@@ -276,6 +340,9 @@ impl Estimator for HybridEstimator {
     }
     fn mkp_guesses(&self) -> Option<usize> {
         Some(self.guesses)
+    }
+    fn front_end_misfits(&self) -> Option<usize> {
+        Some(self.misfits)
     }
 }
 
@@ -286,7 +353,7 @@ pub(crate) struct ConstantMotion {
 }
 
 impl Estimator for ConstantMotion {
-    fn push(&mut self, _points: &[[f32; 4]]) -> Result<Option<PairEstimate>> {
+    fn push(&mut self, _points: &[[f32; 4]], _stamp_s: f64) -> Result<Option<PairEstimate>> {
         if !std::mem::replace(&mut self.seen_first, true) {
             return Ok(None);
         }

@@ -30,8 +30,21 @@
 //! `nalgebra::Isometry3<f64>`, named `a_from_b` (maps coordinates in frame b to frame a): the motion of a pair is
 //! `next_from_prev` (points of the previous scan into this scan's frame), the pose `world_from_lidar` (world =
 //! the LiDAR frame of the first scan; `world_from_lidar(i) = world_from_lidar(i−1) · next_from_prev⁻¹`).
-//! Timestamps are seconds, finite and strictly increasing; the methods do not use them (constant velocity is
-//! per scan, not per second), the steps carry them through.
+//! Timestamps are seconds, finite and strictly increasing. Constant velocity is per second: the motion a method
+//! predicts (the ICP methods' initial guess) or repeats (a pair without estimate) is the last motion scaled to
+//! the time since the previous scan, so a dropped frame predicts twice the motion
+//! ([`lodo_register::recovery::scale_motion`]; at a steady rate it is exactly the last motion).
+//!
+//! ## Doubtful pairs
+//!
+//! The ICP methods and the hybrid check every registration from the prediction; where it is doubtful (no
+//! estimate, not converged, degenerate, far from the prediction, or the first pair) they try guess-free
+//! hypotheses — the hybrid its MKP estimate first — and keep what registers best ([`Step::recovered`];
+//! [`lodo_register::IcpOdometryConfig::recovery`]); the network methods check each motion against RANSAC on the
+//! same MKPs ([`OdometryConfig::network_check`]). A scan the MKP front end cannot use (it does not fit the
+//! range image, after earlier scans did) is no reason to stop: its pairs have no estimate of their own (the MKP
+//! and network methods repeat the motion, [`Step::fell_back`]) or ICP alone decides them (the hybrid,
+//! [`Odometry::front_end_misfits`]).
 //!
 //! ## Configuration
 //!
@@ -234,10 +247,21 @@ pub struct OdometryConfig {
     /// ([`lodo_model::LodoNet::set_mirror_selection`]), which makes the whole estimate mirror-equivariant; `None`:
     /// [`Method::default_mirror_selection`] (on wherever the mirror average is).
     pub mirror_selection: Option<bool>,
+    /// The network methods: check each network motion against RANSAC on the same MKPs ([`OdometryConfig::ransac`])
+    /// and take RANSAC's where clearly more MKPs agree with it (fewer than 70 % of its inliers agree with the
+    /// network: a pair outside what the network learned, such as a motion larger than its training's;
+    /// [`Step::recovered`]); `None`: on.
+    pub network_check: Option<bool>,
     /// cv-prior's motion, repeated for every pair (required by cv-prior; see [`mean_motion`]).
     pub cv_prior_next_from_prev: Option<Isometry3<f64>>,
     /// Scans without points: refused (the default) or passed on as pairs without estimate.
     pub empty_scans: EmptyScans,
+    /// Threads of libtorch's intra- and inter-op pools for the network methods, set once per process by the first
+    /// [`Odometry::new`] that loads a model ([`lodo_model::set_inference_threads`]); at 1 (and `None`, the
+    /// default) OpenCV's SIFT runs single-threaded too. More threads buy little on one pair's work, and idle OpenMP threads spin: several runs at once, or a
+    /// run beside other OpenMP programs, slow each other down 2–10× with a thread per core each. Parallelism of
+    /// lodo's own (rayon) is unaffected.
+    pub threads: Option<usize>,
 }
 
 /// Why a pair has no estimate of its own (the step repeats the previous motion instead).
@@ -272,6 +296,10 @@ pub struct Step {
     pub fell_back: Option<NoEstimate>,
     /// The solver found directions the data do not constrain and kept its initial guess along them.
     pub degenerate: bool,
+    /// The method's first estimate was doubtful and a guess-free alternative fitted clearly better: the motion is
+    /// that one (the ICP methods and the hybrid: a recovery hypothesis, [`lodo_register::IcpOdometryConfig::recovery`];
+    /// the network methods: RANSAC on the same MKPs, [`OdometryConfig::network_check`]).
+    pub recovered: bool,
 }
 
 /// Streaming odometry with one [`Method`]: push scans in order, get their poses.
@@ -287,6 +315,8 @@ pub struct Odometry {
     last_stamp_s: Option<f64>,
     world_from_lidar: Isometry3<f64>,
     last_motion: Isometry3<f64>,
+    /// The interval [`Self::last_motion`] took, seconds (`None` before the first pair).
+    last_dt_s: Option<f64>,
 }
 
 impl std::fmt::Debug for Odometry {
@@ -316,6 +346,9 @@ fn front_end(
             c
         }
     };
+    if config.threads.unwrap_or(1) == 1 {
+        lodo_mkp::opencv_single_threaded();
+    }
     FrontEnd::new(front_end_config).map_err(LodoError::FrontEndSetup)
 }
 
@@ -325,6 +358,11 @@ fn icp_odometry(method: Method, config: &OdometryConfig) -> Result<IcpOdometry> 
         None => method.default_icp().unwrap_or_default(),
     };
     Ok(IcpOdometry::new(icp_config)?)
+}
+
+/// The network methods' geometric check ([`OdometryConfig::network_check`]): RANSAC's settings, when on.
+fn network_check(config: &OdometryConfig) -> Option<RansacConfig> {
+    config.network_check.unwrap_or(true).then(|| config.ransac.clone())
 }
 
 fn invalid(method: Method, message: impl Into<String>) -> LodoError {
@@ -347,6 +385,7 @@ fn network(method: Method, config: &OdometryConfig) -> Result<(lodo_model::LodoN
         }
         _ => return Err(invalid(method, "not a network method")),
     };
+    lodo_model::set_inference_threads(config.threads.unwrap_or(1));
     let mut model = config.model.load()?;
     let mirror_average =
         config.mirror_average.unwrap_or_else(|| method.default_mirror_average(model.config()));
@@ -385,6 +424,7 @@ impl Odometry {
                     front_end: front_end(method, config, Some(&model))?,
                     model,
                     solver,
+                    check: network_check(config),
                 })
             }
             Method::CvPrior => {
@@ -408,8 +448,14 @@ impl Odometry {
         cache: lodo_mkp::SequenceDataset,
     ) -> Result<Self> {
         let (model, solver) = network(method, config)?;
-        let estimator =
-            CachedLodonetEstimator { data: cache, model, solver, pairs_done: 0, seen_first: false };
+        let estimator = CachedLodonetEstimator {
+            data: cache,
+            model,
+            solver,
+            check: network_check(config),
+            pairs_done: 0,
+            seen_first: false,
+        };
         Ok(Self::with_estimator(method, config, Box::new(estimator)))
     }
 
@@ -422,6 +468,7 @@ impl Odometry {
             last_stamp_s: None,
             world_from_lidar: Isometry3::identity(),
             last_motion: Isometry3::identity(),
+            last_dt_s: None,
         }
     }
 
@@ -441,6 +488,12 @@ impl Odometry {
         self.estimator.mkp_guesses()
     }
 
+    /// The hybrid: for how many scans so far its front end could not make the MKP guess because the scan did
+    /// not fit the range image (ICP alone decided those pairs); `None` for the other methods.
+    pub fn front_end_misfits(&self) -> Option<usize> {
+        self.estimator.front_end_misfits()
+    }
+
     /// Pose of the last scan pushed (identity before and after the first).
     pub fn world_from_lidar(&self) -> Isometry3<f64> {
         self.world_from_lidar
@@ -453,8 +506,9 @@ impl Odometry {
             return Err(LodoError::EmptyScan { frame });
         }
         check_input(frame, points, stamp_s, self.last_stamp_s)?;
-        let estimate = self.estimator.push(points)?;
+        let estimate = self.estimator.push(points, stamp_s)?;
         self.frames += 1;
+        let dt_s = self.last_stamp_s.map(|prev| stamp_s - prev);
         self.last_stamp_s = Some(stamp_s);
         let mut step = Step {
             frame,
@@ -463,6 +517,7 @@ impl Odometry {
             world_from_lidar: self.world_from_lidar,
             fell_back: None,
             degenerate: false,
+            recovered: false,
         };
         let estimate = match estimate {
             Some(estimate) => estimate,
@@ -473,16 +528,23 @@ impl Odometry {
             }),
         };
         let motion = match estimate {
-            PairEstimate::Motion { next_from_prev, degenerate } => {
+            PairEstimate::Motion { next_from_prev, degenerate, recovered } => {
                 step.degenerate = degenerate;
+                step.recovered = recovered;
                 next_from_prev
             }
             PairEstimate::NoEstimate(why) => {
                 step.fell_back = Some(why);
-                self.last_motion
+                match dt_s.zip(self.last_dt_s) {
+                    Some((dt_s, last_dt_s)) => {
+                        lodo_register::recovery::scale_motion(&self.last_motion, dt_s / last_dt_s)
+                    }
+                    None => self.last_motion,
+                }
             }
         };
         self.last_motion = motion;
+        self.last_dt_s = dt_s;
         self.world_from_lidar *= motion.inverse();
         step.next_from_prev = Some(motion);
         step.world_from_lidar = self.world_from_lidar;

@@ -121,6 +121,8 @@ pub struct RpeJson {
     pub r_median_deg: Option<f64>,
     /// RMSE of the rotation error, degrees.
     pub r_rmse_deg: Option<f64>,
+    /// Pairs lost: more than 20 cm or 2° off (`lodo_metrics::PairError::is_lost`).
+    pub lost_pairs: usize,
 }
 
 /// ATE figures.
@@ -159,6 +161,7 @@ fn rpe(r: &Rpe) -> RpeJson {
         r_mean_deg: fin(r.r_mean_deg),
         r_median_deg: fin(r.r_median_deg),
         r_rmse_deg: fin(r.r_rmse_deg),
+        lost_pairs: r.lost,
     }
 }
 

@@ -189,6 +189,34 @@ pub fn write_plots(eval: &Evaluation, dir: &Path) -> Result<Vec<PathBuf>, EvalEr
             files.extend(render_drawing(dir, &format!("rpe_{stem}"), (1200, 700), &rpe)?);
         }
     }
+    let motion = MotionScatter {
+        title: format!(
+            "Frame-to-frame error against the motion of the pair ({})",
+            eval.sequences.iter().map(|s| s.input.name.as_str()).collect::<Vec<_>>().join(", ")
+        ),
+        methods: eval
+            .methods
+            .iter()
+            .enumerate()
+            .map(|(m, label)| {
+                let pts = eval
+                    .sequences
+                    .iter()
+                    .flat_map(|s| {
+                        let gt = &s.input.gt;
+                        s.metrics[m].pair_errors.iter().map(move |p| {
+                            let delta = gt[p.frame].inverse() * gt[p.frame + 1];
+                            (delta.translation.vector.norm(), p.t_err_m * 100.0, p.r_err_rad.to_degrees())
+                        })
+                    })
+                    .collect();
+                (label.clone(), pts)
+            })
+            .collect(),
+    };
+    if motion.methods.iter().any(|m| !m.1.is_empty()) {
+        files.extend(render_drawing(dir, "error_vs_motion", (1200, 700), &motion)?);
+    }
     let summary = DriftSummary {
         title: format!(
             "Drift per method (KITTI devkit segments, {}: {})",
@@ -530,6 +558,69 @@ impl Drawing for RpePanels {
                 }
             }
             draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 14)?;
+        }
+        root.present().map_err(de)
+    }
+}
+
+/// Per pair: the true motion against the error, every method's pairs of every sequence.
+struct MotionScatter {
+    title: String,
+    /// (label, [(true translation m, t_err cm, r_err deg)])
+    methods: Vec<PairSeries>,
+}
+
+impl Drawing for MotionScatter {
+    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> DrawResult {
+        root.fill(&WHITE).map_err(de)?;
+        let root = root.titled(&self.title, (FONT, 24)).map_err(de)?;
+        let panels = root.split_evenly((1, 2));
+        let all = || self.methods.iter().flat_map(|m| m.1.iter());
+        let x_max = all().map(|p| p.0).filter(|v| v.is_finite()).fold(0.0f64, f64::max).max(0.1) * 1.05;
+        for (k, area) in panels.iter().enumerate() {
+            let value = |p: &(f64, f64, f64)| if k == 0 { p.1 } else { p.2 };
+            // Log axis from the smallest error shown: floors of 0.01 cm and 0.001° keep exact pairs on the chart.
+            let floor = if k == 0 { 0.01 } else { 0.001 };
+            let y_max = all().map(value).filter(|v| v.is_finite()).fold(floor, f64::max) * 2.0;
+            let mut chart = ChartBuilder::on(area)
+                .margin(12)
+                .x_label_area_size(45)
+                .y_label_area_size(70)
+                .build_cartesian_2d(0.0..x_max, (floor..y_max).log_scale())
+                .map_err(de)?;
+            chart
+                .configure_mesh()
+                .x_desc("True motion of the pair [m]")
+                .y_desc(if k == 0 { "Translation error [cm]" } else { "Rotation error [deg]" })
+                .x_label_formatter(&tick)
+                .y_label_formatter(&tick)
+                .axis_desc_style((FONT, 16))
+                .label_style((FONT, 13))
+                .max_light_lines(4)
+                .light_line_style(RGBColor(238, 238, 238))
+                .draw()
+                .map_err(de)?;
+            // The lost-pair bound (20 cm, 2°).
+            let bound =
+                if k == 0 { lodo_metrics::LOST_PAIR_T_M * 100.0 } else { lodo_metrics::LOST_PAIR_R_DEG };
+            chart
+                .draw_series(LineSeries::new([(0.0, bound), (x_max, bound)], BLACK.stroke_width(1)))
+                .map_err(de)?
+                .label("lost above")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], BLACK.stroke_width(1)));
+            for (i, (label, pts)) in self.methods.iter().enumerate() {
+                let c = method_colour(i);
+                chart
+                    .draw_series(
+                        pts.iter()
+                            .filter(|p| p.0.is_finite() && value(p).is_finite())
+                            .map(|p| Circle::new((p.0, value(p).max(floor)), 3, c.filled())),
+                    )
+                    .map_err(de)?
+                    .label(label.as_str())
+                    .legend(move |(x, y)| Circle::new((x + 12, y), 4, c.filled()));
+            }
+            draw_legend(&mut chart, SeriesLabelPosition::UpperLeft, 14)?;
         }
         root.present().map_err(de)
     }

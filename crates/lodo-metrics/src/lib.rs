@@ -57,7 +57,7 @@ pub use devkit::{
     STEP_FRAMES, SegmentError, devkit_rotation_error_rad, drift_by_length, drift_by_speed,
     last_frame_from_segment_length, segment_errors, trajectory_distances,
 };
-pub use rpe::{PairError, Rpe, frame_to_frame_errors};
+pub use rpe::{LOST_PAIR_R_DEG, LOST_PAIR_T_M, PairError, Rpe, frame_to_frame_errors};
 
 pub use error::MetricsError;
 

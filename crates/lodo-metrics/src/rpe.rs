@@ -35,6 +35,19 @@ pub fn frame_to_frame_errors(gt: &[Isometry3<f64>], est: &[Isometry3<f64>]) -> R
         .collect())
 }
 
+/// A pair whose translation error exceeds this is lost, metres ([`Rpe::lost`]).
+pub const LOST_PAIR_T_M: f64 = 0.2;
+/// A pair whose rotation error exceeds this is lost, degrees ([`Rpe::lost`]).
+pub const LOST_PAIR_R_DEG: f64 = 2.0;
+
+impl PairError {
+    /// The pair is lost: its translation error exceeds [`LOST_PAIR_T_M`] or its rotation error
+    /// [`LOST_PAIR_R_DEG`] (an estimate that no later pair can repair).
+    pub fn is_lost(&self) -> bool {
+        self.t_err_m > LOST_PAIR_T_M || self.r_err_rad.to_degrees() > LOST_PAIR_R_DEG
+    }
+}
+
 /// Summary of frame-to-frame errors: translation in centimetres, rotation in degrees.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Rpe {
@@ -52,6 +65,8 @@ pub struct Rpe {
     pub r_median_deg: f64,
     /// Root mean square of angle(R_E) in degrees.
     pub r_rmse_deg: f64,
+    /// Pairs lost ([`PairError::is_lost`]: more than 20 cm or 2° off).
+    pub lost: usize,
 }
 
 /// Mean, median and RMSE of a non-empty list (`None` when empty).
@@ -72,10 +87,23 @@ pub(crate) fn mean_median_rmse(values: &[f64]) -> Option<(f64, f64, f64)> {
 impl Rpe {
     /// Summarise pair errors (from one sequence or pooled over several); `None` when there is no pair.
     pub fn from_pairs<'a>(pairs: impl IntoIterator<Item = &'a PairError>) -> Option<Self> {
-        let (t, r): (Vec<f64>, Vec<f64>) =
-            pairs.into_iter().map(|p| (p.t_err_m * 100.0, p.r_err_rad.to_degrees())).unzip();
+        let mut lost = 0;
+        let (t, r): (Vec<f64>, Vec<f64>) = pairs
+            .into_iter()
+            .inspect(|p| lost += usize::from(p.is_lost()))
+            .map(|p| (p.t_err_m * 100.0, p.r_err_rad.to_degrees()))
+            .unzip();
         let (t_mean_cm, t_median_cm, t_rmse_cm) = mean_median_rmse(&t)?;
         let (r_mean_deg, r_median_deg, r_rmse_deg) = mean_median_rmse(&r)?;
-        Some(Self { pairs: t.len(), t_mean_cm, t_median_cm, t_rmse_cm, r_mean_deg, r_median_deg, r_rmse_deg })
+        Some(Self {
+            pairs: t.len(),
+            t_mean_cm,
+            t_median_cm,
+            t_rmse_cm,
+            r_mean_deg,
+            r_median_deg,
+            r_rmse_deg,
+            lost,
+        })
     }
 }

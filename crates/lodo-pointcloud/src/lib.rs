@@ -99,10 +99,88 @@ pub fn read_file(path: &Path) -> Result<Cloud> {
     }
 }
 
+/// The order in which a folder's scan files are read ([`sort_scan_files`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FolderOrder {
+    /// Every file name (without its extension) is a number — a frame index (`000042.bin`) or a time
+    /// (`1617212345.123456.pcd`): by that number.
+    Numeric,
+    /// Natural order: runs of digits compare as numbers (`full2` before `full10`), the rest as text.
+    Natural,
+}
+
+impl FolderOrder {
+    /// For messages: how the files were ordered.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::Numeric => "by the number each name is (a frame index or a time)",
+            Self::Natural => "in natural order of their names (full2 before full10)",
+        }
+    }
+}
+
+/// Sort scan files as a recording wrote them: by the number each name is, when every name (less its extension)
+/// is one (a frame index, `000042`, or a time, `1617212345.123456`), else in natural order (digit runs as numbers: `full2` before
+/// `full10`, `scan_9` before `scan_10`; ties by the plain name). Returns the order used.
+pub fn sort_scan_files(files: &mut [PathBuf]) -> FolderOrder {
+    let stem = |p: &PathBuf| p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let numbers: Option<Vec<f64>> =
+        files.iter().map(|f| stem(f).parse::<f64>().ok().filter(|v| v.is_finite())).collect();
+    if let Some(numbers) = numbers.filter(|n| !n.is_empty()) {
+        let mut keyed: Vec<(f64, PathBuf)> = numbers.into_iter().zip(files.iter().cloned()).collect();
+        keyed.sort_by(|a, b| a.0.total_cmp(&b.0).then_with(|| a.1.cmp(&b.1)));
+        for (slot, (_, f)) in files.iter_mut().zip(keyed) {
+            *slot = f;
+        }
+        return FolderOrder::Numeric;
+    }
+    files.sort_by(|a, b| natural_cmp(&stem(a), &stem(b)).then_with(|| a.cmp(b)));
+    FolderOrder::Natural
+}
+
+/// A run of digits without its leading zeros.
+fn strip_zeros(digits: &[u8]) -> &[u8] {
+    let first = digits.iter().position(|&c| c != b'0').unwrap_or(digits.len());
+    &digits[first..]
+}
+
+/// Natural comparison: runs of ASCII digits compare by their value (leading zeros ignored, then fewer zeros
+/// first), everything else by character.
+fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
+    use std::cmp::Ordering;
+    let (mut a, mut b) = (a.as_bytes(), b.as_bytes());
+    loop {
+        match (a.first(), b.first()) {
+            (None, None) => return Ordering::Equal,
+            (None, Some(_)) => return Ordering::Less,
+            (Some(_), None) => return Ordering::Greater,
+            (Some(x), Some(y)) if x.is_ascii_digit() && y.is_ascii_digit() => {
+                let run = |s: &[u8]| s.iter().take_while(|c| c.is_ascii_digit()).count();
+                let (na, nb) = (run(a), run(b));
+                let (da, db) = (&a[..na], &b[..nb]);
+                let (sa, sb) = (strip_zeros(da), strip_zeros(db));
+                let by_value = sa.len().cmp(&sb.len()).then_with(|| sa.cmp(sb)).then_with(|| na.cmp(&nb));
+                if by_value != Ordering::Equal {
+                    return by_value;
+                }
+                a = &a[na..];
+                b = &b[nb..];
+            }
+            (Some(x), Some(y)) => {
+                if x != y {
+                    return x.cmp(y);
+                }
+                a = &a[1..];
+                b = &b[1..];
+            }
+        }
+    }
+}
+
 /// Where the clouds come from.
 #[derive(Debug)]
 enum Kind {
-    Folder { format: FileFormat, files: Vec<PathBuf> },
+    Folder { format: FileFormat, files: Vec<PathBuf>, order: FolderOrder },
     Bag(Bag),
 }
 
@@ -114,7 +192,8 @@ pub struct ScanSource {
 }
 
 impl ScanSource {
-    /// Open a folder of scan files (every `.bin`, `.pcd` or `.ply` file in it, one format, in name order; other
+    /// Open a folder of scan files (every `.bin`, `.pcd` or `.ply` file in it, one format, in the order of
+    /// [`sort_scan_files`]; other
     /// files are ignored) or an `.mcap` bag (`topic`: the PointCloud2 topic to read, else the only one).
     /// A `topic` given for a folder is refused ([`PointCloudError::NotASource`] names the path).
     pub fn open(path: &Path, topic: Option<&str>) -> Result<Self> {
@@ -151,8 +230,8 @@ impl ScanSource {
             files.push(path);
         }
         let Some(format) = format else { return Err(PointCloudError::NoScans { dir: dir.to_path_buf() }) };
-        files.sort();
-        Ok(Self { path: dir.to_path_buf(), kind: Kind::Folder { format, files } })
+        let order = sort_scan_files(&mut files);
+        Ok(Self { path: dir.to_path_buf(), kind: Kind::Folder { format, files, order } })
     }
 
     /// The folder or bag.
@@ -173,7 +252,9 @@ impl ScanSource {
     /// What the source is, for messages: "folder of .pcd files", "bag topic /points".
     pub fn describe(&self) -> String {
         match &self.kind {
-            Kind::Folder { format, .. } => format!("folder of .{} files", format.extension()),
+            Kind::Folder { format, order, .. } => {
+                format!("folder of .{} files, {}", format.extension(), order.describe())
+            }
             Kind::Bag(b) => format!("bag topic {}", b.topic()),
         }
     }
@@ -213,5 +294,30 @@ impl ScanSource {
             }
             Kind::Bag(b) => b.read(index),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sorted(names: &[&str]) -> (Vec<String>, FolderOrder) {
+        let mut files: Vec<PathBuf> = names.iter().map(PathBuf::from).collect();
+        let order = sort_scan_files(&mut files);
+        (files.iter().map(|f| f.display().to_string()).collect(), order)
+    }
+
+    #[test]
+    fn folders_are_read_in_natural_or_numeric_order() {
+        let (files, order) = sorted(&["full10.pcd", "full2.pcd", "full0.pcd", "full1.pcd", "full100.pcd"]);
+        assert_eq!(files, ["full0.pcd", "full1.pcd", "full2.pcd", "full10.pcd", "full100.pcd"]);
+        assert_eq!(order, FolderOrder::Natural);
+        let (files, order) = sorted(&["1617212345.5.pcd", "1617212345.25.pcd", "1617212344.9.pcd"]);
+        assert_eq!(files, ["1617212344.9.pcd", "1617212345.25.pcd", "1617212345.5.pcd"]);
+        assert_eq!(order, FolderOrder::Numeric);
+        let (files, _) = sorted(&["000010.bin", "000002.bin", "000000.bin"]);
+        assert_eq!(files, ["000000.bin", "000002.bin", "000010.bin"]);
+        let (files, _) = sorted(&["scan_b10.ply", "scan_a2.ply", "scan_a10.ply", "scan_a02.ply"]);
+        assert_eq!(files, ["scan_a2.ply", "scan_a02.ply", "scan_a10.ply", "scan_b10.ply"]);
     }
 }

@@ -69,9 +69,26 @@ pub struct Args {
     /// the training sequences 00,01,02).
     #[arg(long, value_delimiter = ',')]
     prior_sequences: Vec<String>,
-    /// Process at most this many frames.
+    /// Process at most this many frames (counted after `--every`).
     #[arg(long)]
     max_frames: Option<usize>,
+    /// Keep every K-th scan only (scan 0, K, 2K, …), as if the others had been dropped: a test of large motion
+    /// and frame drops on any recording. Times, ground truth and the trajectory follow the kept scans.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    every: u64,
+    /// Threads of libtorch's pools for the network methods (`OdometryConfig::threads`; 1 for OpenCV's SIFT
+    /// too). Default 1: one pair's work gains little from more, and several runs at once, or a run beside
+    /// other OpenMP programs, slow each other down many times over with a thread per core each.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    threads: u64,
+    /// ICP methods and the hybrid: recover doubtful pairs (no estimate, not converged, degenerate, far from the
+    /// prediction, the first pair) from guess-free hypotheses (`IcpOdometryConfig::recovery`). Default: on.
+    #[arg(long)]
+    recovery: Option<bool>,
+    /// Network methods: check each network motion against RANSAC on the same MKPs and take RANSAC's where
+    /// clearly more MKPs agree with it (`OdometryConfig::network_check`). Default: on.
+    #[arg(long)]
+    network_check: Option<bool>,
     /// RANSAC inlier threshold for the MKP methods, metres.
     #[arg(long, default_value_t = RansacConfig::default().threshold_m)]
     ransac_threshold_m: f64,
@@ -173,6 +190,9 @@ fn icp_config(args: &Args) -> Option<IcpOdometryConfig> {
     if let Some(n) = args.local_map_scans {
         cfg.local_map_scans = n.max(1);
     }
+    if args.recovery == Some(false) {
+        cfg.recovery = None;
+    }
     if let Some(v) = args.voxel_m {
         cfg.prepare.target_voxel_m = v;
         cfg.prepare.source_voxel_m = 2.0 * v;
@@ -194,6 +214,8 @@ fn check_options(args: &Args) -> Result<()> {
     };
     given("--voxel-m", args.voxel_m.is_some(), m.uses_icp())?;
     given("--map", args.map.is_some(), m.uses_icp())?;
+    given("--recovery", args.recovery.is_some(), m.uses_icp())?;
+    given("--network-check", args.network_check.is_some(), m.uses_model())?;
     given(
         "--local-map-scans (only with the window map, --map window)",
         args.local_map_scans.is_some(),
@@ -256,6 +278,8 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
         empty_scans: lodo::EmptyScans::FallBack,
         mirror_average: args.mirror_average,
         mirror_selection: args.mirror_selection,
+        threads: Some(usize::try_from(args.threads).unwrap_or(usize::MAX)),
+        network_check: args.network_check,
         ..OdometryConfig::default()
     };
     if method.uses_model() {
@@ -361,9 +385,15 @@ pub fn run(args: Args) -> Result<()> {
         args.topic.as_deref(),
         &args.correction,
     )?;
-    let frames = args.max_frames.map_or(seq.len(), |m| m.min(seq.len()));
+    let every = usize::try_from(args.every).unwrap_or(usize::MAX);
+    let kept: Vec<usize> =
+        (0..seq.len()).step_by(every).take(args.max_frames.unwrap_or(usize::MAX)).collect();
+    let frames = kept.len();
     let mut odometry = make_odometry(&args)?;
-    let gt = seq.lidar_poses().map(|p| lodo_kitti::next_from_prev(&p[..frames]));
+    let gt = seq.lidar_poses().map(|p| {
+        let kept_poses: Vec<Isometry3<f64>> = kept.iter().map(|&i| p[i]).collect();
+        lodo_kitti::next_from_prev(&kept_poses)
+    });
 
     let bar = ProgressBar::new(frames as u64);
     bar.set_style(
@@ -379,25 +409,38 @@ pub fn run(args: Args) -> Result<()> {
     let mut errors: Vec<(f64, f64)> = Vec::new();
     // The scans' own times where there is one per scan and they increase (the library refuses times out of
     // order; `times.txt` is not checked when read), else KITTI's 10 Hz: the methods do not use them.
-    let stamps_s = seq.stamps_s().filter(|s| {
-        s.len() >= frames
-            && s[..frames].iter().all(|t| t.is_finite())
-            && s[..frames].windows(2).all(|w| w[0] < w[1])
-    });
+    let kept_stamps_s: Option<Vec<f64>> =
+        seq.stamps_s().filter(|s| s.len() >= seq.len()).map(|s| kept.iter().map(|&i| s[i]).collect());
+    let stamps_s = kept_stamps_s
+        .as_ref()
+        .filter(|s| s.iter().all(|t| t.is_finite()) && s.windows(2).all(|w| w[0] < w[1]));
     let mut estimate_s = 0.0;
     let started = Instant::now();
     // Each scan is read on a thread of its own while the one before is estimated.
-    let read_s = seq.for_each_read_ahead(frames, |i, scan| {
+    let mut recovered = 0usize;
+    let mut warned: Vec<&str> = Vec::new();
+    let read_s = seq.for_each_read_ahead(&kept, |i, scan| {
         let t1 = Instant::now();
-        let stamp_s = stamps_s.map_or(i as f64 * DEFAULT_PERIOD_S, |s| s[i]);
+        let stamp_s = stamps_s.map_or(kept[i] as f64 * DEFAULT_PERIOD_S, |s| s[i]);
         let step = odometry.push(&scan.points, stamp_s).with_context(|| format!("frame {i}"))?;
         estimate_s += t1.elapsed().as_secs_f64();
         bar.inc(1);
         let Some(motion) = step.next_from_prev else { return Ok(()) };
         degenerate += usize::from(step.degenerate);
+        recovered += usize::from(step.recovered);
+        if args.verbose && step.recovered {
+            bar.println(format!("pair {}-{i}: doubtful first estimate; recovered", i - 1));
+        }
         if let Some(why) = &step.fell_back {
-            if args.verbose {
-                bar.println(format!("pair {}-{i}: no estimate ({why}); constant velocity", i - 1));
+            // Each kind of fallback is reported the first time it happens (every time with --verbose).
+            if args.verbose || !warned.contains(&why.label) {
+                bar.println(format!(
+                    "warning: pair {}-{i} ({}): no estimate ({why}); constant velocity{}",
+                    i - 1,
+                    seq.frame_name(kept[i]),
+                    if args.verbose { "" } else { " (further such pairs are counted in the summary)" }
+                ));
+                warned.push(why.label);
             }
             match no_estimate.iter_mut().find(|(l, _)| *l == why.label) {
                 Some(entry) => entry.1 += 1,
@@ -422,10 +465,15 @@ pub fn run(args: Args) -> Result<()> {
     bar.finish_and_clear();
     let wall_s = started.elapsed().as_secs_f64();
     let (out_poses, frame) = seq.output_poses(&world_from_lidar);
-    let note = write_trajectory(&args.out, args.format, &out_poses, seq.stamps_s())?;
+    let note = write_trajectory(&args.out, args.format, &out_poses, kept_stamps_s.as_deref())?;
 
     let pairs = frames.saturating_sub(1);
-    println!("method {:?}, {}: {frames} frames, {pairs} pairs", args.method, seq.label());
+    println!(
+        "method {:?}, {}: {frames} frames, {pairs} pairs{}",
+        args.method,
+        seq.label(),
+        if every > 1 { format!(" (every {every}th scan of {})", seq.len()) } else { String::new() }
+    );
     println!(
         "  speed: {:.1} frames/s end to end ({:.1} frames/s in the estimation alone; {:.1} ms/frame reading, on a \
          reader thread one scan ahead)",
@@ -437,6 +485,15 @@ pub fn run(args: Args) -> Result<()> {
     println!("  no estimate: {failed} of {pairs} pairs (fell back to constant velocity)");
     for (label, n) in &no_estimate {
         println!("    {n} × {label}");
+    }
+    if recovered > 0 {
+        println!(
+            "  recovered: {recovered} of {pairs} pairs had a doubtful first estimate and a guess-free alternative \
+             fitted clearly better"
+        );
+    }
+    if let Some(misfits) = odometry.front_end_misfits().filter(|&n| n > 0) {
+        println!("  front end: {misfits} scans did not fit the range image (no MKP guess there; ICP alone)");
     }
     if let Some(guesses) = odometry.mkp_guesses() {
         println!(

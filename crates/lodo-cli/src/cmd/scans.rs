@@ -52,6 +52,14 @@ impl Scans {
         }
     }
 
+    /// A name for scan `index` in messages: its file, or the bag message.
+    pub fn frame_name(&self, index: usize) -> String {
+        match self {
+            Self::Kitti(seq) => format!("sequence {} scan {index:06}", seq.id()),
+            Self::Source(src) => src.frame_name(index),
+        }
+    }
+
     /// Number of scans.
     pub fn len(&self) -> usize {
         match self {
@@ -73,14 +81,16 @@ impl Scans {
         }
     }
 
-    /// Call `f(index, scan)` for the first `frames` scans in order, each read on a reader thread while `f` works on
-    /// the one before (one scan ahead; the buffers go back to the reader). Returns the seconds the reader spent
-    /// reading. The first error, the reader's or `f`'s, stops both and is returned.
+    /// Call `f(i, scan)` for the scans `indices[0]`, `indices[1]`, … in order (`i` counts the calls), each read on a
+    /// reader thread while `f` works on the one before (one scan ahead; the buffers go back to the reader).
+    /// Returns the seconds the reader spent reading. The first error, the reader's or `f`'s, stops both and is
+    /// returned.
     pub fn for_each_read_ahead(
         &self,
-        frames: usize,
+        indices: &[usize],
         mut f: impl FnMut(usize, &Scan) -> Result<()>,
     ) -> Result<f64> {
+        let frames = indices.len();
         use std::sync::mpsc;
         std::thread::scope(|s| {
             let (full_tx, full_rx) = mpsc::sync_channel::<Result<(Scan, f64)>>(1);
@@ -89,7 +99,9 @@ impl Scans {
                 for i in 0..frames {
                     let mut scan = empty_rx.try_recv().unwrap_or_default();
                     let started = std::time::Instant::now();
-                    let read = self.read_into(i, &mut scan).map(|()| (scan, started.elapsed().as_secs_f64()));
+                    let read = self
+                        .read_into(indices[i], &mut scan)
+                        .map(|()| (scan, started.elapsed().as_secs_f64()));
                     let failed = read.is_err();
                     // A closed channel means the caller stopped: nothing more to read.
                     if full_tx.send(read).is_err() || failed {

@@ -35,17 +35,22 @@ fn frames_of(root: &Path, sequence: &str) -> Result<usize> {
     Ok(entries.filter_map(|e| e.ok()).filter(|e| e.path().extension().is_some_and(|x| x == "bin")).count())
 }
 
+/// Where the real kitti-mini frames are by default: `$LODO_KITTI_MINI`, else `../shared/data/kitti-mini` beside
+/// the workspace.
+pub(crate) fn default_kitti_mini() -> PathBuf {
+    match std::env::var_os("LODO_KITTI_MINI") {
+        Some(dir) => PathBuf::from(dir),
+        None => crate::workspace_root().join("..").join("shared").join("data").join("kitti-mini"),
+    }
+}
+
 /// `cargo xtask compare [--out DIR] [--frames N] [--test-drive kitti-like|classic] [--kitti-mini DIR |
 /// --no-kitti-mini]`.
 pub fn compare(args: &[String]) -> Result<()> {
     let mut out = crate::workspace_root().join("out").join("compare");
     let mut frames = None;
     let mut drive = TestDrive::KittiLike;
-    let mut kitti_mini: Option<PathBuf> =
-        Some(crate::workspace_root().join("..").join("shared").join("data").join("kitti-mini"));
-    if let Some(dir) = std::env::var_os("LODO_KITTI_MINI") {
-        kitti_mini = Some(PathBuf::from(dir));
-    }
+    let mut kitti_mini: Option<PathBuf> = Some(default_kitti_mini());
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {

@@ -13,11 +13,13 @@ use std::process::ExitCode;
 use anyhow::{Result, bail};
 
 mod compare;
+mod load;
 mod peer;
 mod pipeline;
 mod pretrain;
 mod report;
 mod reproduce;
+mod robustness;
 mod setup;
 mod stages;
 
@@ -36,6 +38,13 @@ commands:
   compare [--out DIR] [--frames N] [--test-drive kitti-like|classic] [--kitti-mini DIR | --no-kitti-mini]
                         lodo's ICP methods beside the peer KISS-ICP (pip, into the cache) on the demo's test
                         drive and kitti-mini, one table per dataset (out/compare/compare.md)
+  robustness [--out DIR] [--frames N] [--methods a,b,…] [--suites a,b,…] [--kitti-mini DIR | --no-kitti-mini]
+                        large motion and dropped frames: a fresh simulated drive at every 1st/2nd/3rd/5th
+                        scan, 30 % random drops, a handheld drive, kitti-mini at k = 1, 2, 3; every method
+                        and KISS-ICP, one table per suite (out/robustness/robustness.md)
+  load-bench [--out DIR] [--frames N] [--copies 1,2,4] [--trials N]
+                        N `lodonet` runs at once against one alone, at 1 thread and at a thread per core
+                        (out/load-bench/load.md)
   preprocess|train|eval|odometry|simulate|inspect|corpus|mkp-floor ARGS
                         build lodo (release) and run `lodo <command> ARGS` with the right environment
   bench [ARGS]          setup, then cargo bench --workspace ARGS
@@ -75,6 +84,8 @@ fn run(args: &[String]) -> Result<()> {
         "reproduce" => pipeline::reproduce(rest),
         "pretrain" => pretrain::run(rest),
         "compare" => compare::compare(rest),
+        "robustness" => robustness::robustness(rest),
+        "load-bench" => load::load_bench(rest),
         "preprocess" | "train" | "eval" | "odometry" | "simulate" | "inspect" | "corpus" | "mkp-floor" => {
             let env = setup::setup()?;
             let lodo = pipeline::build_lodo(&env)?;

@@ -44,7 +44,8 @@ impl MethodCost {
             None => self.wall_s = None,
         }
     }
-    fn frames_per_s(&self) -> Option<f64> {
+    /// Frames per second of wall time (`None` when a stage was reused).
+    pub fn frames_per_s(&self) -> Option<f64> {
         self.wall_s.filter(|w| *w > 0.0).map(|w| self.frames as f64 / w)
     }
 }

@@ -5,20 +5,21 @@
 //! cargo run -p lodo-range --example project                 # a synthetic scan (a 20 m circular wall)
 //! cargo run -p lodo-range --example project -- scan.bin     # a KITTI .bin scan (float32 x, y, z, reflectance)
 //! cargo run -p lodo-range --example project -- --sensor vlp16 scan.bin   # another sensor model
+//! cargo run -p lodo-range --example project -- --sensor auto scan.bin    # a model fitted to the scan itself
 //! ```
 
 use lodo_range::{RangeImage, Sensor};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args: Vec<String> = std::env::args().skip(1).collect();
-    let sensor = match args.iter().position(|a| a == "--sensor") {
+    let name = match args.iter().position(|a| a == "--sensor") {
         Some(k) if k + 1 < args.len() => {
             let name = args.remove(k + 1);
             args.remove(k);
-            Sensor::by_name(&name)?
+            name
         }
-        Some(_) => return Err(format!("--sensor needs a name ({})", Sensor::names()).into()),
-        None => Sensor::default(),
+        Some(_) => return Err(format!("--sensor needs a name ({}, or auto)", Sensor::names()).into()),
+        None => Sensor::default().name.to_string(),
     };
     let points: Vec<[f32; 4]> = match args.first() {
         Some(path) => {
@@ -38,6 +39,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 .collect()
         }
         None => synthetic_wall(20.0),
+    };
+    let sensor = if name == "auto" {
+        let fitted = Sensor::fit_from_points(&points)?;
+        println!("fitted: {fitted}");
+        fitted.sensor
+    } else {
+        Sensor::by_name(&name)?
     };
 
     let cfg = sensor.range_config();

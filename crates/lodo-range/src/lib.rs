@@ -13,7 +13,8 @@
 //! - [`RangeConfig::pixel_ray`] / [`RangeConfig::back_project`] invert this at the pixel centre.
 //! - [`Sensor`]: LiDAR models as data (HDL-64E, VLP-16, VLP-32C, HDL-32E, OS1-64, OS1-128) and their range images
 //!   ([`Sensor::range_config`]); [`RangeImage::check_fit`] refuses a scan from another sensor
-//!   ([`RangeError::ScanDoesNotFit`]).
+//!   ([`RangeError::ScanDoesNotFit`]). [`Sensor::fit_from_scans`] fits a model to the scans themselves (its ring
+//!   elevations, or uniform rows over its field of view where the rings are not separable; `--sensor auto`).
 //! - [`segment_ground`] labels ground pixels (per-column slope propagation, O(H·W), plus a near-ground height band).
 //!
 //! Architecture invariant: no OpenCV, no libtorch, no other lodo crate (not even `lodo-kitti`): downstream crates
@@ -28,10 +29,12 @@ use std::f32::consts::PI;
 #[cfg(doctest)]
 pub struct ReadmeDoctests;
 
+mod autofit;
 pub mod fastmath;
 mod fit;
 mod ground;
 mod sensor;
+pub use autofit::{AutoFitConfig, FitFailure, FittedSensor, RowLayout};
 use fastmath::{floor_small, small_to_u32};
 pub use fit::{Misfit, ScanFit};
 pub use ground::{GroundConfig, segment_ground};
@@ -72,6 +75,9 @@ pub enum RangeError {
         /// What is wrong.
         misfit: Misfit,
     },
+    /// No sensor model could be fitted to the scans ([`Sensor::fit_from_scans`]).
+    #[error("cannot fit a sensor model to the scans: {0}")]
+    CannotFitSensor(FitFailure),
 }
 
 /// Sensor and image parameters of the spherical projection. Defaults: KITTI's Velodyne HDL-64E.

@@ -4,7 +4,8 @@
 //! Every number below comes from the maker's data sheet or user manual named in [`Sensor::source`]; where the data
 //! sheet gives only the field of view (Ouster), the beams are spread uniformly over it. Real units ship a per-unit
 //! calibration (Velodyne's `db.xml` / Ouster's `beam_altitude_angles`): for exact rows on real data, build a
-//! [`RangeConfig`] from that table instead.
+//! [`RangeConfig`] from that table instead, or fit one to the scans ([`Sensor::fit_from_scans`], a model named
+//! `auto`: `--sensor auto`).
 //!
 //! The range image of every model is 1024 columns wide. Each sensor fires at least ~1000 times per beam and
 //! revolution at 10 Hz (1024 for the OS1 in its default `1024x10` mode, 1800 for the VLP-16 / VLP-32C at 0.2°,

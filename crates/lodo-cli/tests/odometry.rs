@@ -257,8 +257,9 @@ fn an_empty_scan_falls_back() {
     }
 }
 
-/// `--sensor`: a simulated VLP-16 drive runs through the front end with `--sensor vlp16`, and is refused with the
-/// fit error under the default HDL-64E; the ICP methods take no sensor; unknown names list the known ones.
+/// `--sensor`: a simulated VLP-16 drive runs through the front end with `--sensor vlp16` or `--sensor auto` (the
+/// default for `--scans`), and is refused with the fit error under the default HDL-64E of a KITTI sequence; the
+/// ICP methods take no sensor; unknown names list the known ones.
 #[test]
 fn sensor_flag_selects_the_range_image_and_misfits_are_errors() {
     let dir = tempfile::tempdir().unwrap();
@@ -283,7 +284,26 @@ fn sensor_flag_selects_the_range_image_and_misfits_are_errors() {
     };
     let ok = odometry(&["--method", "mkp-ransac", "--sensor", "vlp16"]);
     assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
-    assert!(mean_error_cm(&String::from_utf8_lossy(&ok.stdout)) < 20.0);
+    let named_cm = mean_error_cm(&String::from_utf8_lossy(&ok.stdout));
+    assert!(named_cm < 20.0);
+    // `--sensor auto` fits the VLP-16's 16 rings to the first scans and does as well (the same front end on a
+    // table of the rings as they are).
+    let auto = odometry(&["--method", "mkp-ransac", "--sensor", "auto"]);
+    let err = String::from_utf8_lossy(&auto.stderr);
+    assert!(auto.status.success(), "{err}");
+    assert!(err.contains("--sensor auto, fitted to the first 3 scans") && err.contains("16 rings"), "{err}");
+    let auto_cm = mean_error_cm(&String::from_utf8_lossy(&auto.stdout));
+    assert!(auto_cm < 20.0 && auto_cm < 1.5 * named_cm, "auto {auto_cm} cm, vlp16 {named_cm} cm");
+    // ... and is the default for --scans, where the HDL-64E's image would refuse the scans.
+    let scans = lodo()
+        .args(["odometry", "--method", "mkp-ransac", "--max-frames", "3", "--scans"])
+        .arg(data.join("sequences/00/velodyne"))
+        .arg("--out")
+        .arg(dir.path().join("y.txt"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&scans.stderr);
+    assert!(scans.status.success() && err.contains("16 rings"), "{err}");
     for (args, needle) in [
         (vec!["--method", "mkp-ransac"], "does not fit the range image (64 rows"),
         (vec!["--method", "icp-po2pl", "--sensor", "vlp16"], "--sensor is not used"),

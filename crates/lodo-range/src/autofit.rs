@@ -14,7 +14,8 @@
 //!    [`AutoFitConfig::gap_deg`] give one cluster per beam that returned there; the 90th percentile of clusters
 //!    per window is the beam count, and the median azimuth step between neighbouring points of a cluster is the
 //!    sensor's azimuth step (missing returns only make some steps multiples of it), so the firings per
-//!    revolution. Neither needs the beams to line up across the scan.
+//!    revolution. Neither needs the beams to line up across the scan. Scan by scan (the medians over the scans
+//!    are taken): the firings of two scans interleave.
 //!
 //! The rings are the table (one range-image row per ring, [`Sensor::range_config`]) when they are *separable*:
 //! at least 2, most points near a ring peak, as many as the columns count (to 80 %), and the scans fit the image
@@ -126,9 +127,10 @@ pub struct FittedSensor {
     pub layout: RowLayout,
     /// Separable ring peaks of the elevation histogram.
     pub rings_found: usize,
-    /// Beams counted in the azimuth windows (90th percentile).
+    /// Beams counted in the azimuth windows (90th percentile; the median over the scans).
     pub beams_by_columns: usize,
-    /// Azimuth step measured between a beam's neighbouring points, degrees (0 when none was measured).
+    /// Azimuth step measured between a beam's neighbouring points, degrees (the median over the scans; 0 when
+    /// none was measured).
     pub azimuth_step_deg: f32,
     /// Share of the histogrammed points within a quarter spacing of a ring peak.
     pub ring_share: f32,
@@ -344,7 +346,11 @@ impl Sensor {
     /// `autofit`. Errors: [`RangeError::CannotFitSensor`] for too few points in range or no vertical spread.
     pub fn fit_from_scans(scans: &[&[[f32; 4]]], cfg: &AutoFitConfig) -> Result<FittedSensor, RangeError> {
         let mut all: Vec<(Polar, f32)> = Vec::new();
+        // Where each scan's points start in `all` (the column count works scan by scan: the firings of several
+        // scans interleave).
+        let mut starts = Vec::with_capacity(scans.len() + 1);
         for scan in scans {
+            starts.push(all.len());
             for p in *scan {
                 let rxy = p[0].hypot(p[1]);
                 let range = rxy.hypot(p[2]);
@@ -401,8 +407,17 @@ impl Sensor {
         let mut ranges: Vec<f32> = all.iter().map(|&(_, r)| r).collect();
         ranges.sort_by(f32::total_cmp);
         let ring_share = on_ring as f32 / histogrammed.max(1) as f32;
-        let all_polar: Vec<Polar> = all.iter().map(|&(p, _)| p).collect();
-        let (beams_by_columns, azimuth_step_deg) = columns(&all_polar, cfg);
+        starts.push(all.len());
+        let (mut beams, mut steps): (Vec<usize>, Vec<f32>) = starts
+            .windows(2)
+            .filter(|w| w[1] > w[0])
+            .map(|w| columns(&all[w[0]..w[1]].iter().map(|&(p, _)| p).collect::<Vec<_>>(), cfg))
+            .unzip();
+        beams.sort_unstable();
+        steps.retain(|&s| s > 0.0);
+        steps.sort_by(f32::total_cmp);
+        let beams_by_columns = beams.get(beams.len() / 2).copied().unwrap_or(0);
+        let azimuth_step_deg = steps.get(steps.len() / 2).copied().unwrap_or(0.0);
         let per_scan = all.len() / scans.len().max(1);
         let firings_measured =
             if azimuth_step_deg > 0.0 { (360.0 / azimuth_step_deg).round() as u32 } else { 0 };
@@ -541,6 +556,8 @@ mod tests {
         fn scan(&self, seed: u64) -> Vec<[f32; 4]> {
             let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
             let mut pts = Vec::new();
+            // Each scan fires at other azimuths (a real sensor's revolutions do not start at the same angle).
+            let phase = (seed as f32 * 0.37).fract();
             for (b, &elev) in self.elevations_deg.iter().enumerate() {
                 if self.dead == Some(b) {
                     continue;
@@ -550,7 +567,7 @@ mod tests {
                     if rng.uniform() >= rate {
                         continue;
                     }
-                    let az = std::f32::consts::TAU * k as f32 / self.firings as f32;
+                    let az = std::f32::consts::TAU * (k as f32 + phase) / self.firings as f32;
                     let e = (elev + self.noise_deg * rng.normal()).to_radians();
                     let wall_m = 25.0 + 10.0 * (3.0 * az).sin() + 5.0 * (7.0 * az).cos();
                     let vo = self.offsets_m[b];
@@ -624,7 +641,9 @@ mod tests {
         // Several scans fit together.
         let more = [scan.as_slice(), &synth.scan(4), &synth.scan(5)];
         let c = Sensor::fit_from_scans(&more, &AutoFitConfig::default()).expect("fit");
-        assert_eq!((c.scans, c.sensor.beams(), c.layout), (3, 32, RowLayout::Rings));
+        assert_eq!((c.scans, c.sensor.beams(), &c.layout), (3, 32, &RowLayout::Rings));
+        // Their firings interleave, but each scan's are counted apart.
+        assert!(c.sensor.firings_per_rev.abs_diff(1800) < 36, "{c}");
     }
 
     #[test]

@@ -93,3 +93,32 @@ fn a_scan_from_another_sensor_is_refused() {
     let text = project(&Sensor::VLP16, &hdl64e).1.expect_err("misfit").to_string();
     assert!(text.contains("outside the vertical field of view") && text.contains("--sensor"), "{text}");
 }
+
+/// `--sensor auto`: a simulated scan of each model fits back to its table (the rings that returned, within
+/// 0.05°; their firings per revolution within 2 %), or — the HDL-64E, whose lasers sit off the sensor centre as
+/// in kitti-mini — to uniform rows over its field of view, one per beam.
+#[test]
+fn every_model_is_fitted_back_from_its_scans() {
+    for sensor in Sensor::ALL {
+        let points = scan_of(sensor.name, Style::Urban);
+        let fitted = Sensor::fit_from_points(&points).unwrap_or_else(|e| panic!("{sensor}: {e}"));
+        let firings = SensorModel::built_in(sensor.name).expect("built in").azimuth_steps;
+        assert!(
+            (fitted.sensor.firings_per_rev as f32 / firings as f32 - 1.0).abs() < 0.02,
+            "{sensor}: {fitted} ({firings} firings simulated)"
+        );
+        let cfg = fitted.sensor.range_config();
+        if sensor.name == "hdl64e" {
+            assert!(matches!(fitted.layout, lodo_range::RowLayout::Uniform { .. }), "{fitted}");
+            assert_eq!((cfg.height, cfg.width), (64, 1024), "{fitted}");
+        } else {
+            assert_eq!(fitted.layout, lodo_range::RowLayout::Rings, "{sensor}: {fitted}");
+            let (nearest, worst_deg) =
+                fitted.nearest_built_in().unwrap_or_else(|| panic!("{sensor}: {fitted}"));
+            assert!(nearest == sensor && worst_deg < 0.05, "{sensor}: {fitted}");
+        }
+        // Either way the scan fits the fitted image.
+        let (_, fit) = project(&fitted.sensor, &points);
+        fit.unwrap_or_else(|e| panic!("{sensor}: {e}"));
+    }
+}

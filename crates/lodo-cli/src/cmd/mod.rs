@@ -8,6 +8,7 @@ pub mod inspect;
 pub mod odometry;
 pub mod preprocess;
 pub mod scans;
+pub mod sensor;
 pub mod simulate;
 pub mod train;
 

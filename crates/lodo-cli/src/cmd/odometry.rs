@@ -96,7 +96,9 @@ pub struct Args {
     #[arg(long)]
     preset: Option<lodo_mkp::Preset>,
     /// MKP methods and lodonet: the LiDAR that recorded the scans, for the range image (`lodo_range::Sensor`:
-    /// hdl64e, the default, vlp16, vlp32c, hdl32e, os1-64, os1-128). The ICP methods need none.
+    /// hdl64e, vlp16, vlp32c, hdl32e, os1-64, os1-128), or `auto`: a model fitted to the first scans (their rings,
+    /// or uniform rows over their field of view; printed; docs/sensors.md). Default: hdl64e with --kitti, auto
+    /// with --scans. The ICP methods need none.
     #[arg(long)]
     sensor: Option<String>,
     /// Network methods: average over the pair and its mirror image (`OdometryConfig::mirror_average`;
@@ -215,8 +217,8 @@ fn check_options(args: &Args) -> Result<()> {
     Ok(())
 }
 
-/// The odometry the flags ask for.
-fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
+/// The odometry the flags ask for, its front end's range image `sensor`'s ([`super::sensor::choose`]).
+fn make_odometry(args: &Args, sensor: &lodo_mkp::Sensor) -> Result<lodo::Odometry> {
     check_options(args)?;
     let method = args.method;
     // The MKP front end's preset: as told (for lodonet, the one its training data was made with, `lodo preprocess
@@ -243,10 +245,9 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
             anyhow::bail!("{flag} is only used with the vertical slide, which {method:?} does not use here");
         }
     }
-    let sensor = lodo_mkp::Sensor::by_name(args.sensor.as_deref().unwrap_or("hdl64e"))?;
     let mut config = OdometryConfig {
         front_end: method.uses_front_end().then(|| {
-            let mut c = FrontEndConfig::preset(preset).with_sensor(&sensor);
+            let mut c = FrontEndConfig::preset(preset).with_sensor(sensor);
             slide.apply(&mut c);
             c
         }),
@@ -352,6 +353,13 @@ fn make_odometry(args: &Args) -> Result<lodo::Odometry> {
     Ok(lodo::Odometry::new(method, &config)?)
 }
 
+/// The points of scan `i`.
+fn read_points(seq: &Scans, i: usize) -> Result<Vec<[f32; 4]>> {
+    let mut scan = lodo_kitti::Scan::default();
+    seq.read_into(i, &mut scan)?;
+    Ok(scan.points)
+}
+
 /// Run `lodo odometry`.
 pub fn run(args: Args) -> Result<()> {
     let seq = Scans::open(
@@ -362,7 +370,15 @@ pub fn run(args: Args) -> Result<()> {
         &args.correction,
     )?;
     let frames = args.max_frames.map_or(seq.len(), |m| m.min(seq.len()));
-    let mut odometry = make_odometry(&args)?;
+    // The front end's sensor: as told, else hdl64e for a KITTI sequence and fitted to the scans for `--scans`.
+    let sensor = if args.method.uses_front_end() {
+        let default = if args.scans.is_some() { super::sensor::AUTO } else { "hdl64e" };
+        let name = args.sensor.as_deref().unwrap_or(default);
+        super::sensor::choose(name, frames, |i| read_points(&seq, i), &seq.label())?
+    } else {
+        lodo_mkp::Sensor::default()
+    };
+    let mut odometry = make_odometry(&args, &sensor)?;
     let gt = seq.lidar_poses().map(|p| lodo_kitti::next_from_prev(&p[..frames]));
 
     let bar = ProgressBar::new(frames as u64);

@@ -1,4 +1,4 @@
-//! `lodo preprocess --kitti DIR --sequences 00,04 --out CACHE_DIR [--preset default|light] [--sensor NAME]
+//! `lodo preprocess --kitti DIR --sequences 00,04 --out CACHE_DIR [--preset default|light] [--sensor NAME|auto]
 //! [--force]`: run the front end over whole sequences (rayon across frames) and write one MKP dataset file per
 //! sequence (`CACHE_DIR/XX.safetensors`, see `lodo_mkp::dataset`).
 
@@ -26,7 +26,8 @@ pub struct Args {
     #[arg(long, default_value = "default")]
     preset: Preset,
     /// The LiDAR that recorded the scans, for the range image (rows, field of view; `lodo_range::Sensor`):
-    /// hdl64e, vlp16, vlp32c, hdl32e, os1-64 or os1-128.
+    /// hdl64e, vlp16, vlp32c, hdl32e, os1-64 or os1-128, or `auto`: a model fitted to each sequence's first
+    /// scans (its rings, or uniform rows over its field of view; printed; docs/sensors.md).
     #[arg(long, default_value = "hdl64e")]
     sensor: String,
     /// Recompute sequences whose file already exists. Without it such a file is kept when it was made with this
@@ -43,13 +44,28 @@ const CHUNK: usize = 64;
 /// Run `lodo preprocess`.
 pub fn run(args: Args) -> Result<()> {
     let preset = args.preset;
-    let sensor = lodo_mkp::Sensor::by_name(&args.sensor)?;
-    let config = args.slide.apply(FrontEndConfig::preset(preset).with_sensor(&sensor));
+    let auto = args.sensor.eq_ignore_ascii_case(super::sensor::AUTO);
+    let named =
+        (!auto).then(|| super::sensor::choose(&args.sensor, 0, |_| Ok(Vec::new()), "")).transpose()?;
     let ids = args.data.ids()?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     lodo_mkp::opencv_single_threaded();
     for id in ids {
         let path = args.out.join(format!("{id}.safetensors"));
+        // The range image: the named sensor's, or fitted to this sequence's first scans.
+        let sensor = match named {
+            Some(s) => s,
+            None => {
+                let seq = args.data.open(&id)?;
+                super::sensor::choose(
+                    &args.sensor,
+                    seq.len(),
+                    |i| Ok(seq.scan(i)?.points),
+                    &format!("sequence {id}"),
+                )?
+            }
+        };
+        let config = args.slide.apply(FrontEndConfig::preset(preset).with_sensor(&sensor));
         // What this run records in the file: an existing file is kept only if it says the same.
         let made_with: Vec<(&str, String)> = vec![
             ("sequence", id.clone()),

@@ -26,7 +26,7 @@ struct Recipe {
     minutes: f64,
     patience: usize,
     /// The corpus's MKPs slide on steep surfaces (`lodo corpus --vertical-slide`, against each scan's ground plane,
-    /// the front end's default since session 11; the model records both and `lodonet` then slides at inference
+    /// the front end's default reference; the model records both and `lodonet` then slides at inference
     /// the same way).
     vertical_slide: bool,
 }

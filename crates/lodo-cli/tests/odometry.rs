@@ -69,7 +69,7 @@ fn cv_prior_and_icp_on_a_simulated_pair_of_sequences() {
     assert!(icp_cm < 5.0 && icp_cm < cv_cm, "icp {icp_cm} cm vs cv-prior {cv_cm} cm");
 
     // The default target is the persistent voxel map; `--map window` is the window of the last scans: as
-    // accurate on six frames, and another trajectory (in session 4's merge `--map` was parsed but ignored).
+    // accurate on six frames, and another trajectory (in the merge that added it `--map` was ignored).
     let window = lodo()
         .args(["odometry", "--method", "icp-po2pl", "--map", "window", "--local-map-scans", "3"])
         .args(["--sequence", "01", "--kitti"])

@@ -40,7 +40,7 @@ pub fn made_with_vertical_slide(metadata: &HashMap<String, String>) -> bool {
 
 /// The [`crate::FrontEndConfig::slide_reference`] a dataset's MKPs were made with, read as
 /// [`made_with_vertical_slide`] reads the slide: [`SlideReference::Sensor`] for a header written before the
-/// setting existed (session 11), whose slide levelled against the sensor. Meaningful only where
+/// setting existed (commit 3b9861e), whose slide levelled against the sensor. Meaningful only where
 /// [`made_with_vertical_slide`] is true.
 pub fn slide_reference_of(metadata: &HashMap<String, String>) -> SlideReference {
     match metadata.get("config") {
@@ -51,7 +51,7 @@ pub fn slide_reference_of(metadata: &HashMap<String, String>) -> SlideReference 
 
 /// The [`crate::FrontEndConfig::slide_steepness`] a dataset's MKPs were made with, read as
 /// [`made_with_vertical_slide`] reads the slide: [`crate::LEGACY_SLIDE_STEEPNESS`] for a header written before the
-/// setting existed (session 14), whose slide had that bound built in, or whose value does not parse. Meaningful
+/// setting existed (commit d5fc2c1), whose slide had that bound built in, or whose value does not parse. Meaningful
 /// only where [`made_with_vertical_slide`] is true.
 pub fn slide_steepness_of(metadata: &HashMap<String, String>) -> f32 {
     metadata
@@ -467,7 +467,7 @@ mod tests {
         assert!(made_with_vertical_slide(&now));
         assert_eq!(slide_reference_of(&now), SlideReference::Ground);
         assert_eq!(slide_steepness_of(&now), 0.3);
-        // A header of session 11–13: ground plane, the bound then built in.
+        // A header written between 3b9861e and d5fc2c1: ground plane, the bound then built in.
         let old = meta("FrontEndConfig { min_mkps: 3, vertical_slide: true, slide_reference: Ground }");
         assert_eq!(slide_steepness_of(&old), crate::LEGACY_SLIDE_STEEPNESS);
         assert_eq!(slide_steepness_of(&HashMap::new()), crate::LEGACY_SLIDE_STEEPNESS);

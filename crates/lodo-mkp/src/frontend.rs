@@ -115,8 +115,8 @@ pub struct FrontEndConfig {
     pub slide_steepness: f32,
 }
 
-/// [`FrontEndConfig::slide_steepness`] of sessions 9–13, when it was a constant: what a dataset header or a model
-/// config without the setting was slid at (also today's default).
+/// [`FrontEndConfig::slide_steepness`] from 08eb426 to d5fc2c1, when it was a constant: what a dataset header or a
+/// model config without the setting was slid at (also the default).
 pub const LEGACY_SLIDE_STEEPNESS: f32 = 0.8;
 
 /// What "level" means for [`FrontEndConfig::vertical_slide`]: the slide moves the frame-(i+1) point along its
@@ -127,7 +127,8 @@ pub const LEGACY_SLIDE_STEEPNESS: f32 = 0.8;
 pub enum SlideReference {
     /// The sensor's own xy plane: assumes the sensor moves level in its own frame. A sensor mounted with a pitch
     /// against the car (KITTI's HDL-64E: +0.47°, docs/simulation.md) moves up or down in its frame as the car drives
-    /// (0.66 cm per 0.8 m scan there), which this turns into a vertical translation bias. The slide of sessions 4–10.
+    /// (0.66 cm per 0.8 m scan there), which this turns into a vertical translation bias. The only slide before
+    /// 3b9861e.
     Sensor,
     /// Each scan's ground plane ([`GroundPlane::fit`]): assumes the sensor keeps its height and attitude above the
     /// road, which is how a car moves; the mount's pitch and roll, and the car's own pitch on its suspension, are in
@@ -282,7 +283,7 @@ impl FrontEndConfig {
             // descriptors; the window leaves ~30 candidates per keypoint, so a wrong second-best rarely comes close
             // and a looser ratio keeps more correct matches. Window ±1 row rather than ±2: matches that moved by
             // 2 rows were 26 % (seq 00) / 14 % (04) good, and without those candidates more of the others pass the
-            // ratio test; matching also gets ~30 % cheaper (docs/frontend.md, "Session 2: seq 04").
+            // ratio test; matching also gets ~30 % cheaper (docs/notes/frontend.md, "2026-12-14: seq 04").
             matching: MatchConfig { ratio: 0.85, window_rows: 1, ..MatchConfig::default() },
             min_mkps: 3,
             rows_per_pair: ROWS_PER_PAIR,
@@ -298,7 +299,7 @@ impl FrontEndConfig {
             Preset::Default => Self { sift: SiftConfig { sigma: 0.7, ..SiftConfig::default() }, ..base },
             Preset::Light => Self {
                 sift: SiftConfig {
-                    // 0.004 rather than 0.002 since session 10: the guess only has to land ICP in its basin. On
+                    // 0.004 rather than 0.002 (since cae0d2e): the guess only has to land ICP in its basin. On
                     // the kitti-mini pairs 970 instead of 1326 keypoints per frame, 247 (min 188) instead of 327
                     // real MKPs, 95 (min 55) instead of 124 good ones, the same 38 % share, SIFT 9.8 instead of
                     // 13.9 ms (`examples/measure light ct=…`); the hybrid's errors on the KITTI-like drive, on it
@@ -314,7 +315,7 @@ impl FrontEndConfig {
                     tiles: 4,
                     ..SiftConfig::default()
                 },
-                // Half the columns since session 15: projection, depth completion and SIFT on 64 × 512 take the
+                // Half the columns (since ad5675e): projection, depth completion and SIFT on 64 × 512 take the
                 // hybrid's CPU per frame down by 14–17 % with the same errors on the KITTI-like drive, on it with
                 // every third frame and on kitti-mini (docs/methods.md, "The hybrid's front end at 64 × 512"). The
                 // matching window stays 24 columns (now ±17° of azimuth).

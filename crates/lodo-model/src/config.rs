@@ -90,12 +90,13 @@ pub struct InputConfig {
     pub vertical_slide: bool,
     /// What the training MKPs' slide levelled against (`lodo_mkp::FrontEndConfig::slide_reference`, set by `lodo
     /// train` like [`Self::vertical_slide`]); inference slides the same way. Missing in `config.json` files
-    /// written before session 11, whose slide was the sensor's (= `sensor`).
+    /// written before the setting existed (commit 3b9861e), whose slide was the sensor's (= `sensor`).
     #[serde(default = "legacy_slide_reference")]
     pub slide_reference: lodo_mkp::SlideReference,
     /// How steep a surface the training MKPs' slide moved points on (`lodo_mkp::FrontEndConfig::slide_steepness`,
     /// set by `lodo train` like [`Self::vertical_slide`]); inference slides the same way. Missing in `config.json`
-    /// files written before session 14, whose slide had `lodo_mkp::LEGACY_SLIDE_STEEPNESS` built in.
+    /// files written before the setting existed (commit d5fc2c1), whose slide had
+    /// `lodo_mkp::LEGACY_SLIDE_STEEPNESS` built in.
     #[serde(default = "legacy_slide_steepness")]
     pub slide_steepness: f32,
 }

@@ -49,9 +49,9 @@ impl LodoNet {
     /// picked, so the whole estimate, selection included, is mirror-equivariant. A selection network can learn a
     /// yaw offset of its own, which the regressors' average does not cancel (docs/model.md, "A rerun of the
     /// shipped recipe"). Off by default here, as the paper has no such step; `lodo`'s `lodonet` method turns it
-    /// on wherever it turns on the mirror average (`Method::default_mirror_selection`, since session 19). The
+    /// on wherever it turns on the mirror average (`Method::default_mirror_selection`). The
     /// second selection pass adds about 45–60 % to the inference time (criterion, one core, 1000 rows: 2.83 →
-    /// 4.13 ms in session 19, 2.96 → 4.70 ms in session 18). [`Self::scores`] averages with the mirror average
+    /// 4.13 ms at 9c62af7, 2.96 → 4.70 ms at e68bfad). [`Self::scores`] averages with the mirror average
     /// alone.
     pub fn set_mirror_selection(&mut self, on: bool) {
         self.mirror_selection = on;

@@ -304,7 +304,7 @@ fn check_existing_manifest(args: &Args, config: &FrontEndConfig, preset: Preset,
     let old_slide = old.get("vertical_slide").and_then(serde_json::Value::as_bool).unwrap_or(false);
     for (key, want) in &now {
         // Manifests written before `vertical_slide` existed were made without it, those before `slide_reference`
-        // existed (session 11) slid against the sensor's plane, those before `slide_steepness` (session 14) at the
+        // existed (3b9861e) slid against the sensor's plane, those before `slide_steepness` (d5fc2c1) at the
         // bound then built in.
         let have = old.get(*key).cloned().unwrap_or_else(|| match *key {
             "slide_reference" => slide_value(old_slide, lodo_mkp::SlideReference::Sensor),

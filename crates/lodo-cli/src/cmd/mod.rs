@@ -43,7 +43,7 @@ pub struct SlideArgs {
     #[arg(long)]
     pub vertical_slide: bool,
     /// What the vertical slide levels against: `ground` (each scan's fitted ground plane) or `sensor` (the
-    /// LiDAR's xy plane, the slide before session 11).
+    /// LiDAR's xy plane, what the slide levelled against before `ground` existed).
     #[arg(long, default_value = "ground", requires = "vertical_slide")]
     pub slide_reference: lodo_mkp::SlideReference,
     /// The least steepness of a surface the slide moves points on: |cos| of the angle between a point's column

@@ -42,7 +42,7 @@ impl std::fmt::Display for Preset {
     }
 }
 
-/// What to do with keypoints on the ground (see `docs/frontend.md`, "Ground keypoints").
+/// What to do with keypoints on the ground (see `docs/notes/frontend.md`, "Ground keypoints").
 ///
 /// Each laser ring meets flat ground at a fixed range, so the road looks the same in every frame: its keypoints
 /// match *in place* and their MKPs say "zero motion" whatever the real motion was.
@@ -72,7 +72,7 @@ impl GroundExclusion {
     }
 }
 
-/// Every parameter of the front end. See `docs/frontend.md` for how the defaults were chosen.
+/// Every parameter of the front end. See `docs/notes/frontend.md` for how the defaults were chosen.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrontEndConfig {
     /// Spherical projection: the sensor's range image ([`Sensor::range_config`]; default the HDL-64E's 64 × 1024,
@@ -102,7 +102,7 @@ pub struct FrontEndConfig {
     /// [`Self::slide_steepness`]: walls, poles, trunks) along that tangent to the height of its frame-i point.
     /// Keypoints stay on their laser ring while the car moves, so such a point sits higher (lower) on the surface
     /// than the physical point of frame i when the car approaches (leaves) it: a vertical bias that becomes a pitch
-    /// bias of every MKP method (docs/frontend.md, "The MKPs' pitch bias"). "The same height" is measured against
+    /// bias of every MKP method (docs/notes/frontend.md, "The MKPs' pitch bias"). "The same height" is measured against
     /// [`Self::slide_reference`]. Default: off (the network methods follow their model; `lodonet-kabsch` slides).
     pub vertical_slide: bool,
     /// The plane the vertical slide levels against. Default [`SlideReference::Ground`].
@@ -111,7 +111,7 @@ pub struct FrontEndConfig {
     /// column tangent and the normal of [`Self::slide_reference`]'s plane, in (0, 1]. Default 0.8 (tangents within
     /// ≈ 37° of vertical). 0.15 (within ≈ 81°) takes the MKPs' pitch bias on kitti-mini 00 against `gicp` from
     /// −0.0155° to −0.0017° per pair and on the simulated drives to ≤ 0.0014°, but adds noise: the shipped
-    /// model's recipe trained on it drifts more (docs/frontend.md, "The slide's steepness bound").
+    /// model's recipe trained on it drifts more (docs/notes/frontend.md, "The slide's steepness bound").
     pub slide_steepness: f32,
 }
 
@@ -290,12 +290,12 @@ impl FrontEndConfig {
             vertical_slide: false,
             slide_reference: SlideReference::Ground,
             // 0.8 rather than 0.15, which meets the pitch target: the model trained on MKPs slid at 0.15
-            // drifted more than the one trained at 0.8 (docs/frontend.md, "The slide's steepness bound").
+            // drifted more than the one trained at 0.8 (docs/notes/frontend.md, "The slide's steepness bound").
             slide_steepness: 0.8,
         };
         match preset {
             // Sigma 0.7 rather than lodo-keypoints' 0.8: with the ground masked out (about half the valid pixels)
-            // the finer scale brings the keypoint count back to ~3600 per frame (docs/frontend.md).
+            // the finer scale brings the keypoint count back to ~3600 per frame (docs/notes/frontend.md).
             Preset::Default => Self { sift: SiftConfig { sigma: 0.7, ..SiftConfig::default() }, ..base },
             Preset::Light => Self {
                 sift: SiftConfig {
@@ -304,7 +304,7 @@ impl FrontEndConfig {
                     // real MKPs, 95 (min 55) instead of 124 good ones, the same 38 % share, SIFT 9.8 instead of
                     // 13.9 ms (`examples/measure light ct=…`); the hybrid's errors on the KITTI-like drive, on it
                     // with every third frame (up to 4.2 m per scan, where `icp-po2pl` alone fails) and on
-                    // kitti-mini unchanged (docs/methods.md, "The hybrid's lighter SIFT").
+                    // kitti-mini unchanged (docs/notes/methods.md, "The hybrid's lighter SIFT").
                     contrast_threshold: 0.004,
                     n_octave_layers: 2,
                     sigma: 0.7,
@@ -317,7 +317,7 @@ impl FrontEndConfig {
                 },
                 // Half the columns (since ad5675e): projection, depth completion and SIFT on 64 × 512 take the
                 // hybrid's CPU per frame down by 14–17 % with the same errors on the KITTI-like drive, on it with
-                // every third frame and on kitti-mini (docs/methods.md, "The hybrid's front end at 64 × 512"). The
+                // every third frame and on kitti-mini (docs/notes/methods.md, "The hybrid's front end at 64 × 512"). The
                 // matching window stays 24 columns (now ±17° of azimuth).
                 column_divisor: 2,
                 ..base

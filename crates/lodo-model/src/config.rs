@@ -404,7 +404,7 @@ impl ModelConfig {
         m.lodo_choices();
         m
     }
-    /// lodo's choices beyond the paper (docs/model.md, "Network-side choices"): the regressors correct the
+    /// lodo's choices beyond the paper (docs/notes/model.md, "Network-side choices"): the regressors correct the
     /// scores-weighted IRLS Kabsch solve of the top k (`geometry_prior`) with output scales sized for a
     /// correction (1 mrad, 10 cm), the translation is regressed after the predicted rotation, and the paper's yaw
     /// copies are off (the prior already sees the pair's rotation). The paper preset has none of them.

@@ -34,7 +34,7 @@ impl LodoNet {
     /// their few training worlds rather than from the MKPs cancels, while pitch, forward and vertical motion
     /// are untouched. The selection runs once (unless [`Self::set_mirror_selection`]), so it costs little. [`Self::scores`]: the mean of a row's
     /// score in the pair and in its mirror image (two selection passes). Off by default (the paper has no such
-    /// step; docs/model.md has what it changes).
+    /// step; docs/notes/model.md has what it changes).
     pub fn set_mirror_average(&mut self, on: bool) {
         self.mirror_average = on;
     }
@@ -47,7 +47,7 @@ impl LodoNet {
     /// With [`Self::set_mirror_average`] on, [`Self::predict`] also averages the selection: each row's score is
     /// the mean of its scores in the pair and in its mirror image (two selection passes) before the top k are
     /// picked, so the whole estimate, selection included, is mirror-equivariant. A selection network can learn a
-    /// yaw offset of its own, which the regressors' average does not cancel (docs/model.md, "A rerun of the
+    /// yaw offset of its own, which the regressors' average does not cancel (docs/notes/model.md, "A rerun of the
     /// shipped recipe"). Off by default here, as the paper has no such step; `lodo`'s `lodonet` method turns it
     /// on wherever it turns on the mirror average (`Method::default_mirror_selection`). The
     /// second selection pass adds about 45–60 % to the inference time (criterion, one core, 1000 rows: 2.83 →

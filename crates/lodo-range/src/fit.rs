@@ -3,7 +3,7 @@
 //! A scan from another sensor projects without complaint into any image, and gives a silently bad one: rings
 //! beyond the field of view vanish, a sparser sensor leaves every other row void (depth completion then invents
 //! them), a denser one stacks several rings into a row. Three tests, on what [`RangeImage::project`] measured
-//! anyway, catch that (thresholds in [`ScanFit`], measured in `docs/sensors.md`):
+//! anyway, catch that (thresholds in [`ScanFit`], measured in `docs/data.md`):
 //! 1. **field of view**: the share of in-range points outside the vertical field of view (an HDL-64E scan in a
 //!    VLP-16 image: ~20 %; a matching sensor: under 1 %, from noise and near-range parallax);
 //! 2. **too few rings**: void rows *between* the top and bottom rows that hold points (a VLP-16 scan in the

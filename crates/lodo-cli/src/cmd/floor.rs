@@ -6,7 +6,7 @@
 //! per sequence: the frame-to-frame error, the KITTI devkit drift of the composed trajectory (LiDAR frame), the
 //! mean signed rotation error per axis (roll, pitch, yaw of `estimate · truth⁻¹`: a bias shows here long before it
 //! shows in the mean absolute error), and the mean vertical residual `(q − T·p)_z` of the oracle rows ahead of and
-//! behind the car, by elevation — the signature of ring-snapped heights (docs/frontend.md, "Pitch bias").
+//! behind the car, by elevation — the signature of ring-snapped heights (docs/notes/frontend.md, "The MKPs' pitch bias").
 //!
 //! `--reference RESULTS --kitti ROOT` replaces the ground truth by another trajectory (`RESULTS/XX.txt`, KITTI camera
 //! frame, as `lodo odometry` writes it; `ROOT`'s `calib.txt` takes it to the LiDAR frame) for the selection, the

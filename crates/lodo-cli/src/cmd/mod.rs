@@ -29,7 +29,7 @@ pub struct DatasetArgs {
 pub struct KittiCorrection {
     /// Raise every scan point's elevation by this many degrees as it is read (KITTI sequences only). Real KITTI
     /// scans lie about 0.205° too low (the HDL-64E intrinsic calibration error found by IMLS-SLAM; KISS-ICP
-    /// corrects it too); simulated sequences have no such error, so the default is 0 (docs/frontend.md).
+    /// corrects it too); simulated sequences have no such error, so the default is 0 (docs/model.md).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub kitti_vertical_correction_deg: f64,
 }
@@ -39,7 +39,7 @@ pub struct KittiCorrection {
 #[derive(clap::Args, Clone, Copy, Debug)]
 pub struct SlideArgs {
     /// Slide MKPs on steep surfaces to the height of their frame-i point (`FrontEndConfig::vertical_slide`, against
-    /// the MKPs' pitch bias: the front end of the shipped model and of `lodonet-kabsch`; docs/frontend.md).
+    /// the MKPs' pitch bias: the front end of the shipped model and of `lodonet-kabsch`; docs/model.md).
     #[arg(long)]
     pub vertical_slide: bool,
     /// What the vertical slide levels against: `ground` (each scan's fitted ground plane) or `sensor` (the
@@ -48,7 +48,7 @@ pub struct SlideArgs {
     pub slide_reference: lodo_mkp::SlideReference,
     /// The least steepness of a surface the slide moves points on: |cos| of the angle between a point's column
     /// tangent and the plane's normal, in (0, 1] (`FrontEndConfig::slide_steepness`). Default: the front end's,
-    /// 0.8 (about 37° from vertical); 0.15 slides shallower surfaces too (docs/frontend.md).
+    /// 0.8 (about 37° from vertical); 0.15 slides shallower surfaces too (docs/model.md).
     #[arg(long, requires = "vertical_slide")]
     pub slide_steepness: Option<f32>,
 }

@@ -16,6 +16,7 @@ mod compare;
 mod peer;
 mod pipeline;
 mod pretrain;
+mod readme;
 mod report;
 mod reproduce;
 mod setup;
@@ -27,7 +28,11 @@ usage: cargo xtask <command> [args]
 commands:
   setup                 install what lodo needs (Debian packages, libtorch in a per-machine cache); idempotent
   env                   print the shell exports a plain cargo user needs: eval \"$(cargo xtask env)\"
-  test                  setup, then cargo fmt --check, cargo clippy -D warnings, cargo test --workspace
+  test                  setup, then cargo fmt --check, cargo clippy -D warnings, cargo test --workspace,
+                        cargo doc with warnings denied, and readme --check
+  readme [--check | --from FILE]
+                        put the last demo's results table (out/demo/report/readme-results.md, or FILE) into
+                        docs/results.md and README.md; --check: fail unless README.md's table is docs/results.md
   demo [--quick|--tiny] [--test-drive kitti-like|classic] [--out DIR]
                         the main job: simulate, preprocess, train, odometry, eval, report (see README); the
                         test drive is the KITTI-like sequence 12 (classic: the old sequence 10)
@@ -74,6 +79,7 @@ fn run(args: &[String]) -> Result<()> {
         "demo" => pipeline::demo(rest),
         "reproduce" => pipeline::reproduce(rest),
         "pretrain" => pretrain::run(rest),
+        "readme" => readme::run(rest),
         "compare" => compare::compare(rest),
         "preprocess" | "train" | "eval" | "odometry" | "simulate" | "inspect" | "corpus" | "mkp-floor" => {
             let env = setup::setup()?;
@@ -100,6 +106,8 @@ fn test(rest: &[String]) -> Result<()> {
             "`cargo xtask test` takes no arguments (got `{extra}`); run `cargo test` yourself after `eval \"$(cargo xtask env)\"` for a subset"
         );
     }
+    // The README's results table is the committed demo snippet (cheap, so first).
+    readme::run(&["--check".to_string()])?;
     let env = setup::setup()?;
     let steps: [&[&str]; 3] = [
         &["fmt", "--all", "--check"],
@@ -112,6 +120,11 @@ fn test(rest: &[String]) -> Result<()> {
         cmd.args(step);
         setup::run_checked(&mut cmd)?;
     }
+    // The API docs, with every rustdoc warning (a broken intra-doc link, a bad code block) an error.
+    eprintln!("xtask: RUSTDOCFLAGS=\"-D warnings\" cargo doc --workspace --no-deps");
+    let mut cmd = env.cargo();
+    cmd.args(["doc", "--workspace", "--no-deps"]).env("RUSTDOCFLAGS", "-D warnings");
+    setup::run_checked(&mut cmd)?;
     eprintln!("xtask: all checks passed");
     Ok(())
 }

@@ -308,6 +308,8 @@ pub fn demo(args: &[String]) -> Result<()> {
         .collect();
     let flags = format!("{}{}", size.flag(), drive.flag());
     let page = report::write_demo_report(&report_dir, &stages.records, &costs, &seeds, &flags)?;
+    let snippet = crate::readme::write_snippet(&report_dir, &costs, &flags)?;
+    eprintln!("xtask: README table: {} (adopt it with `cargo xtask readme`)", snippet.display());
     eprintln!("xtask: demo finished; report: {}", page.display());
     println!("{}", page.display());
     Ok(())

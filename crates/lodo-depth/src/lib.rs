@@ -13,6 +13,29 @@
 //! [`Equalizer`] does the same with its buffers kept from frame to frame.
 //!
 //! Architecture invariant: depends only on `lodo-range`; no OpenCV, no libtorch.
+//!
+//! Completing a range image: every void pixel takes the range of its nearest valid pixel, and is marked filled.
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use lodo_depth::{Completed, DepthCompleter, DepthConfig};
+//! use lodo_range::{RangeConfig, RangeImage};
+//! // A ring of points 10 m around the sensor at the horizon, one per degree.
+//! let points: Vec<[f32; 4]> = (0..360)
+//!     .map(|deg| {
+//!         let yaw = (deg as f32).to_radians();
+//!         [10.0 * yaw.cos(), 10.0 * yaw.sin(), 0.0, 0.5]
+//!     })
+//!     .collect();
+//! let mut image = RangeImage::new(RangeConfig::default())?;
+//! let stats = image.project(&points)?;
+//! let mut completer = DepthCompleter::new(DepthConfig::default())?;
+//! let mut completed = Completed::default();
+//! completer.complete(&image, &mut completed)?;
+//! assert_eq!(completed.filled.iter().filter(|&&f| f == 0).count(), stats.n_valid_pixels);
+//! assert!(completed.range_m.iter().all(|&r| (r - 10.0).abs() < 1e-4));
+//! # Ok(()) }
+//! ```
 // `!(x > y)` is deliberate throughout: it is also true for NaN, which must be rejected.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 

@@ -4,14 +4,23 @@
 //! [`write_report`] does all of it into one folder. [`load`] finds and reads pose files for the `lodo eval`
 //! command (pairs of files, or a KITTI dataset with one results folder per method).
 //!
-//! ```no_run
+//! ```
 //! # fn main() -> Result<(), lodo_eval::EvalError> {
-//! use lodo_eval::{SequenceInput, ReportOptions, evaluate, write_report};
-//! let gt = lodo_kitti::read_poses("poses/07.txt".as_ref())?;
-//! let est = lodo_kitti::read_poses("results/07.txt".as_ref())?;
+//! use lodo_eval::{ReportOptions, SequenceInput, evaluate, write_report};
+//! use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+//! // Real use: lodo_kitti::read_poses("poses/07.txt".as_ref())? for the ground truth and each estimate.
+//! // Here: 300 m straight ahead at 1 m per frame, and an estimate that moves 1 % too little.
+//! let pose = |x: f64| Isometry3::from_parts(Translation3::new(0.0, 0.0, x), UnitQuaternion::identity());
+//! let gt: Vec<_> = (0..301).map(|i| pose(i as f64)).collect();
+//! let est: Vec<_> = (0..301).map(|i| pose(0.99 * i as f64)).collect();
 //! let eval = evaluate(vec!["lodo".into()], vec![SequenceInput { name: "07".into(), gt, estimates: vec![est] }])?;
+//! let t_rel = eval.pooled[0].drift.t_rel_pct.expect("segments of 100 and 200 m");
+//! assert!((t_rel - 1.0).abs() < 0.02, "t_rel {t_rel}"); // about 1 % (the devkit ends a segment past its length)
 //! print!("{}", lodo_eval::format_tables(&eval));
-//! write_report(&eval, "report".as_ref(), &ReportOptions::default())?;
+//! let dir = std::env::temp_dir().join(format!("lodo-eval-doc-{}", std::process::id()));
+//! write_report(&eval, &dir, &ReportOptions { plots: false, ..ReportOptions::default() })?;
+//! assert!(dir.join("metrics.json").exists());
+//! # std::fs::remove_dir_all(&dir).ok();
 //! # Ok(()) }
 //! ```
 //!

@@ -18,6 +18,28 @@
 //!
 //! Architecture invariant: no OpenCV, no libtorch, no other lodo crate (not even `lodo-kitti`): downstream crates
 //! reuse the projection alone.
+//!
+//! A scan in, a range image out, and back to the point:
+//!
+//! ```
+//! # fn main() -> Result<(), lodo_range::RangeError> {
+//! use lodo_range::{RangeConfig, RangeImage};
+//! // A ring of points 10 m around the sensor at the horizon, one per degree.
+//! let points: Vec<[f32; 4]> = (0..360)
+//!     .map(|deg| {
+//!         let yaw = (deg as f32).to_radians();
+//!         [10.0 * yaw.cos(), 10.0 * yaw.sin(), 0.0, 0.5]
+//!     })
+//!     .collect();
+//! let mut image = RangeImage::new(RangeConfig::default())?;
+//! let stats = image.project(&points)?;
+//! assert_eq!((image.height(), image.width()), (64, 1024));
+//! assert_eq!(stats.n_valid_pixels, 360);
+//! // The point straight ahead (+x) lands in the middle column, in the row of elevation 0.
+//! assert_eq!(image.range_at(6, 512), Some(10.0));
+//! assert_eq!(image.index_at(6, 512), Some(0));
+//! # Ok(()) }
+//! ```
 // `!(x > y)` is deliberate throughout: it is also true for NaN, which must be rejected.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 

@@ -17,6 +17,30 @@
 //!
 //! Architecture invariant: depends on no other lodo crate (it works on plain arrays) and on neither OpenCV nor
 //! libtorch.
+//!
+//! The motion between two frames from matched point pairs (MKPs: x, y, z in frame i, then in frame i+1):
+//!
+//! ```
+//! # fn main() -> Result<(), lodo_register::RegisterError> {
+//! use lodo_register::{Mkp, kabsch};
+//! use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
+//!
+//! let truth = Isometry3::from_parts(
+//!     Translation3::new(0.8, 0.05, 0.01),
+//!     UnitQuaternion::from_euler_angles(0.0, 0.002, 0.01),
+//! );
+//! let mkps: Vec<Mkp> = (0..50)
+//!     .map(|i| {
+//!         let p = Point3::new((i % 10) as f64 * 2.0 - 9.0, (i / 10) as f64 * 3.0 - 6.0, (i % 3) as f64 - 1.0);
+//!         let q = truth * p;
+//!         [p.x as f32, p.y as f32, p.z as f32, q.x as f32, q.y as f32, q.z as f32]
+//!     })
+//!     .collect();
+//! let fit = kabsch(&mkps, None)?;
+//! assert!((fit.next_from_prev.translation.vector - truth.translation.vector).norm() < 1e-4);
+//! assert!(fit.next_from_prev.rotation.angle_to(&truth.rotation) < 1e-5);
+//! # Ok(()) }
+//! ```
 
 mod error;
 pub mod geometry;

@@ -22,6 +22,21 @@
 //! generator ([`rng`]), keyed by seed, sequence, frame, beam and column, never by thread scheduling.
 //!
 //! Architecture invariant: depends on `lodo-kitti` only among lodo crates, and on neither OpenCV nor libtorch.
+//!
+//! One scan of a suburban world, as the HDL-64E sees it:
+//!
+//! ```
+//! # fn main() -> Result<(), lodo_sim::SimError> {
+//! use lodo_sim::{RenderBuffers, RenderedScan, SensorModel, Style, SweepOptions, build_world, render_scan};
+//! let sensor = SensorModel::hdl64e();
+//! let world = build_world(Style::Suburban, 7, 2, 0.1, &sensor)?; // seed 7, 2 frames at 10 Hz
+//! let opts = SweepOptions { t_ref_s: 0.0, motion_skew: false, noise_seed: 1, frame: 0 };
+//! let mut scan = RenderedScan::default();
+//! render_scan(&world, &sensor, &opts, &mut RenderBuffers::default(), &mut scan);
+//! assert!(scan.points.len() > 50_000, "{} points", scan.points.len());
+//! assert_eq!(scan.points.len(), scan.labels.len());
+//! # Ok(()) }
+//! ```
 
 mod builder;
 pub mod bvh;

@@ -3,11 +3,11 @@
 //!   method, the start marked, as the devkit's `plot_path`;
 //! - `drift_summary`: one bar per method, t_rel [%] and r_rel [deg/100 m] pooled over all sequences, on a log
 //!   scale with the value printed, so 0.2 % and 0.8 % stand apart as clearly as 2 % and 8 %;
-//! - `errors_<seq>` and `errors_pooled`: translation [%] and rotation [deg/100 m] error against path length [m]
+//! - `errors_<seq>` and `errors_pooled`: translation [%] and rotation [deg/100 m] error against path length \[m\]
 //!   and against speed [km/h], as the devkit's `plot_error` (`tl`, `rl`, `ts`, `rs`), every method in one panel,
 //!   the error axis logarithmic (methods a factor of 100 apart share a panel); `errors_pooled` only when there
 //!   is more than one sequence (with one it is the same picture);
-//! - `rpe_<seq>`: frame-to-frame translation [cm] and rotation [deg] error against the frame index (useful on
+//! - `rpe_<seq>`: frame-to-frame translation \[cm\] and rotation \[deg\] error against the frame index (useful on
 //!   sequences too short for the devkit's segments).
 
 use std::path::{Path, PathBuf};

@@ -11,7 +11,7 @@
 //!   ([`Drift`]), and the devkit's per-length and per-speed breakdowns ([`drift_by_length`], [`drift_by_speed`]).
 //! - [`rpe`]: frame-to-frame errors `E = Δ_est⁻¹ · Δ_gt` with `Δ = P_i⁻¹ · P_{i+1}` ([`frame_to_frame_errors`]),
 //!   summarised as mean / median / RMSE in cm and degrees ([`Rpe`]).
-//! - [`ate`]: positions aligned by the rigid (no-scale) Umeyama fit ([`umeyama_rigid`]), then the RMSE etc. of the
+//! - [`ate`](mod@ate): positions aligned by the rigid (no-scale) Umeyama fit ([`umeyama_rigid`]), then the RMSE etc. of the
 //!   position differences ([`Ate`]).
 //!
 //! [`evaluate_sequence`] runs all three on one sequence. Inputs are checked first ([`check_trajectories`]):

@@ -480,7 +480,7 @@ impl PreparedScan {
         self.kept_points
     }
 
-    /// The largest search radius [`Self::nearest`] answers exactly (two voxel edges), metres.
+    /// The largest search radius `Self::nearest` answers exactly (two voxel edges), metres.
     pub fn max_search_radius_m(&self) -> f32 {
         1.0 / self.inv_bucket
     }

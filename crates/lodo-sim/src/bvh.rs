@@ -1,8 +1,8 @@
 //! A bounding volume hierarchy over [`Primitive`]s: binned-SAH build, flat node array, nearest-hit traversal.
 //!
-//! Nodes hold their bounds in f32, rounded outwards and padded ([`PAD_M`], plus a relative margin) so that the
+//! Nodes hold their bounds in f32, rounded outwards and padded (`PAD_M`, plus a relative margin) so that the
 //! f32 slab test never culls a box the exact (f64) ray enters; primitives are intersected in f64 from a
-//! precomputed form ([`Prepared`]). The culling is conservative, so the nearest hit is the same as a brute-force
+//! precomputed form (`Prepared`). The culling is conservative, so the nearest hit is the same as a brute-force
 //! search (tested).
 
 use crate::geom::{Aabb, Hit, Prepared, Primitive, Ray};

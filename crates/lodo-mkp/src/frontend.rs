@@ -42,7 +42,7 @@ impl std::fmt::Display for Preset {
     }
 }
 
-/// What to do with keypoints on the ground (see `docs/frontend.md`, "Ground keypoints").
+/// What to do with keypoints on the ground (see `docs/notes/frontend.md`, "Ground keypoints").
 ///
 /// Each laser ring meets flat ground at a fixed range, so the road looks the same in every frame: its keypoints
 /// match *in place* and their MKPs say "zero motion" whatever the real motion was.
@@ -72,7 +72,7 @@ impl GroundExclusion {
     }
 }
 
-/// Every parameter of the front end. See `docs/frontend.md` for how the defaults were chosen.
+/// Every parameter of the front end. See `docs/notes/frontend.md` for how the defaults were chosen.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FrontEndConfig {
     /// Spherical projection: the sensor's range image ([`Sensor::range_config`]; default the HDL-64E's 64 × 1024,
@@ -105,7 +105,7 @@ pub struct FrontEndConfig {
     /// [`Self::slide_steepness`]: walls, poles, trunks) along that tangent to the height of its frame-i point.
     /// Keypoints stay on their laser ring while the car moves, so such a point sits higher (lower) on the surface
     /// than the physical point of frame i when the car approaches (leaves) it: a vertical bias that becomes a pitch
-    /// bias of every MKP method (docs/frontend.md, "The MKPs' pitch bias"). "The same height" is measured against
+    /// bias of every MKP method (docs/notes/frontend.md, "The MKPs' pitch bias"). "The same height" is measured against
     /// [`Self::slide_reference`]. Default: off (the network methods follow their model; `lodonet-kabsch` slides).
     pub vertical_slide: bool,
     /// The plane the vertical slide levels against. Default [`SlideReference::Ground`].
@@ -114,7 +114,7 @@ pub struct FrontEndConfig {
     /// column tangent and the normal of [`Self::slide_reference`]'s plane, in (0, 1]. Default 0.8 (tangents within
     /// ≈ 37° of vertical). 0.15 (within ≈ 81°) takes the MKPs' pitch bias on kitti-mini 00 against `gicp` from
     /// −0.0155° to −0.0017° per pair and on the simulated drives to ≤ 0.0014°, but adds noise: the shipped
-    /// model's recipe trained on it drifts more (docs/frontend.md, "The slide's steepness bound").
+    /// model's recipe trained on it drifts more (docs/notes/frontend.md, "The slide's steepness bound").
     pub slide_steepness: f32,
 }
 
@@ -142,8 +142,8 @@ impl Default for MatchSearch {
     }
 }
 
-/// [`FrontEndConfig::slide_steepness`] of sessions 9–13, when it was a constant: what a dataset header or a model
-/// config without the setting was slid at (also today's default).
+/// [`FrontEndConfig::slide_steepness`] from 08eb426 to d5fc2c1, when it was a constant: what a dataset header or a
+/// model config without the setting was slid at (also the default).
 pub const LEGACY_SLIDE_STEEPNESS: f32 = 0.8;
 
 /// What "level" means for [`FrontEndConfig::vertical_slide`]: the slide moves the frame-(i+1) point along its
@@ -154,7 +154,8 @@ pub const LEGACY_SLIDE_STEEPNESS: f32 = 0.8;
 pub enum SlideReference {
     /// The sensor's own xy plane: assumes the sensor moves level in its own frame. A sensor mounted with a pitch
     /// against the car (KITTI's HDL-64E: +0.47°, docs/simulation.md) moves up or down in its frame as the car drives
-    /// (0.66 cm per 0.8 m scan there), which this turns into a vertical translation bias. The slide of sessions 4–10.
+    /// (0.66 cm per 0.8 m scan there), which this turns into a vertical translation bias. The only slide before
+    /// 3b9861e.
     Sensor,
     /// Each scan's ground plane ([`GroundPlane::fit`]): assumes the sensor keeps its height and attitude above the
     /// road, which is how a car moves; the mount's pitch and roll, and the car's own pitch on its suspension, are in
@@ -309,7 +310,7 @@ impl FrontEndConfig {
             // descriptors; the window leaves ~30 candidates per keypoint, so a wrong second-best rarely comes close
             // and a looser ratio keeps more correct matches. Window ±1 row rather than ±2: matches that moved by
             // 2 rows were 26 % (seq 00) / 14 % (04) good, and without those candidates more of the others pass the
-            // ratio test; matching also gets ~30 % cheaper (docs/frontend.md, "Session 2: seq 04").
+            // ratio test; matching also gets ~30 % cheaper (docs/notes/frontend.md, "2026-12-14: seq 04").
             matching: MatchConfig { ratio: 0.85, window_rows: 1, ..MatchConfig::default() },
             search: Some(MatchSearch::default()),
             min_mkps: 3,
@@ -317,21 +318,21 @@ impl FrontEndConfig {
             vertical_slide: false,
             slide_reference: SlideReference::Ground,
             // 0.8 rather than 0.15, which meets the pitch target: the model trained on MKPs slid at 0.15
-            // drifted more than the one trained at 0.8 (docs/frontend.md, "The slide's steepness bound").
+            // drifted more than the one trained at 0.8 (docs/notes/frontend.md, "The slide's steepness bound").
             slide_steepness: 0.8,
         };
         match preset {
             // Sigma 0.7 rather than lodo-keypoints' 0.8: with the ground masked out (about half the valid pixels)
-            // the finer scale brings the keypoint count back to ~3600 per frame (docs/frontend.md).
+            // the finer scale brings the keypoint count back to ~3600 per frame (docs/notes/frontend.md).
             Preset::Default => Self { sift: SiftConfig { sigma: 0.7, ..SiftConfig::default() }, ..base },
             Preset::Light => Self {
                 sift: SiftConfig {
-                    // 0.004 rather than 0.002 since session 10: the guess only has to land ICP in its basin. On
+                    // 0.004 rather than 0.002 (since cae0d2e): the guess only has to land ICP in its basin. On
                     // the kitti-mini pairs 970 instead of 1326 keypoints per frame, 247 (min 188) instead of 327
                     // real MKPs, 95 (min 55) instead of 124 good ones, the same 38 % share, SIFT 9.8 instead of
                     // 13.9 ms (`examples/measure light ct=…`); the hybrid's errors on the KITTI-like drive, on it
                     // with every third frame (up to 4.2 m per scan, where `icp-po2pl` alone fails) and on
-                    // kitti-mini unchanged (docs/methods.md, "The hybrid's lighter SIFT").
+                    // kitti-mini unchanged (docs/notes/methods.md, "The hybrid's lighter SIFT").
                     contrast_threshold: 0.004,
                     n_octave_layers: 2,
                     sigma: 0.7,
@@ -342,9 +343,9 @@ impl FrontEndConfig {
                     tiles: 4,
                     ..SiftConfig::default()
                 },
-                // Half the columns since session 15: projection, depth completion and SIFT on 64 × 512 take the
+                // Half the columns (since ad5675e): projection, depth completion and SIFT on 64 × 512 take the
                 // hybrid's CPU per frame down by 14–17 % with the same errors on the KITTI-like drive, on it with
-                // every third frame and on kitti-mini (docs/methods.md, "The hybrid's front end at 64 × 512"). The
+                // every third frame and on kitti-mini (docs/notes/methods.md, "The hybrid's front end at 64 × 512"). The
                 // matching window stays 24 columns (now ±17° of azimuth).
                 column_divisor: 2,
                 ..base

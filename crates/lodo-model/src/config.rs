@@ -90,12 +90,13 @@ pub struct InputConfig {
     pub vertical_slide: bool,
     /// What the training MKPs' slide levelled against (`lodo_mkp::FrontEndConfig::slide_reference`, set by `lodo
     /// train` like [`Self::vertical_slide`]); inference slides the same way. Missing in `config.json` files
-    /// written before session 11, whose slide was the sensor's (= `sensor`).
+    /// written before the setting existed (commit 3b9861e), whose slide was the sensor's (= `sensor`).
     #[serde(default = "legacy_slide_reference")]
     pub slide_reference: lodo_mkp::SlideReference,
     /// How steep a surface the training MKPs' slide moved points on (`lodo_mkp::FrontEndConfig::slide_steepness`,
     /// set by `lodo train` like [`Self::vertical_slide`]); inference slides the same way. Missing in `config.json`
-    /// files written before session 14, whose slide had `lodo_mkp::LEGACY_SLIDE_STEEPNESS` built in.
+    /// files written before the setting existed (commit d5fc2c1), whose slide had
+    /// `lodo_mkp::LEGACY_SLIDE_STEEPNESS` built in.
     #[serde(default = "legacy_slide_steepness")]
     pub slide_steepness: f32,
 }
@@ -403,7 +404,7 @@ impl ModelConfig {
         m.lodo_choices();
         m
     }
-    /// lodo's choices beyond the paper (docs/model.md, "Network-side choices"): the regressors correct the
+    /// lodo's choices beyond the paper (docs/notes/model.md, "Network-side choices"): the regressors correct the
     /// scores-weighted IRLS Kabsch solve of the top k (`geometry_prior`) with output scales sized for a
     /// correction (1 mrad, 10 cm), the translation is regressed after the predicted rotation, and the paper's yaw
     /// copies are off (the prior already sees the pair's rotation). The paper preset has none of them.

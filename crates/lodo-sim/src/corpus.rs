@@ -42,7 +42,8 @@ impl WorldRecipe {
             speed_scale: rng.range(0.55, 1.15),
             stop_prob: Some(rng.range(0.0, 0.7)),
             turn_prob: Some(rng.range(0.2, 0.85)),
-            route: crate::world::Route::RandomWalk,
+            route: crate::route::Route::RandomWalk,
+            platform: crate::motion::Platform::Car,
         };
         let mut sensor = base_sensor.clone();
         sensor.mount_height_m += rng.range(-0.2, 0.2);

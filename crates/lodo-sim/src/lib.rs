@@ -30,8 +30,10 @@ mod error;
 pub mod geom;
 pub mod lidar;
 pub mod material;
+pub mod motion;
 pub mod path;
 pub mod rng;
+pub mod route;
 pub mod sensor;
 pub mod stats;
 pub mod world;
@@ -44,8 +46,10 @@ use nalgebra::{Isometry3, Matrix3x4, Translation3, UnitQuaternion};
 
 pub use error::SimError;
 pub use lidar::{RenderBuffers, RenderedScan, SweepOptions, render_scan};
+pub use motion::{Ego, Platform};
+pub use route::Route;
 pub use sensor::{BlockedSector, SensorModel, ZeroReflectance};
-pub use world::{Route, World, WorldVariation, build_world, build_world_varied};
+pub use world::{World, WorldVariation, build_world, build_world_varied};
 
 /// Result alias for this crate.
 pub type Result<T, E = SimError> = std::result::Result<T, E>;

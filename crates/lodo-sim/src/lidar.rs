@@ -78,6 +78,8 @@ pub fn render_scan(
     buf.candidates.resize_with(n, Vec::new);
     buf.candidates.iter_mut().for_each(Vec::clear);
     let ego_v = world.ego_speed_mps(opts.t_ref_s);
+    // A rolling sweep of a fast-turning platform sees an agent at columns its yaw has moved it to.
+    let yaw_margin = if opts.motion_skew { world.ego.sweep_yaw_margin_rad(sweep) } else { 0.0 };
     for (ai, agent) in world.agents.iter().enumerate() {
         let ap = agent.pose(opts.t_ref_s, &world.terrain);
         let rel = ref_pose.inverse_transform_point(&Point3::new(ap.pos[0], ap.pos[1], ap.pos[2]));
@@ -91,7 +93,7 @@ pub fn render_scan(
             continue;
         }
         let az = rel.y.atan2(rel.x);
-        let half = (reach / dist).min(1.0).asin() + 2.0 * std::f64::consts::PI / n as f64;
+        let half = (reach / dist).min(1.0).asin() + 2.0 * std::f64::consts::PI / n as f64 + yaw_margin;
         let k_of = |phi: f64| (std::f64::consts::PI - phi) / std::f64::consts::TAU * n as f64 - 0.5;
         // azimuth decreases with k: the interval [az - half, az + half] maps to [k_of(az + half), k_of(az - half)]
         let k0 = k_of(az + half).floor() as i64;

@@ -146,6 +146,9 @@ pub struct Driver {
     pub lateral_mps2: f64,
     /// Hard speed cap, m/s.
     pub max_mps: f64,
+    /// Cap on the yaw rate in curves (speed × curvature), rad/s; infinite for the car, whose curve speeds only
+    /// the lateral acceleration limits.
+    pub max_yaw_rate_rps: f64,
 }
 
 /// A time-sampled motion along a path: arc length, speed and longitudinal acceleration every `dt_s`.
@@ -164,9 +167,24 @@ pub struct Motion {
 impl Motion {
     /// Drive `path` for `duration_s` seconds from rest (or from `v0`), obeying curvature limits, stops and a
     /// randomly varying cruise speed. Stops at the path end.
-    #[allow(clippy::needless_range_loop)]
     pub fn drive(
         path: &Path,
+        stops: &[Stop],
+        driver: &Driver,
+        v0: f64,
+        duration_s: f64,
+        dt_s: f64,
+        rng: &mut Rng,
+    ) -> Self {
+        Self::drive_with_curvature(path, &|s| path.eval(s)[3], stops, driver, v0, duration_s, dt_s, rng)
+    }
+
+    /// [`Motion::drive`] with the curve speed limits taken from `curvature(s)` (1/m) instead of the path's own
+    /// (a path with a lateral weave on top curves more than the path).
+    #[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
+    pub fn drive_with_curvature(
+        path: &Path,
+        curvature: &dyn Fn(f64) -> f64,
         stops: &[Stop],
         driver: &Driver,
         v0: f64,
@@ -179,9 +197,12 @@ impl Motion {
         let n = (path.length() / step).ceil() as usize + 2;
         let mut vlim: Vec<f64> = (0..n)
             .map(|k| {
-                let kappa = path.eval(k as f64 * step)[3].abs();
+                let kappa = curvature(k as f64 * step).abs();
                 if kappa > 1e-9 {
-                    (driver.lateral_mps2 / kappa).sqrt().min(driver.max_mps)
+                    (driver.lateral_mps2 / kappa)
+                        .sqrt()
+                        .min(driver.max_mps)
+                        .min(driver.max_yaw_rate_rps / kappa)
                 } else {
                     driver.max_mps
                 }
@@ -303,6 +324,7 @@ mod tests {
             brake_mps2: 2.5,
             lateral_mps2: 2.5,
             max_mps: 15.0,
+            max_yaw_rate_rps: f64::INFINITY,
         };
         let stops = [Stop { s_m: 100.0, dwell_s: 3.0 }];
         let m = Motion::drive(&p, &stops, &driver, 0.0, 60.0, 0.01, &mut Rng::new(1));

@@ -1,19 +1,23 @@
 //! The procedural world: terrain, streets and everything on them, built from a seed along the ego route, plus the
-//! moving agents and the ego trajectory.
+//! moving agents. The ego (route, motion, pose) is [`crate::motion`]'s, the grid walks [`crate::route`]'s.
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Vector3};
 
 use crate::builder::{self, Prims};
 use crate::bvh::Bvh;
 use crate::geom::{Aabb, Primitive, V3};
 use crate::material::{class, label, mat};
-use crate::path::{Driver, Motion, Path, Seg, Stop, line_and_fillet};
+use crate::motion::{Ego, EgoSetup, Platform, plan_ego};
+use crate::path::{Driver, Path, Seg};
 use crate::rng::Rng;
+use crate::route::{CITY_FILLETS, Route, grid_walk, random_turn};
 use crate::sensor::SensorModel;
 use crate::{SimError, Style};
 
-/// Sample period of the ego and agent motion, seconds.
-pub const MOTION_DT_S: f64 = 0.01;
+pub use crate::motion::MOTION_DT_S;
+
+/// Width of the open road's paved shoulder beyond its outer lanes, metres.
+pub(crate) const HIGHWAY_SHOULDER_M: f64 = 2.5;
 
 /// A smooth terrain height field (sum of long-wavelength waves, slopes below about 4 %).
 #[derive(Debug, Clone, PartialEq)]
@@ -117,14 +121,6 @@ impl Agent {
     }
 }
 
-/// The ego vehicle's path and motion.
-#[derive(Debug, Clone)]
-pub struct Ego {
-    path: Path,
-    motion: Motion,
-    wobble: [[f64; 3]; 4], // amplitude rad, frequency Hz, phase
-}
-
 /// A finished world.
 #[derive(Debug)]
 pub struct World {
@@ -136,23 +132,21 @@ pub struct World {
     pub agents: Vec<Agent>,
     /// Terrain height field.
     pub terrain: Terrain,
-    /// The ego trajectory.
+    /// The sensor's carrier and its trajectory.
     pub ego: Ego,
-    mount_height_m: f64,
-    mount: UnitQuaternion<f64>,
 }
 
 /// Per-style parameters.
 #[derive(Debug, Clone, Copy)]
-struct StyleParams {
-    block: (f64, f64),
-    lanes: (i64, i64),
-    lane_w: f64,
+pub(crate) struct StyleParams {
+    pub(crate) block: (f64, f64),
+    pub(crate) lanes: (i64, i64),
+    pub(crate) lane_w: f64,
     parking_w: f64,
     sidewalk_w: (f64, f64),
     curb_h: f64,
-    driver: Driver,
-    stop_prob: f64,
+    pub(crate) driver: Driver,
+    pub(crate) stop_prob: f64,
     cars_per_km: f64,
     parked_occupancy: f64,
     peds_per_km: f64,
@@ -176,6 +170,7 @@ fn params(style: Style) -> StyleParams {
                 brake_mps2: 2.5,
                 lateral_mps2: 2.2,
                 max_mps: 14.5,
+                max_yaw_rate_rps: f64::INFINITY,
             },
             stop_prob: 0.35,
             cars_per_km: 45.0,
@@ -198,6 +193,7 @@ fn params(style: Style) -> StyleParams {
                 brake_mps2: 2.5,
                 lateral_mps2: 2.4,
                 max_mps: 14.0,
+                max_yaw_rate_rps: f64::INFINITY,
             },
             stop_prob: 0.25,
             cars_per_km: 18.0,
@@ -220,6 +216,7 @@ fn params(style: Style) -> StyleParams {
                 brake_mps2: 2.0,
                 lateral_mps2: 2.0,
                 max_mps: 15.0,
+                max_yaw_rate_rps: f64::INFINITY,
             },
             stop_prob: 0.0,
             cars_per_km: 40.0,
@@ -233,20 +230,20 @@ fn params(style: Style) -> StyleParams {
 
 /// A rectilinear street grid: road centre lines along x (constant y) and along y (constant x).
 #[derive(Debug, Clone)]
-struct Grid {
+pub(crate) struct Grid {
     /// x of the roads running along y, and their half widths (carriageway incl. parking).
-    xs: Vec<f64>,
-    hx: Vec<f64>,
-    ys: Vec<f64>,
-    hy: Vec<f64>,
+    pub(crate) xs: Vec<f64>,
+    pub(crate) hx: Vec<f64>,
+    pub(crate) ys: Vec<f64>,
+    pub(crate) hy: Vec<f64>,
     /// lanes per direction of each road
-    lx: Vec<i64>,
-    ly: Vec<i64>,
+    pub(crate) lx: Vec<i64>,
+    pub(crate) ly: Vec<i64>,
     sw: f64,
 }
 
 impl Grid {
-    fn new(rng: &mut Rng, p: &StyleParams, n: usize) -> Self {
+    pub(crate) fn new(rng: &mut Rng, p: &StyleParams, n: usize) -> Self {
         let axis = |rng: &mut Rng| {
             let mut v = vec![0.0];
             for _ in 1..n {
@@ -265,7 +262,7 @@ impl Grid {
         Self { xs, hx, ys, hy, lx, ly, sw }
     }
 
-    fn node(&self, i: usize, j: usize) -> [f64; 2] {
+    pub(crate) fn node(&self, i: usize, j: usize) -> [f64; 2] {
         [self.xs[i], self.ys[j]]
     }
 
@@ -293,217 +290,6 @@ impl Grid {
             (class::SIDEWALK, mat::CONCRETE, curb)
         } else {
             (interior.0, interior.1, curb)
-        }
-    }
-}
-
-/// Directions on the grid: 0 = +x, 1 = +y, 2 = -x, 3 = -y.
-const DIRS: [[i64; 2]; 4] = [[1, 0], [0, 1], [-1, 0], [0, -1]];
-
-/// Radii of the arcs a grid walk turns on (drawn per turn, uniform), metres.
-struct Fillets {
-    left_m: (f64, f64),
-    right_m: (f64, f64),
-}
-
-/// The random walk's corners (and the agents'): 9–12 m turning left, 5.5–7.5 m turning right.
-const CITY_FILLETS: Fillets = Fillets { left_m: (9.0, 12.0), right_m: (5.5, 7.5) };
-
-/// The KITTI-like route's wider corners, 11–15 m left and 7.5–10 m right: with the curve speed limit
-/// (√(lateral acceleration · r)) the car turns at most ≈ 32°/s, as KITTI's cars do at urban crossings.
-const KITTI_FILLETS: Fillets = Fillets { left_m: (11.0, 15.0), right_m: (7.5, 10.0) };
-
-/// What a route planner sees at the next node of a grid walk.
-struct NodeChoice<'a> {
-    /// The heading arriving there.
-    dir: usize,
-    /// Directions that stay inside the grid, in the order straight, left, right (never a U-turn).
-    allowed: &'a [usize],
-}
-
-/// The random walk's choice at a node: straight with probability `1 − turn_prob`, left or right with
-/// `turn_prob / 2` each, among the allowed directions (left when none is allowed).
-fn random_turn(rng: &mut Rng, c: &NodeChoice<'_>, turn_prob: f64) -> usize {
-    let dir = c.dir;
-    let mut options: Vec<(usize, f64)> =
-        vec![(dir, 1.0 - turn_prob), ((dir + 1) % 4, turn_prob / 2.0), ((dir + 3) % 4, turn_prob / 2.0)];
-    options.retain(|(d, _)| c.allowed.contains(d));
-    if options.is_empty() {
-        options.push(((dir + 1) % 4, 1.0));
-    }
-    let total: f64 = options.iter().map(|o| o.1).sum();
-    let mut u = rng.f64() * total;
-    let mut next = options[0].0;
-    for (d, w) in &options {
-        if u < *w {
-            next = *d;
-            break;
-        }
-        u -= w;
-    }
-    next
-}
-
-/// A walk on the grid from node (i, j) heading `dir`, as a lane-offset path of at least `length_m`; `choose`
-/// picks the direction at every node among those that stay inside the grid and that `keep` allows entering.
-/// `offset_of(road_lanes, half_width)` gives the lateral offset to the right of the centre line. Returns the path
-/// and the arc lengths of the intersections it crosses.
-#[allow(clippy::too_many_arguments)]
-fn grid_walk(
-    grid: &Grid,
-    start: (usize, usize),
-    mut dir: usize,
-    length_m: f64,
-    rng: &mut Rng,
-    offset_of: &dyn Fn(i64, f64) -> f64,
-    keep: &dyn Fn(usize, usize) -> bool,
-    choose: &mut dyn FnMut(&mut Rng, &NodeChoice<'_>) -> usize,
-    fillets: &Fillets,
-) -> (Path, Vec<f64>) {
-    let n = grid.xs.len() as i64;
-    let (mut i, mut j) = (start.0 as i64, start.1 as i64);
-    let lane_point = |i: i64, j: i64, dir: usize| -> [f64; 2] {
-        // point on the lane of a road segment leaving node (i, j) in `dir`
-        let c = grid.node(i as usize, j as usize);
-        let d = DIRS[dir];
-        let right = [d[1] as f64, -(d[0] as f64)];
-        let off = if d[0] != 0 {
-            offset_of(grid.ly[j as usize], grid.hy[j as usize])
-        } else {
-            offset_of(grid.lx[i as usize], grid.hx[i as usize])
-        };
-        [c[0] + right[0] * off, c[1] + right[1] * off]
-    };
-    let mut path = Path::default();
-    let mut crossings = Vec::new();
-    let mut cur = lane_point(i, j, dir);
-    let mut guard = 0;
-    while path.length() < length_m && guard < 10_000 {
-        guard += 1;
-        let (ni, nj) = (i + DIRS[dir][0], j + DIRS[dir][1]);
-        if ni < 1 || nj < 1 || ni >= n - 1 || nj >= n - 1 {
-            // Turn around at the edge of the grid: pick any allowed side.
-            dir = (dir + 1) % 4;
-            continue;
-        }
-        // Choose the direction at the next node.
-        let allowed: Vec<usize> = [dir, (dir + 1) % 4, (dir + 3) % 4]
-            .into_iter()
-            .filter(|d| {
-                let (ti, tj) = (ni + DIRS[*d][0], nj + DIRS[*d][1]);
-                ti >= 1 && tj >= 1 && ti < n - 1 && tj < n - 1 && keep(ti as usize, tj as usize)
-            })
-            .collect();
-        let next = choose(rng, &NodeChoice { dir, allowed: &allowed });
-        let d_in = [DIRS[dir][0] as f64, DIRS[dir][1] as f64];
-        let d_out = [DIRS[next][0] as f64, DIRS[next][1] as f64];
-        // The corner: intersection of the incoming and outgoing lane lines.
-        let in_pt = lane_point(ni, nj, dir);
-        let out_pt = lane_point(ni, nj, next);
-        let corner = if next == dir {
-            in_pt
-        } else if d_in[0] != 0.0 {
-            [out_pt[0], in_pt[1]]
-        } else {
-            [in_pt[0], out_pt[1]]
-        };
-        let node = grid.node(ni as usize, nj as usize);
-        let hw_cross = if d_in[0] != 0.0 { grid.hx[ni as usize] } else { grid.hy[nj as usize] };
-        let dist_to_node = ((corner[0] - cur[0]) * d_in[0] + (corner[1] - cur[1]) * d_in[1]).abs();
-        let before = path.length()
-            + (dist_to_node - hw_cross - (corner[0] - node[0]).abs().max((corner[1] - node[1]).abs()) * 0.0)
-                .max(0.0);
-        crossings.push(before);
-        if next == dir {
-            path.push(Seg::Line { a: cur, b: corner });
-            cur = corner;
-        } else {
-            let left = d_in[0] * d_out[1] - d_in[1] * d_out[0] > 0.0;
-            let r = if left {
-                rng.range(fillets.left_m.0, fillets.left_m.1)
-            } else {
-                rng.range(fillets.right_m.0, fillets.right_m.1)
-            };
-            cur = line_and_fillet(&mut path, cur, corner, d_in, d_out, r);
-        }
-        i = ni;
-        j = nj;
-        dir = next;
-    }
-    (path, crossings)
-}
-
-/// The loop of [`Route::KittiLike`], as one direction per block from the start node (heading +x first): a
-/// rectangle of `w` × `h` blocks driven anticlockwise from its corner at the start, with an outward detour of one
-/// block (a notch: out, along, back in; two left and two right turns) on `n` of its four sides (n ≥ 2, more on
-/// bigger loops), `w + h + n = half_blocks`; mirrored across x half of the time (a clockwise loop). Outward
-/// notches on different sides never touch, so the loop never enters a node twice before it is back at the
-/// start (checked; the plain rectangle otherwise).
-fn kitti_loop(rng: &mut Rng, half_blocks: i64) -> Vec<usize> {
-    let half_blocks = half_blocks.max(6);
-    let notches = (half_blocks / 3).clamp(2, 4);
-    let sides_len = half_blocks - notches;
-    let w = rng.int(2, sides_len - 2);
-    let h = sides_len - w;
-    let mirror = rng.chance(0.5);
-    // Which sides get a notch: `notches` of the four, drawn without replacement.
-    let mut sides = vec![0usize, 1, 2, 3];
-    let mut chosen = Vec::new();
-    for _ in 0..notches {
-        let k = rng.int(0, sides.len() as i64 - 1) as usize;
-        chosen.push(sides.remove(k));
-    }
-    let mut moves = Vec::new();
-    for (side, (d, len)) in [(0usize, w), (1, h), (2, w), (3, h)].into_iter().enumerate() {
-        if chosen.contains(&side) {
-            // The first side may not begin with its notch: the drive leaves the start heading +x.
-            let at = rng.int(if side == 0 { 1 } else { 0 }, len - 1);
-            let out = (d + 3) % 4; // outward of an anticlockwise loop = to the right
-            moves.extend(std::iter::repeat_n(d, at as usize));
-            moves.extend([out, d, (out + 2) % 4]);
-            moves.extend(std::iter::repeat_n(d, (len - at - 1) as usize));
-        } else {
-            moves.extend(std::iter::repeat_n(d, len as usize));
-        }
-    }
-    let flip = |d: usize| if mirror && d % 2 == 1 { (d + 2) % 4 } else { d };
-    let moves: Vec<usize> = moves.into_iter().map(flip).collect();
-    let simple = {
-        let mut at = (0i64, 0i64);
-        let mut seen = vec![at];
-        moves.iter().enumerate().all(|(k, d)| {
-            at = (at.0 + DIRS[*d][0], at.1 + DIRS[*d][1]);
-            let ok = if k + 1 == moves.len() { at == (0, 0) } else { !seen.contains(&at) };
-            seen.push(at);
-            ok
-        })
-    };
-    if simple {
-        moves
-    } else {
-        [(0usize, w), (1, h), (2, w), (3, h)]
-            .into_iter()
-            .flat_map(|(d, n)| std::iter::repeat_n(flip(d), n as usize))
-            .collect()
-    }
-}
-
-/// The route planner of [`Route::KittiLike`]: around the loop of [`kitti_loop`], straight through the start node
-/// when it is back there, then on as a random walk that turns at 60 % of the crossings.
-struct KittiLikePlanner {
-    moves: Vec<usize>,
-    /// Blocks driven so far.
-    done: usize,
-}
-
-impl KittiLikePlanner {
-    fn choose(&mut self, rng: &mut Rng, c: &NodeChoice<'_>) -> usize {
-        self.done += 1;
-        match self.moves.get(self.done) {
-            Some(d) if c.allowed.contains(d) => *d,
-            // Back at the start (or, impossibly, blocked): keep going straight when allowed, then wander.
-            _ if self.done == self.moves.len() && c.allowed.contains(&c.dir) => c.dir,
-            _ => random_turn(rng, c, 0.6),
         }
     }
 }
@@ -591,6 +377,9 @@ pub struct WorldVariation {
     pub turn_prob: Option<f64>,
     /// How the ego's route is planned (city styles).
     pub route: Route,
+    /// What carries the sensor (its speeds replace the style's driver; `speed_scale` scales them within the
+    /// platform's bounds).
+    pub platform: Platform,
 }
 
 impl Default for WorldVariation {
@@ -601,43 +390,7 @@ impl Default for WorldVariation {
             stop_prob: None,
             turn_prob: None,
             route: Route::RandomWalk,
-        }
-    }
-}
-
-/// How the ego's route through a street grid is planned.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Route {
-    /// A random walk over the grid (turns at the style's 45 % of crossings, or the variation's), entering the
-    /// first crossing at cruise speed; the route of every sequence before the KITTI-like one, and the default.
-    #[default]
-    RandomWalk,
-    /// A test drive shaped like a KITTI odometry sequence: it starts from rest, turns at 75 % of the crossings
-    /// on the way out (left and right, never revisiting a crossing), stops at least once for 4–8 s (and at the
-    /// style's share of the other crossings for 2–8 s), comes back to its start by the shortest way (turning
-    /// wherever that is as short, a staircase) and drives straight through it (a loop closure would be possible
-    /// there), then goes on turning at 60 % of the crossings. Corners of 11–15 m (left) and 7.5–10 m (right),
-    /// top speed 14 m/s (1.4 m per scan at 10 Hz). Urban and suburban styles only.
-    KittiLike,
-}
-
-impl Route {
-    /// Lower-case name, as `lodo simulate --route` takes it.
-    pub fn name(self) -> &'static str {
-        match self {
-            Route::RandomWalk => "random-walk",
-            Route::KittiLike => "kitti-like",
-        }
-    }
-
-    /// Parse `random-walk` or `kitti-like`.
-    pub fn parse(text: &str) -> Result<Self, SimError> {
-        match text {
-            "random-walk" => Ok(Route::RandomWalk),
-            "kitti-like" => Ok(Route::KittiLike),
-            other => Err(SimError::BadConfig(format!(
-                "unknown route `{other}` (expected random-walk or kitti-like)"
-            ))),
+            platform: Platform::Car,
         }
     }
 }
@@ -673,15 +426,13 @@ pub fn build_world_varied(
             "the kitti-like route needs a street grid: use the urban or suburban style".into(),
         ));
     }
-    let mount_height_m = sensor.mount_height_m;
-    let mount = UnitQuaternion::from_euler_angles(
-        sensor.mount_roll_deg.to_radians(),
-        sensor.mount_pitch_deg.to_radians(),
-        0.0,
-    );
     let rng = Rng::new(seed);
+    let platform = variation.platform;
     let mut p = params(style);
-    if *variation != WorldVariation::default() {
+    p.stop_prob = platform.stop_prob(p.stop_prob);
+    // The car's variation of the style (the platforms' drivers replace the style's below).
+    let car_variation = WorldVariation { platform: Platform::Car, ..*variation };
+    if car_variation != WorldVariation::default() {
         p.hilly *= variation.hilly_scale;
         let top = (p.driver.max_mps * variation.speed_scale).min(16.0);
         let k = top / p.driver.max_mps;
@@ -698,97 +449,22 @@ pub fn build_world_varied(
             p.driver.cruise_mps.0 = p.driver.cruise_mps.0.min(p.driver.cruise_mps.1);
         }
     }
-    let turn_prob = variation.turn_prob.unwrap_or(0.45);
+    p.driver = platform.driver(&p.driver, variation.speed_scale);
+    let turn_prob = variation.turn_prob.unwrap_or(platform.turn_prob());
     let terrain = Terrain::new(&mut rng.fork(1), p.hilly);
     let duration_s = frames as f64 * frame_period_s + 1.0;
     let max_len = duration_s * p.driver.max_mps + 200.0;
     let mut instance = InstanceIds(1);
     let mut prims = Prims::default();
     let mut agents = Vec::new();
-    let (ego_path, stops) = match style {
-        Style::Highway => {
-            let (path, _) = highway_centerline(&mut rng.fork(2), max_len + 400.0);
-            let lane = p.lane_w * 1.5;
-            (offset_path(&path, -lane, 4.0), Vec::new())
-        }
-        _ => {
-            let grid_n = 41;
-            let grid = Grid::new(&mut rng.fork(3), &p, grid_n);
-            let lane_w = p.lane_w;
-            let ego_off = move |lanes: i64, _hw: f64| -> f64 { (lanes as f64 - 0.5) * lane_w };
-            let start = (grid_n / 2, grid_n / 2);
-            match variation.route {
-                Route::RandomWalk => {
-                    let (path, crossings) = grid_walk(
-                        &grid,
-                        start,
-                        0,
-                        max_len,
-                        &mut rng.fork(4),
-                        &ego_off,
-                        &|_, _| true,
-                        &mut |rng, c| random_turn(rng, c, turn_prob),
-                        &CITY_FILLETS,
-                    );
-                    let mut srng = rng.fork(5);
-                    let mut stops: Vec<Stop> = Vec::new();
-                    for &s in crossings.iter().filter(|s| **s > 30.0) {
-                        if srng.chance(p.stop_prob) {
-                            stops.push(Stop { s_m: s - 3.0, dwell_s: srng.range(1.0, 8.0) });
-                        }
-                    }
-                    (path, stops)
-                }
-                Route::KittiLike => {
-                    // A loop of about 35 % of the distance the top speed would cover: at a mean speed the drive is
-                    // back through its start after about two thirds of what it drives.
-                    let loop_m = 0.35 * duration_s * p.driver.max_mps;
-                    let mean_block_m = 0.5 * (p.block.0 + p.block.1);
-                    let half_blocks = (loop_m / (2.0 * mean_block_m)).round() as i64;
-                    let mut planner =
-                        KittiLikePlanner { moves: kitti_loop(&mut rng.fork(10), half_blocks), done: 0 };
-                    let out_m = loop_m * 0.5;
-                    let (path, crossings) = grid_walk(
-                        &grid,
-                        start,
-                        0,
-                        max_len,
-                        &mut rng.fork(4),
-                        &ego_off,
-                        &|_, _| true,
-                        &mut |rng, c| planner.choose(rng, c),
-                        &KITTI_FILLETS,
-                    );
-                    let mut srng = rng.fork(5);
-                    let mut stops: Vec<Stop> = Vec::new();
-                    for &s in crossings.iter().filter(|s| **s > 30.0) {
-                        if srng.chance(p.stop_prob) {
-                            stops.push(Stop { s_m: s - 3.0, dwell_s: srng.range(2.0, 8.0) });
-                        }
-                    }
-                    // At least one long stop (a red light) on the way out, at the first crossing after 200 m.
-                    if !stops.iter().any(|st| st.s_m < out_m && st.dwell_s >= 4.0)
-                        && let Some(&s) = crossings.iter().find(|s| **s > 200.0)
-                    {
-                        stops.retain(|st| (st.s_m - (s - 3.0)).abs() > 1.0);
-                        stops.push(Stop { s_m: s - 3.0, dwell_s: srng.range(4.0, 8.0) });
-                        stops.sort_by(|a, b| a.s_m.total_cmp(&b.s_m));
-                    }
-                    (path, stops)
-                }
-            }
-        }
-    };
-    let mut drng = rng.fork(6);
-    let v0 = drng.range(0.0, p.driver.cruise_mps.0);
-    let v0 = if variation.route == Route::KittiLike { 0.0 } else { v0 };
-    let motion = Motion::drive(&ego_path, &stops, &p.driver, v0, duration_s, MOTION_DT_S, &mut drng);
-    let driven = motion.s_m.last().copied().unwrap_or(0.0);
+    let setup = EgoSetup { style, params: &p, variation, turn_prob, duration_s, max_len, sensor };
+    let ego = plan_ego(&setup, &rng);
+    let driven = ego.planned_distance_m();
     let ego_samples: Vec<[f64; 2]> = {
         let mut v = Vec::new();
         let mut s = 0.0;
         while s <= driven + 5.0 {
-            let q = ego_path.eval(s);
+            let q = ego.path().eval(s);
             v.push([q[0], q[1]]);
             s += 5.0;
         }
@@ -834,25 +510,17 @@ pub fn build_world_varied(
             );
         }
     }
-    // Drop agents that would drive through the ego car.
-    let ego = Ego {
-        path: ego_path,
-        motion,
-        wobble: {
-            let mut w = rng.fork(9);
-            [0; 4].map(|_| [w.range(0.0005, 0.0015), w.range(0.3, 2.5), w.range(0.0, 6.3)])
-        },
-    };
+    // Drop agents that would drive through the ego (checked every 0.1 s, or every 1.6 m of a faster platform).
+    let check_s = if platform == Platform::Car { 0.1 } else { (1.6 / platform.max_speed_mps()).min(0.1) };
     agents.retain(|a| {
         let mut t = 0.0;
         while t < duration_s {
             let ap = a.pose(t, &terrain);
-            let (s, _, _) = ego.motion.at(t);
-            let q = ego.path.eval(s);
+            let q = ego.position_xy(t);
             if (ap.pos[0] - q[0]).hypot(ap.pos[1] - q[1]) < a.radius_m + 2.0 {
                 return false;
             }
-            t += 0.1;
+            t += check_s;
         }
         true
     });
@@ -860,7 +528,7 @@ pub fn build_world_varied(
         return Err(SimError::EmptyWorld);
     }
     let bvh = Bvh::build(prims.list);
-    Ok(World { style, bvh, agents, terrain, ego, mount_height_m, mount })
+    Ok(World { style, bvh, agents, terrain, ego })
 }
 
 struct InstanceIds(u32);
@@ -874,37 +542,17 @@ impl InstanceIds {
 impl World {
     /// `world_from_lidar` of the ego at time `t_s` (0 = first frame).
     pub fn world_from_lidar(&self, t_s: f64) -> Isometry3<f64> {
-        let (s, v, a) = self.ego.motion.at(t_s);
-        let q = self.ego.path.eval(s);
-        let (x, y, yaw, kappa) = (q[0], q[1], q[2], q[3]);
-        let g = self.terrain.grad(x, y);
-        let (sy, cy) = yaw.sin_cos();
-        let slope_fwd = g[0] * cy + g[1] * sy;
-        let slope_left = -g[0] * sy + g[1] * cy;
-        let mut pitch = -slope_fwd.atan() - 0.006 * a;
-        let mut roll = slope_left.atan() + 0.004 * v * v * kappa;
-        let mut bounce = 0.0;
-        for (k, w) in self.ego.wobble.iter().enumerate() {
-            let s = w[0] * (std::f64::consts::TAU * w[1] * t_s + w[2]).sin();
-            match k {
-                0 | 1 => pitch += s * (0.3 + v / 15.0),
-                2 => roll += s * (0.3 + v / 15.0),
-                _ => bounce += 5.0 * s,
-            }
-        }
-        let z = self.terrain.h(x, y) + self.mount_height_m + bounce;
-        let rot = UnitQuaternion::from_euler_angles(roll, pitch, yaw) * self.mount;
-        Isometry3::from_parts(Translation3::new(x, y, z), rot)
+        self.ego.world_from_lidar(t_s, &self.terrain)
     }
 
-    /// Ego speed at time `t_s`.
+    /// Ego speed along its path at time `t_s`.
     pub fn ego_speed_mps(&self, t_s: f64) -> f64 {
-        self.ego.motion.at(t_s).1
+        self.ego.speed_mps(t_s)
     }
 
-    /// Distance driven up to time `t_s`.
+    /// Distance along the ego's path up to time `t_s`.
     pub fn ego_distance_m(&self, t_s: f64) -> f64 {
-        self.ego.motion.at(t_s).0
+        self.ego.distance_m(t_s)
     }
 
     /// Number of static primitives.
@@ -914,7 +562,7 @@ impl World {
 }
 
 /// An offset copy of a path (sampled every `step` metres), `offset` to the left.
-fn offset_path(path: &Path, offset: f64, step: f64) -> Path {
+pub(crate) fn offset_path(path: &Path, offset: f64, step: f64) -> Path {
     let pts = path.sample(step);
     let mut out = Path::default();
     for w in pts.windows(2) {
@@ -924,7 +572,7 @@ fn offset_path(path: &Path, offset: f64, step: f64) -> Path {
     out
 }
 
-fn highway_centerline(rng: &mut Rng, length: f64) -> (Path, ()) {
+pub(crate) fn highway_centerline(rng: &mut Rng, length: f64) -> (Path, ()) {
     let mut path = Path::default();
     let mut p = [0.0, 0.0];
     let mut heading: f64 = 0.0;
@@ -958,7 +606,7 @@ fn build_highway(
     ids: &mut InstanceIds,
 ) {
     let half = p.lanes.1 as f64 * p.lane_w;
-    let shoulder = 2.5;
+    let shoulder = HIGHWAY_SHOULDER_M;
     // Cross-section: (lateral offset, height above the road, class, material) from left to right.
     let mut profile = vec![
         (-(half + shoulder + 45.0), rng.range(-1.0, 4.0)),

@@ -11,9 +11,15 @@
 //! 0–0.7 and turn probability 0.2–0.85 at intersections (city styles: a drive with many turns per kilometre, or
 //! long straights); mount height 1.73 ± 0.2 m, pitch ± 1.0°, roll ± 0.5° (KITTI's HDL-64E sits at 1.73 m, level
 //! to within a fraction of a degree; other cars differ).
+//!
+//! Platforms ([`WorldRecipe::with_platforms`]): world `k` of a corpus over platforms `P₀ … Pₙ₋₁` is carried by
+//! `P_{⌊k/3⌋ mod n}`, so every three consecutive worlds (urban, suburban, open road) share a platform and `3n`
+//! worlds cover every style with every platform. The other draws are those of [`WorldRecipe::new`]: a car-only
+//! corpus is the corpus of before platforms. The speed factor scales a platform's speeds within its bounds; the
+//! handheld sensor is carried at the walker's own height (1.4–1.6 m, the mount height's perturbation unused).
 
 use crate::rng::{Rng, hash};
-use crate::{SensorModel, Style, WorldVariation};
+use crate::{Platform, SensorModel, Style, WorldVariation};
 
 /// One world of a corpus.
 #[derive(Debug, Clone, PartialEq)]
@@ -52,10 +58,26 @@ impl WorldRecipe {
         Self { index, style, world_seed: rng.next_u64(), noise_seed: rng.next_u64(), variation, sensor }
     }
 
-    /// A one-line description (style, relief, speed, stops, turns, mount).
+    /// World `index` of a corpus whose worlds take turns over `platforms` (three worlds, one of each style, per
+    /// platform; an empty list means the car). The car's worlds are those of [`WorldRecipe::new`].
+    pub fn with_platforms(seed: u64, index: u32, base_sensor: &SensorModel, platforms: &[Platform]) -> Self {
+        let mut r = Self::new(seed, index, base_sensor);
+        if !platforms.is_empty() {
+            let platform = platforms[(index as usize / 3) % platforms.len()];
+            r.variation.platform = platform;
+            r.sensor = platform.carried_sensor(&r.sensor);
+        }
+        r
+    }
+
+    /// A one-line description (style, relief, speed, stops, turns, mount; the platform unless it is the car).
     pub fn describe(&self) -> String {
+        let platform = match self.variation.platform {
+            Platform::Car => String::new(),
+            p => format!(" platform {}", p.name()),
+        };
         format!(
-            "{} relief×{:.2} speed×{:.2} stops {:.2} turns {:.2} mount {:.2} m pitch {:+.2}° roll {:+.2}°",
+            "{} relief×{:.2} speed×{:.2} stops {:.2} turns {:.2} mount {:.2} m pitch {:+.2}° roll {:+.2}°{platform}",
             self.style.name(),
             self.variation.hilly_scale,
             self.variation.speed_scale,
@@ -92,5 +114,29 @@ mod tests {
             assert!((r.sensor.mount_roll_deg - base.mount_roll_deg).abs() <= 0.5);
         }
         assert_eq!(a.iter().filter(|r| r.style == Style::Highway).count(), 10);
+    }
+
+    #[test]
+    fn platform_recipes_cover_every_style_with_every_platform() {
+        let base = SensorModel::hdl64e();
+        let all = Platform::ALL;
+        let r: Vec<WorldRecipe> = (0..12).map(|k| WorldRecipe::with_platforms(5, k, &base, &all)).collect();
+        let mut pairs: Vec<(Style, Platform)> = r.iter().map(|r| (r.style, r.variation.platform)).collect();
+        pairs.sort_by_key(|(s, p)| (s.name(), p.name()));
+        pairs.dedup();
+        assert_eq!(pairs.len(), 12);
+        // The car's worlds are the worlds of before platforms; the others differ in platform (and sensor) only.
+        for (k, w) in r.iter().enumerate() {
+            let plain = WorldRecipe::new(5, k as u32, &base);
+            assert_eq!(w.world_seed, plain.world_seed);
+            assert_eq!(w.variation, WorldVariation { platform: w.variation.platform, ..plain.variation });
+            if w.variation.platform == Platform::Car {
+                assert_eq!(*w, plain);
+                assert!(!w.describe().contains("platform"));
+            } else {
+                assert!(w.describe().ends_with(w.variation.platform.name()), "{}", w.describe());
+            }
+        }
+        assert_eq!(WorldRecipe::with_platforms(5, 4, &base, &[]), WorldRecipe::new(5, 4, &base));
     }
 }

@@ -33,6 +33,20 @@ pub enum SimError {
     /// A configuration value outside its range.
     #[error("bad simulation setting: {0}")]
     BadConfig(String),
+    /// A scan rate outside what the simulator makes (5–20 Hz).
+    #[error("scan rate {hz} Hz outside 5–20 Hz")]
+    BadScanRate {
+        /// The rate asked for (1 / frame period).
+        hz: f64,
+    },
+    /// A frame-drop probability outside [0, 1).
+    #[error("{what} {value} outside [0, 1)")]
+    BadDropRate {
+        /// Which probability (`drop rate`, `burst probability`).
+        what: &'static str,
+        /// Its value.
+        value: f64,
+    },
     /// The output sequence exists and overwriting was not allowed.
     #[error("{}: exists and is not empty (allow overwriting to replace it)", path.display())]
     OutputExists {

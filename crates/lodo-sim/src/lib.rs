@@ -7,6 +7,10 @@
 //!   hedges, fences, parked cars, and moving cars, cyclists and pedestrians; the ego drives a vehicle-like
 //!   trajectory (0–15 m/s, turns at crossings, stops, pitch and roll) on a random walk or on a KITTI-like test
 //!   drive ([`Route`]: 2+ km with many turns, a stop and a loop back past its start).
+//! - [`motion`]: what carries the sensor ([`Platform`]: the car, a fast road drive up to 49 m/s, an aggressive
+//!   driver with yaw rates up to 60°/s, a handheld walker with look-around sweeps up to 88°/s and six-degree shake)
+//!   and its pose at any time; [`route`]: the walks on the street grid (random, KITTI-like) it follows.
+//! - [`drops`]: frame drops (random and in bursts) that keep the kept scans' true times and poses.
 //! - [`sensor`]: the LiDAR as data (beam table, firings per turn, range limits, noise, return model).
 //! - [`lidar`]: one sweep cast through a BVH ([`bvh`]) in parallel (rayon), motion-compensated as KITTI's
 //!   odometry scans are, or optionally with the rolling sweep of a real spinning sensor (each column fired from
@@ -26,6 +30,7 @@
 mod builder;
 pub mod bvh;
 pub mod corpus;
+pub mod drops;
 mod error;
 pub mod geom;
 pub mod lidar;
@@ -44,6 +49,7 @@ use std::time::Instant;
 use lodo_kitti::{Calibration, cam_poses_from_lidar, write_atomic, write_labels, write_poses, write_scan};
 use nalgebra::{Isometry3, Matrix3x4, Translation3, UnitQuaternion};
 
+pub use drops::FrameDrops;
 pub use error::SimError;
 pub use lidar::{RenderBuffers, RenderedScan, SweepOptions, render_scan};
 pub use motion::{Ego, Platform};
@@ -129,8 +135,13 @@ pub struct SimConfig {
     /// been eliminated from this postprocessed data by compensating for the egomotion", KITTI devkit); KISS-ICP
     /// does not deskew them either, and deskewing them makes lodo's ICP worse.
     pub motion_skew: bool,
-    /// Time between scans, seconds (KITTI: 0.1).
+    /// What carries the sensor. Default: the car.
+    pub platform: Platform,
+    /// Time between scans, seconds (KITTI: 0.1): 1 / the scan rate, 5–20 Hz ([`SimConfig::set_scan_rate_hz`]).
+    /// The sensor spins at the scan rate (its sweep lasts one period) with its own firings per turn.
     pub frame_period_s: f64,
+    /// Scans not written (random and in bursts); the kept ones keep their true times and poses. Default: none.
+    pub drops: FrameDrops,
     /// Write SemanticKITTI labels. Default: on.
     pub write_labels: bool,
     /// Calibration written to `calib.txt`; `Tr` converts the LiDAR poses to the camera-frame pose file.
@@ -211,11 +222,37 @@ impl SimConfig {
             style: StyleChoice::Mixed,
             route: Route::RandomWalk,
             motion_skew: false,
+            platform: Platform::Car,
             frame_period_s: 0.1,
+            drops: FrameDrops::default(),
             write_labels: true,
             calibration: kitti_00_calibration(),
             overwrite: false,
         }
+    }
+
+    /// Set the scan rate (5–20 Hz; [`SimError::BadScanRate`] otherwise): the frame period is its inverse.
+    pub fn set_scan_rate_hz(&mut self, hz: f64) -> Result<()> {
+        check_scan_rate(hz)?;
+        self.frame_period_s = 1.0 / hz;
+        Ok(())
+    }
+
+    /// The scan rate, Hz.
+    pub fn scan_rate_hz(&self) -> f64 {
+        1.0 / self.frame_period_s
+    }
+
+    /// The sensor as this run uses it: carried by the platform ([`Platform::carried_sensor`]) and spinning at the
+    /// scan rate (the same firings per turn; a real sensor trades them for rate, this one keeps the range image's
+    /// layout so that rates compare on motion alone). At 10 Hz with the car: the configured sensor unchanged.
+    pub fn run_sensor(&self) -> SensorModel {
+        let mut s = self.platform.carried_sensor(&self.sensor);
+        let hz = self.scan_rate_hz();
+        if (s.rotation_hz - hz).abs() > 1e-9 {
+            s.rotation_hz = hz;
+        }
+        s
     }
 
     /// Check the settings.
@@ -226,15 +263,26 @@ impl SimConfig {
         if self.frames > 1_000_000 {
             return Err(SimError::BadConfig(format!("{} frames is more than 1 000 000", self.frames)));
         }
-        if !(self.frame_period_s.is_finite() && self.frame_period_s > 0.0 && self.frame_period_s <= 10.0) {
-            return Err(SimError::BadConfig(format!(
-                "frame period {} s outside (0, 10]",
-                self.frame_period_s
-            )));
-        }
+        check_scan_rate(self.scan_rate_hz())?;
+        self.drops.validate()?;
         self.sensor
             .validate()
             .map_err(|message| SimError::BadSensor { origin: self.sensor.name.clone(), message })
+    }
+}
+
+/// Scan rates the simulator makes, Hz.
+pub const SCAN_RATES_HZ: std::ops::RangeInclusive<f64> = 5.0..=20.0;
+
+fn check_scan_rate(hz: f64) -> Result<()> {
+    // 1 / (1 / hz) may differ from hz in the last bit.
+    if hz.is_finite()
+        && hz >= SCAN_RATES_HZ.start() * (1.0 - 1e-12)
+        && hz <= SCAN_RATES_HZ.end() * (1.0 + 1e-12)
+    {
+        Ok(())
+    } else {
+        Err(SimError::BadScanRate { hz })
     }
 }
 
@@ -247,6 +295,10 @@ pub struct SequenceSummary {
     pub style: Style,
     /// Scans written.
     pub frames: usize,
+    /// Scans dropped between them (their slots are gaps in `times.txt`).
+    pub dropped: usize,
+    /// Time of the last scan written, seconds.
+    pub duration_s: f64,
     /// Mean points per scan.
     pub mean_points: f64,
     /// Path length of the ego, metres.
@@ -295,10 +347,20 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> SimError + '_ {
 /// Poses of the sequence (`lidar0_from_lidar_i`) and the frame times.
 pub fn sequence_poses(world: &World, frames: usize, frame_period_s: f64) -> (Vec<f64>, Vec<Isometry3<f64>>) {
     let times: Vec<f64> = (0..frames).map(|i| i as f64 * frame_period_s).collect();
+    let poses = poses_at(world, &times);
+    (times, poses)
+}
+
+/// Poses `lidar0_from_lidar(t)` at the times `times_s` (lidar0: the pose at time 0).
+pub fn poses_at(world: &World, times_s: &[f64]) -> Vec<Isometry3<f64>> {
     let world_from_lidar0 = world.world_from_lidar(0.0);
     let inv0 = world_from_lidar0.inverse();
-    let poses = times.iter().map(|&t| inv0 * world.world_from_lidar(t)).collect();
-    (times, poses)
+    times_s.iter().map(|&t| inv0 * world.world_from_lidar(t)).collect()
+}
+
+/// The slots (frame numbers at the scan rate) of the scans sequence `seq` writes: `0..frames` without drops.
+pub fn kept_slots(config: &SimConfig, seq: u32) -> Result<Vec<u64>> {
+    config.drops.kept_slots(config.frames, rng::hash(&[config.seed, u64::from(seq), 0xD809]))
 }
 
 /// Simulate sequence number `seq` into `out_root` (KITTI layout). `progress(done, total)` is called after each
@@ -330,18 +392,22 @@ pub fn simulate_sequence(
         std::fs::create_dir_all(&labels_dir).map_err(io_err(&labels_dir))?;
     }
     let style = config.style.for_sequence(seq);
-    let variation = WorldVariation { route: config.route, ..WorldVariation::default() };
+    let variation =
+        WorldVariation { route: config.route, platform: config.platform, ..WorldVariation::default() };
+    let slots = kept_slots(config, seq)?;
+    let sensor = config.run_sensor();
     let world = build_world_varied(
         style,
         world_seed(config.seed, seq),
-        config.frames,
+        slots.last().map_or(0, |s| *s as usize + 1),
         config.frame_period_s,
-        &config.sensor,
+        &sensor,
         &variation,
     )?;
     let build_s = t_start.elapsed().as_secs_f64();
     // Ground truth first: an interrupted run leaves fewer scans than poses, which the KITTI reader reports.
-    let (times, lidar_poses) = sequence_poses(&world, config.frames, config.frame_period_s);
+    let times: Vec<f64> = slots.iter().map(|&k| k as f64 * config.frame_period_s).collect();
+    let lidar_poses = poses_at(&world, &times);
     write_atomic(&seq_dir.join("calib.txt"), config.calibration.to_kitti_string().as_bytes())?;
     let times_text: String = times.iter().map(|t| format!("{t:.6e}\n")).collect();
     write_atomic(&seq_dir.join("times.txt"), times_text.as_bytes())?;
@@ -352,11 +418,11 @@ pub fn simulate_sequence(
     let mut render_s = 0.0;
     let mut total_points = 0usize;
     let noise_seed = rng::hash(&[config.seed, u64::from(seq), 0x0015E]);
-    for (frame, &t) in times.iter().enumerate() {
+    for (frame, (&t, &slot)) in times.iter().zip(&slots).enumerate() {
         let t0 = Instant::now();
-        let opts =
-            SweepOptions { t_ref_s: t, motion_skew: config.motion_skew, noise_seed, frame: frame as u64 };
-        render_scan(&world, &config.sensor, &opts, &mut buffers, &mut scan);
+        // The noise is keyed by the slot: a kept scan is the scan of its slot in a run without drops.
+        let opts = SweepOptions { t_ref_s: t, motion_skew: config.motion_skew, noise_seed, frame: slot };
+        render_scan(&world, &sensor, &opts, &mut buffers, &mut scan);
         render_s += t0.elapsed().as_secs_f64();
         total_points += scan.points.len();
         write_scan(&velodyne.join(format!("{frame:06}.bin")), &scan.points)?;
@@ -369,6 +435,8 @@ pub fn simulate_sequence(
         id,
         style,
         frames: config.frames,
+        dropped: slots.last().map_or(0, |s| *s as usize + 1) - config.frames,
+        duration_s: times.last().copied().unwrap_or(0.0),
         mean_points: total_points as f64 / config.frames as f64,
         distance_m: world.ego_distance_m(times.last().copied().unwrap_or(0.0)),
         static_primitives: world.static_primitives(),

@@ -22,7 +22,8 @@ use crate::route::{
 };
 use crate::sensor::SensorModel;
 use crate::world::{
-    Grid, HIGHWAY_SHOULDER_M, StyleParams, Terrain, WorldVariation, highway_centerline, offset_path,
+    Grid, HIGHWAY_SHOULDER_M, StyleParams, Terrain, WorldVariation, grid_size, highway_centerline,
+    offset_path,
 };
 
 /// Sample period of the ego and agent motion, seconds.
@@ -125,6 +126,7 @@ impl Platform {
                 lateral_mps2: 4.0,
                 max_mps: 49.0,
                 max_yaw_rate_rps: 35f64.to_radians(),
+                lead_s: 0.4,
             },
             Platform::Aggressive => Driver {
                 cruise_mps: (9.0, 19.5),
@@ -134,6 +136,7 @@ impl Platform {
                 lateral_mps2: 7.0,
                 max_mps: 19.5,
                 max_yaw_rate_rps: 55f64.to_radians(),
+                lead_s: 0.4,
             },
             Platform::Handheld => Driver {
                 cruise_mps: (1.0, 1.9),
@@ -143,6 +146,7 @@ impl Platform {
                 lateral_mps2: 1.0,
                 max_mps: 1.9,
                 max_yaw_rate_rps: 30f64.to_radians(),
+                lead_s: 0.4,
             },
         };
         let top = (d.max_mps * speed_scale).min(d.max_mps);
@@ -578,7 +582,7 @@ pub(crate) fn plan_ego(setup: &EgoSetup<'_>, rng: &Rng) -> Ego {
             (offset_path(&path, -lane, 4.0), Vec::new())
         }
         _ => {
-            let grid_n = 41;
+            let grid_n = grid_size(platform, max_len);
             let grid = Grid::new(&mut rng.fork(3), p, grid_n);
             let lane_w = p.lane_w;
             let ego_off = move |lanes: i64, _hw: f64| -> f64 { (lanes as f64 - 0.5) * lane_w };

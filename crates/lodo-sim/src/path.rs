@@ -149,6 +149,10 @@ pub struct Driver {
     /// Cap on the yaw rate in curves (speed × curvature), rad/s; infinite for the car, whose curve speeds only
     /// the lateral acceleration limits.
     pub max_yaw_rate_rps: f64,
+    /// Lead time of the braking look-ahead, seconds: curve and stop limits are planned from where the driver will
+    /// be this much later, so that the speed controller's lag does not carry it into a curve too fast. 0 for the
+    /// car (whose drives enter curves up to ~1.5 m/s above the limit, as recorded since the first sequences).
+    pub lead_s: f64,
 }
 
 /// A time-sampled motion along a path: arc length, speed and longitudinal acceleration every `dt_s`.
@@ -238,7 +242,7 @@ impl Motion {
             let horizon = (v * v / (2.0 * driver.brake_mps2) + 2.0) / step;
             let k0 = (s / step) as usize;
             for k in k0..(k0 + horizon as usize + 1).min(n) {
-                let d = (k as f64 * step - s).max(0.0);
+                let d = (k as f64 * step - s - v * driver.lead_s).max(0.0);
                 target = target.min((vlim[k].powi(2) + 2.0 * driver.brake_mps2 * d).sqrt());
             }
             let mut a;
@@ -254,7 +258,8 @@ impl Motion {
                     if d <= 0.6 && v < 1.0 {
                         dwell_left = stop.dwell_s;
                     }
-                    target = target.min((2.0 * driver.brake_mps2 * (d - 0.3).max(0.0)).sqrt());
+                    target =
+                        target.min((2.0 * driver.brake_mps2 * (d - 0.3 - v * driver.lead_s).max(0.0)).sqrt());
                 }
                 let lag = if target < v { 0.3 } else { 0.8 };
                 a = ((target - v) / lag).clamp(-1.6 * driver.brake_mps2, driver.accel_mps2);
@@ -325,6 +330,7 @@ mod tests {
             lateral_mps2: 2.5,
             max_mps: 15.0,
             max_yaw_rate_rps: f64::INFINITY,
+            lead_s: 0.0,
         };
         let stops = [Stop { s_m: 100.0, dwell_s: 3.0 }];
         let m = Motion::drive(&p, &stops, &driver, 0.0, 60.0, 0.01, &mut Rng::new(1));

@@ -171,6 +171,7 @@ fn params(style: Style) -> StyleParams {
                 lateral_mps2: 2.2,
                 max_mps: 14.5,
                 max_yaw_rate_rps: f64::INFINITY,
+                lead_s: 0.0,
             },
             stop_prob: 0.35,
             cars_per_km: 45.0,
@@ -194,6 +195,7 @@ fn params(style: Style) -> StyleParams {
                 lateral_mps2: 2.4,
                 max_mps: 14.0,
                 max_yaw_rate_rps: f64::INFINITY,
+                lead_s: 0.0,
             },
             stop_prob: 0.25,
             cars_per_km: 18.0,
@@ -217,6 +219,7 @@ fn params(style: Style) -> StyleParams {
                 lateral_mps2: 2.0,
                 max_mps: 15.0,
                 max_yaw_rate_rps: f64::INFINITY,
+                lead_s: 0.0,
             },
             stop_prob: 0.0,
             cars_per_km: 40.0,
@@ -349,6 +352,12 @@ impl Corridor {
     fn bounds(&self) -> ([f64; 2], [f64; 2]) {
         (self.min, [self.min[0] + self.nx as f64 * self.cell, self.min[1] + self.ny as f64 * self.cell])
     }
+}
+
+/// Roads per axis of a street grid: the car's 41, or for another platform as many as keep a route of `max_len`
+/// from the centre off the grid's edge (where a walk turns on the spot), with blocks of at least 55 m.
+pub(crate) fn grid_size(platform: Platform, max_len: f64) -> usize {
+    if platform == Platform::Car { 41 } else { (2 * (max_len / 55.0).ceil() as usize + 3).max(41) }
 }
 
 /// Build the world of one sequence.
@@ -486,7 +495,7 @@ pub fn build_world_varied(
             );
         }
         _ => {
-            let grid = Grid::new(&mut rng.fork(3), &p, 41);
+            let grid = Grid::new(&mut rng.fork(3), &p, grid_size(platform, max_len));
             build_grid_city(
                 style,
                 &grid,

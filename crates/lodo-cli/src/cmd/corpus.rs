@@ -3,7 +3,8 @@
 //! dataset (`DIR/tNNN.safetensors`, `DIR/vNNN.safetensors`: the `lodo preprocess` layout). No scan touches the
 //! disk. Worlds are made side by side (rayon), each finished world is written atomically, and a rerun skips the
 //! worlds already written, so a killed run resumes where it stopped; the tensors and metadata depend only on the
-//! seeds and settings (the safetensors header's key order does not: it follows a hash map). World recipes (style, relief, speeds, stops, turns, sensor mount): `lodo_sim::corpus`.
+//! seeds and settings (the safetensors header's key order does not: it follows a hash map). World recipes (style, relief, speeds, stops, turns, sensor mount, platform): `lodo_sim::corpus`; `--platforms car,fast-road,aggressive,handheld`
+//! makes the worlds take turns over the platforms, three worlds (urban, suburban, open road) each.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -12,7 +13,9 @@ use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use lodo_mkp::{FrameFeatures, FrameProcessor, FrontEndConfig, Preset, SequenceDataset, match_frames};
 use lodo_sim::corpus::WorldRecipe;
-use lodo_sim::{RenderBuffers, RenderedScan, SensorModel, SweepOptions, build_world_varied, render_scan};
+use lodo_sim::{
+    Platform, RenderBuffers, RenderedScan, SensorModel, SweepOptions, build_world_varied, render_scan,
+};
 use rayon::prelude::*;
 
 /// Arguments of `lodo corpus`.
@@ -39,6 +42,11 @@ pub struct Args {
     /// Sensor: a built-in name (hdl64e) or a sensor .json file (its mount is perturbed per world).
     #[arg(long, default_value = "hdl64e")]
     sensor: String,
+    /// What carries the sensor, as a comma-separated list the worlds take turns over (three worlds, one of each
+    /// style, per platform; 3 × the list's length worlds cover every style with every platform): car (default),
+    /// fast-road, aggressive, handheld (see `lodo simulate --help`). Car-only worlds are those of before platforms.
+    #[arg(long, alias = "platform", default_value = "car")]
+    platforms: String,
     /// Front-end parameter preset: default or light.
     #[arg(long, default_value = "default")]
     preset: Preset,
@@ -172,21 +180,23 @@ pub fn run(args: Args) -> Result<()> {
         )
     })?;
     let config = args.slide.apply(FrontEndConfig::preset(preset).with_sensor(&range_sensor));
+    let platforms = Platform::parse_list(&args.platforms)?;
+    let platform_names: Vec<&str> = platforms.iter().map(|p| p.name()).collect();
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     lodo_mkp::opencv_single_threaded();
     let mut jobs = Vec::new();
     for k in 0..args.worlds {
         jobs.push(Job {
             name: format!("t{k:03}"),
-            recipe: WorldRecipe::new(args.seed, k, &base),
+            recipe: WorldRecipe::with_platforms(args.seed, k, &base, &platforms),
             frames: args.frames,
         });
     }
     for k in 0..args.val_worlds {
-        let recipe = WorldRecipe::new(val_seed(args.seed), k, &base);
+        let recipe = WorldRecipe::with_platforms(val_seed(args.seed), k, &base, &platforms);
         jobs.push(Job { name: format!("v{k:03}"), recipe, frames: args.val_frames });
     }
-    check_existing_manifest(&args, &config, preset, &base.name)?;
+    check_existing_manifest(&args, &config, preset, &base.name, &platform_names)?;
     let path_of = |name: &str| args.out.join(format!("{name}.safetensors"));
     let (done, todo): (Vec<&Job>, Vec<&Job>) = jobs.iter().partition(|j| path_of(&j.name).is_file());
     if !done.is_empty() {
@@ -255,6 +265,7 @@ pub fn run(args: Args) -> Result<()> {
         "frames": args.frames,
         "val_frames": args.val_frames,
         "sensor": base.name,
+        "platforms": platform_names,
         "preset": preset.to_string(),
         "vertical_slide": config.vertical_slide,
         "slide_reference": slide_reference(&config),
@@ -285,7 +296,13 @@ pub fn run(args: Args) -> Result<()> {
 
 /// A rerun into a folder keeps its finished worlds, so they must have been made with the same settings: compare
 /// the folder's `corpus.json` (if any) with this run's.
-fn check_existing_manifest(args: &Args, config: &FrontEndConfig, preset: Preset, sensor: &str) -> Result<()> {
+fn check_existing_manifest(
+    args: &Args,
+    config: &FrontEndConfig,
+    preset: Preset,
+    sensor: &str,
+    platforms: &[&str],
+) -> Result<()> {
     let path = args.out.join("corpus.json");
     let Ok(text) = std::fs::read_to_string(&path) else { return Ok(()) };
     let old: serde_json::Value =
@@ -296,6 +313,7 @@ fn check_existing_manifest(args: &Args, config: &FrontEndConfig, preset: Preset,
         ("frames", serde_json::json!(args.frames)),
         ("val_frames", serde_json::json!(args.val_frames)),
         ("sensor", serde_json::json!(sensor)),
+        ("platforms", serde_json::json!(platforms)),
         ("preset", serde_json::json!(preset.to_string())),
         ("vertical_slide", serde_json::json!(config.vertical_slide)),
         ("slide_reference", slide_reference(config)),
@@ -310,6 +328,8 @@ fn check_existing_manifest(args: &Args, config: &FrontEndConfig, preset: Preset,
             "slide_reference" => slide_value(old_slide, lodo_mkp::SlideReference::Sensor),
             "slide_steepness" if old_slide => steepness_value(lodo_mkp::LEGACY_SLIDE_STEEPNESS),
             "slide_steepness" => serde_json::Value::Null,
+            // Manifests written before platforms existed (2026-12-23) were made with the car.
+            "platforms" => serde_json::json!(["car"]),
             _ => serde_json::Value::Bool(false),
         });
         if &have != want {

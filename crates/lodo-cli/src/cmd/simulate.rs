@@ -1,12 +1,13 @@
-//! `lodo simulate --out DIR [--sequences N] [--frames F] [--seed S] [--sensor hdl64e] [--style ...] [--route ...]`: write
-//! simulated KITTI-layout sequences with labels (see `lodo-sim` and docs/simulation.md).
+//! `lodo simulate --out DIR [--sequences N] [--frames F] [--seed S] [--sensor hdl64e] [--style ...] [--route ...]
+//! [--platform ...] [--scan-rate-hz HZ] [--drop-rate P] [--drop-bursts P:LEN]`: write simulated KITTI-layout
+//! sequences with labels (see `lodo-sim` and docs/simulation.md).
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use lodo_sim::{SensorModel, SimConfig, StyleChoice, sequence_id, simulate_sequence};
+use lodo_sim::{FrameDrops, Platform, SensorModel, SimConfig, StyleChoice, sequence_id, simulate_sequence};
 
 /// Arguments of `lodo simulate`.
 #[derive(clap::Args)]
@@ -17,7 +18,7 @@ pub struct Args {
     /// Number of sequences.
     #[arg(long, default_value_t = 1)]
     sequences: u32,
-    /// Scans per sequence (10 Hz).
+    /// Scans written per sequence (with drops, the sequence lasts longer: dropped scans are not counted).
     #[arg(long, default_value_t = 200)]
     frames: usize,
     /// Master seed: same seed and arguments give byte-identical files.
@@ -34,6 +35,22 @@ pub struct Args {
     /// least one stop, loops back past its start, at most 1.4 m per scan; urban or suburban only).
     #[arg(long, default_value = "random-walk")]
     route: String,
+    /// What carries the sensor: car (default; ≤ 1.6 m per scan at 10 Hz), fast-road (25–49 m/s, up to 4.9 m
+    /// per scan at 10 Hz), aggressive (sharp corners up to 60°/s, slaloms, hard braking), handheld (a walker at
+    /// 1–1.9 m/s, sensor at 1.4–1.6 m, look-around yaw up to 88°/s, pitch and roll of several degrees, shake).
+    #[arg(long, default_value = "car")]
+    platform: String,
+    /// Scans per second, 5–20 (the sensor spins at this rate; times.txt and the poses follow).
+    #[arg(long, default_value_t = 10.0)]
+    scan_rate_hz: f64,
+    /// Probability that a scan is dropped (not written), independently, in [0, 1). Kept scans are numbered
+    /// contiguously but keep their true times (times.txt) and poses, so the gaps are whole frame periods.
+    #[arg(long, default_value_t = 0.0)]
+    drop_rate: f64,
+    /// Bursts of dropped scans: P:LEN or P:MIN-MAX, a burst starting at a scan with probability P and dropping
+    /// LEN scans (or MIN..=MAX, uniform), e.g. 0.02:5. Deterministic from the seed, like --drop-rate.
+    #[arg(long)]
+    drop_bursts: Option<String>,
     /// Number of the first sequence ("00" by default).
     #[arg(long, default_value_t = 0)]
     first_sequence_id: u32,
@@ -61,8 +78,21 @@ pub fn run(args: Args) -> Result<()> {
     if last > 99 {
         bail!("sequence ids {}..={last} do not fit two digits (at most 99)", args.first_sequence_id);
     }
-    let style = StyleChoice::parse(&args.style)?;
-    let sensor = SensorModel::load(&args.sensor)?;
+    // Settings are checked before the output folder is touched.
+    let mut config = SimConfig::new(args.frames, args.seed);
+    config.style = StyleChoice::parse(&args.style)?;
+    config.route = lodo_sim::Route::parse(&args.route)?;
+    config.platform = Platform::parse(&args.platform)?;
+    config.set_scan_rate_hz(args.scan_rate_hz)?;
+    config.drops = FrameDrops { rate: args.drop_rate, ..FrameDrops::default() };
+    if let Some(bursts) = &args.drop_bursts {
+        config.drops.parse_bursts(bursts)?;
+    }
+    config.sensor = SensorModel::load(&args.sensor)?;
+    config.motion_skew = args.motion_skew;
+    config.write_labels = !args.no_labels;
+    config.overwrite = args.force;
+    config.validate()?;
     if args.out.exists() {
         if !args.out.is_dir() {
             bail!("{}: exists and is not a folder", args.out.display());
@@ -76,13 +106,6 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    let mut config = SimConfig::new(args.frames, args.seed);
-    config.sensor = sensor;
-    config.style = style;
-    config.motion_skew = args.motion_skew;
-    config.route = lodo_sim::Route::parse(&args.route)?;
-    config.write_labels = !args.no_labels;
-    config.overwrite = args.force;
     let total = args.frames as u64 * u64::from(args.sequences);
     let bar = ProgressBar::new(total);
     bar.set_style(
@@ -100,15 +123,25 @@ pub fn run(args: Args) -> Result<()> {
     }
     bar.finish_and_clear();
     println!(
-        "{:<5} {:<9} {:>7} {:>10} {:>11} {:>9} {:>7} {:>13} {:>11}",
-        "seq", "style", "scans", "pts/scan", "path [m]", "prims", "agents", "cast scans/s", "all scans/s"
+        "{:<5} {:<9} {:>7} {:>8} {:>10} {:>11} {:>9} {:>7} {:>13} {:>11}",
+        "seq",
+        "style",
+        "scans",
+        "dropped",
+        "pts/scan",
+        "path [m]",
+        "prims",
+        "agents",
+        "cast scans/s",
+        "all scans/s"
     );
     for s in &summaries {
         println!(
-            "{:<5} {:<9} {:>7} {:>10.0} {:>11.1} {:>9} {:>7} {:>13.1} {:>11.1}",
+            "{:<5} {:<9} {:>7} {:>8} {:>10.0} {:>11.1} {:>9} {:>7} {:>13.1} {:>11.1}",
             s.id,
             s.style.name(),
             s.frames,
+            s.dropped,
             s.mean_points,
             s.distance_m,
             s.static_primitives,
@@ -119,11 +152,14 @@ pub fn run(args: Args) -> Result<()> {
     }
     let secs = t0.elapsed().as_secs_f64();
     println!(
-        "wrote {total} scans to {} in {secs:.1} s: {:.1} scans/s on {} threads (sensor {}, seed {})",
+        "wrote {total} scans to {} in {secs:.1} s: {:.1} scans/s on {} threads (sensor {}, platform {}, {} Hz, \
+         seed {})",
         args.out.display(),
         total as f64 / secs.max(1e-9),
         rayon_threads(),
         config.sensor.name,
+        config.platform.name(),
+        config.scan_rate_hz(),
         args.seed
     );
     Ok(())

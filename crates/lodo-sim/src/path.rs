@@ -146,6 +146,13 @@ pub struct Driver {
     pub lateral_mps2: f64,
     /// Hard speed cap, m/s.
     pub max_mps: f64,
+    /// Cap on the yaw rate in curves (speed × curvature), rad/s; infinite for the car, whose curve speeds only
+    /// the lateral acceleration limits.
+    pub max_yaw_rate_rps: f64,
+    /// Lead time of the braking look-ahead, seconds: curve and stop limits are planned from where the driver will
+    /// be this much later, so that the speed controller's lag does not carry it into a curve too fast. 0 for the
+    /// car (whose drives enter curves up to ~1.5 m/s above the limit, as recorded since the first sequences).
+    pub lead_s: f64,
 }
 
 /// A time-sampled motion along a path: arc length, speed and longitudinal acceleration every `dt_s`.
@@ -164,9 +171,24 @@ pub struct Motion {
 impl Motion {
     /// Drive `path` for `duration_s` seconds from rest (or from `v0`), obeying curvature limits, stops and a
     /// randomly varying cruise speed. Stops at the path end.
-    #[allow(clippy::needless_range_loop)]
     pub fn drive(
         path: &Path,
+        stops: &[Stop],
+        driver: &Driver,
+        v0: f64,
+        duration_s: f64,
+        dt_s: f64,
+        rng: &mut Rng,
+    ) -> Self {
+        Self::drive_with_curvature(path, &|s| path.eval(s)[3], stops, driver, v0, duration_s, dt_s, rng)
+    }
+
+    /// [`Motion::drive`] with the curve speed limits taken from `curvature(s)` (1/m) instead of the path's own
+    /// (a path with a lateral weave on top curves more than the path).
+    #[allow(clippy::needless_range_loop, clippy::too_many_arguments)]
+    pub fn drive_with_curvature(
+        path: &Path,
+        curvature: &dyn Fn(f64) -> f64,
         stops: &[Stop],
         driver: &Driver,
         v0: f64,
@@ -179,9 +201,12 @@ impl Motion {
         let n = (path.length() / step).ceil() as usize + 2;
         let mut vlim: Vec<f64> = (0..n)
             .map(|k| {
-                let kappa = path.eval(k as f64 * step)[3].abs();
+                let kappa = curvature(k as f64 * step).abs();
                 if kappa > 1e-9 {
-                    (driver.lateral_mps2 / kappa).sqrt().min(driver.max_mps)
+                    (driver.lateral_mps2 / kappa)
+                        .sqrt()
+                        .min(driver.max_mps)
+                        .min(driver.max_yaw_rate_rps / kappa)
                 } else {
                     driver.max_mps
                 }
@@ -217,7 +242,7 @@ impl Motion {
             let horizon = (v * v / (2.0 * driver.brake_mps2) + 2.0) / step;
             let k0 = (s / step) as usize;
             for k in k0..(k0 + horizon as usize + 1).min(n) {
-                let d = (k as f64 * step - s).max(0.0);
+                let d = (k as f64 * step - s - v * driver.lead_s).max(0.0);
                 target = target.min((vlim[k].powi(2) + 2.0 * driver.brake_mps2 * d).sqrt());
             }
             let mut a;
@@ -233,7 +258,8 @@ impl Motion {
                     if d <= 0.6 && v < 1.0 {
                         dwell_left = stop.dwell_s;
                     }
-                    target = target.min((2.0 * driver.brake_mps2 * (d - 0.3).max(0.0)).sqrt());
+                    target =
+                        target.min((2.0 * driver.brake_mps2 * (d - 0.3 - v * driver.lead_s).max(0.0)).sqrt());
                 }
                 let lag = if target < v { 0.3 } else { 0.8 };
                 a = ((target - v) / lag).clamp(-1.6 * driver.brake_mps2, driver.accel_mps2);
@@ -303,6 +329,8 @@ mod tests {
             brake_mps2: 2.5,
             lateral_mps2: 2.5,
             max_mps: 15.0,
+            max_yaw_rate_rps: f64::INFINITY,
+            lead_s: 0.0,
         };
         let stops = [Stop { s_m: 100.0, dwell_s: 3.0 }];
         let m = Motion::drive(&p, &stops, &driver, 0.0, 60.0, 0.01, &mut Rng::new(1));

@@ -4,8 +4,8 @@
 //! - `sim-k1`, `sim-k2`, `sim-k3`, `sim-k5`: a fresh simulated drive (a seed no training sequence uses,
 //!   suburban, the KITTI-like route from rest) with every k-th scan kept;
 //! - `sim-drops30`: the same drive with 30 % of its scans dropped at random (true times and poses kept);
-//! - `handheld`: a simulated handheld sensor (`lodo simulate --platform handheld`: walking, yaw up to 90°/s,
-//!   pitch and roll), when the simulator has that platform;
+//! - `handheld`, `aggressive`, `fast-road`: simulated platforms (`lodo simulate --platform`: a walker turning
+//!   up to 88°/s with pitch and roll; a car cornering at up to 60°/s; a car at up to 4.9 m per scan);
 //! - `kitti-mini-k1`, `kitti-mini-k2`, `kitti-mini-k3`: the real kitti-mini frames (sequences 00 and 04) with
 //!   every k-th scan kept, when they are there.
 //!
@@ -33,9 +33,19 @@ const DEFAULT_METHODS: [&str; 5] = ["icp-po2pl", "gicp", "hybrid", "mkp-ransac",
 const DRIVE: SimSequence =
     SimSequence { id: 21, style: "suburban", frames: 600, seed: 2031, route: "kitti-like" };
 
-/// The handheld drive's sequence id and seed.
-const HANDHELD_ID: u32 = 22;
-const HANDHELD_SEED: u64 = 2032;
+/// The platform suites (`lodo simulate --platform`): (suite and platform, world style, sequence id, seed, what
+/// it is).
+const PLATFORMS: [(&str, &str, u32, u64, &str); 3] = [
+    (
+        "handheld",
+        "urban",
+        22,
+        2032,
+        "a handheld sensor walking an urban world (yaw up to 88°/s, pitch and roll)",
+    ),
+    ("aggressive", "suburban", 24, 2034, "an aggressive car (corners up to 60°/s, slaloms, hard braking)"),
+    ("fast-road", "highway", 25, 2035, "a fast road (25–49 m/s, up to 4.9 m per scan)"),
+];
 
 /// One suite: a dataset root and its sequences.
 struct Suite {
@@ -135,29 +145,24 @@ pub fn robustness(args: &[String]) -> Result<()> {
             });
         }
     }
-    if wanted("handheld") {
-        if simulator_has_platforms(&env, &lodo) {
-            let root = data.join("handheld");
-            let mut cmd = env.command(&lodo);
-            cmd.arg("simulate").arg("--out").arg(&root);
-            cmd.args(["--sequences", "1", "--first-sequence-id", &HANDHELD_ID.to_string()]);
-            cmd.args(["--frames", &frames.to_string(), "--seed", &HANDHELD_SEED.to_string()]);
-            cmd.args(["--style", "urban", "--platform", "handheld", "--force"]);
-            stages.run("simulate-handheld", cmd)?;
-            suites.push(Suite {
-                name: "handheld".into(),
-                root,
-                sequences: vec![format!("{HANDHELD_ID:02}")],
-                real_kitti: false,
-                note: format!(
-                    "a handheld sensor walking an urban world, seed {HANDHELD_SEED}, {frames} scans"
-                ),
-            });
-        } else {
-            eprintln!(
-                "xtask: robustness: this lodo has no `simulate --platform`; the handheld suite is skipped"
-            );
+    for (platform, style, id, seed, what) in PLATFORMS {
+        if !wanted(platform) {
+            continue;
         }
+        let root = data.join(platform);
+        let mut cmd = env.command(&lodo);
+        cmd.arg("simulate").arg("--out").arg(&root);
+        cmd.args(["--sequences", "1", "--first-sequence-id", &id.to_string()]);
+        cmd.args(["--frames", &frames.to_string(), "--seed", &seed.to_string()]);
+        cmd.args(["--style", style, "--platform", platform, "--force"]);
+        stages.run(&format!("simulate-{platform}"), cmd)?;
+        suites.push(Suite {
+            name: platform.into(),
+            root,
+            sequences: vec![format!("{id:02}")],
+            real_kitti: false,
+            note: format!("{what}, {style} world, seed {seed}, {frames} scans"),
+        });
     }
     match kitti_mini.filter(|d| d.join("sequences").is_dir()) {
         Some(mini) => {
@@ -356,14 +361,6 @@ fn ordinal(k: usize) -> &'static str {
         3 => "rd",
         _ => "th",
     }
-}
-
-/// Whether `lodo simulate` takes `--platform` (the handheld suite needs it).
-fn simulator_has_platforms(env: &Env, lodo: &Path) -> bool {
-    env.command(lodo)
-        .args(["simulate", "--help"])
-        .output()
-        .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).contains("--platform"))
 }
 
 /// Scans (`.bin` files) of sequence `seq` under `root`.

@@ -85,6 +85,10 @@ pub struct Args {
     /// prediction, the first pair) from guess-free hypotheses (`IcpOdometryConfig::recovery`). Default: on.
     #[arg(long)]
     recovery: Option<bool>,
+    /// Methods with the MKP front end: match a pair with few MKPs again with a wider window centred on the yaw
+    /// between the scans (`FrontEndConfig::search`). Default: on.
+    #[arg(long)]
+    match_search: Option<bool>,
     /// Network methods: check each network motion against RANSAC on the same MKPs and take RANSAC's where
     /// clearly more MKPs agree with it (`OdometryConfig::network_check`). Default: on.
     #[arg(long)]
@@ -218,6 +222,7 @@ fn check_options(args: &Args) -> Result<()> {
     given("--map", args.map.is_some(), m.uses_icp())?;
     given("--recovery", args.recovery.is_some(), m.uses_icp())?;
     given("--network-check", args.network_check.is_some(), m.uses_model())?;
+    given("--match-search", args.match_search.is_some(), m.uses_front_end())?;
     given(
         "--local-map-scans (only with the window map, --map window)",
         args.local_map_scans.is_some(),
@@ -271,6 +276,9 @@ fn make_odometry(args: &Args, sensor: &lodo_mkp::Sensor) -> Result<lodo::Odometr
         front_end: method.uses_front_end().then(|| {
             let mut c = FrontEndConfig::preset(preset).with_sensor(sensor);
             slide.apply(&mut c);
+            if args.match_search == Some(false) {
+                c.search = None;
+            }
             c
         }),
         ransac: RansacConfig { threshold_m: args.ransac_threshold_m, ..RansacConfig::default() },

@@ -95,13 +95,7 @@ pub fn snippet(
     date: &str,
     commit: &str,
 ) -> Result<String> {
-    let text = std::fs::read_to_string(metrics).with_context(|| format!("reading {}", metrics.display()))?;
-    let json: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", metrics.display()))?;
-    let methods: Vec<String> = json["methods"]
-        .as_array()
-        .map(|a| a.iter().filter_map(|m| m.as_str().map(String::from)).collect())
-        .unwrap_or_default();
+    let (json, methods) = crate::report::read_metrics(metrics)?;
     let sequences = json["sequences"].as_array().cloned().unwrap_or_default();
     let drive = sequences
         .iter()

@@ -51,7 +51,8 @@ impl MethodCost {
 }
 
 /// `lodo eval`'s metrics.json and its method labels, in order.
-fn read_metrics(metrics: &Path) -> Result<(serde_json::Value, Vec<String>)> {
+/// `lodo eval`'s metrics.json and its method labels.
+pub(crate) fn read_metrics(metrics: &Path) -> Result<(serde_json::Value, Vec<String>)> {
     let text = std::fs::read_to_string(metrics).with_context(|| format!("reading {}", metrics.display()))?;
     let json: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("parsing {}", metrics.display()))?;

@@ -286,9 +286,7 @@ fn run_suite(
 
 /// One suite's table, methods as rows: per pair mean / median [cm], r mean [deg], lost pairs, t_rel, frames/s.
 fn suite_table(metrics: &Path, costs: &[MethodCost]) -> Result<(String, Vec<(String, String)>)> {
-    let text = std::fs::read_to_string(metrics).with_context(|| format!("reading {}", metrics.display()))?;
-    let json: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", metrics.display()))?;
+    let (json, _) = report::read_metrics(metrics)?;
     let num = |v: &serde_json::Value, digits: usize| {
         v.as_f64().map_or_else(|| "–".to_string(), |x| format!("{x:.digits$}"))
     };

@@ -284,7 +284,7 @@ fn run_suite(
     suite_table(&report_dir.join("metrics.json"), &costs)
 }
 
-/// One suite's table, methods as rows: per pair mean / median [cm], r mean [deg], lost pairs, t_rel, frames/s.
+/// One suite's table, methods as rows: per pair mean / median (cm), r mean (deg), lost pairs, t_rel, frames/s.
 fn suite_table(metrics: &Path, costs: &[MethodCost]) -> Result<(String, Vec<(String, String)>)> {
     let (json, _) = report::read_metrics(metrics)?;
     let num = |v: &serde_json::Value, digits: usize| {

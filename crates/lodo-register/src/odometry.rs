@@ -513,7 +513,7 @@ impl IcpOdometry {
             };
             let mut scored: Vec<(usize, Isometry3<f64>)> =
                 hypotheses(&predicted, &yaws, recovery).into_iter().map(|h| (score(&h), h)).collect();
-            scored.sort_by(|a, b| b.0.cmp(&a.0));
+            scored.sort_by_key(|(support, _)| std::cmp::Reverse(*support));
             let wide = IcpConfig {
                 max_correspondence_m: config.max_correspondence_m,
                 kernel_m: config.max_correspondence_m / 3.0,

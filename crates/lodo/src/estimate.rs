@@ -40,6 +40,13 @@ impl PairEstimate {
             recovered: false,
         }
     }
+    /// The same estimate, marked as the recovery of a doubtful first estimate where `on` (a motion only).
+    fn recovered(mut self, on: bool) -> Self {
+        if let Self::Motion { recovered, .. } = &mut self {
+            *recovered = on;
+        }
+        self
+    }
     fn from_register(r: lodo_register::Result<Registration>) -> Result<Self> {
         match r {
             Ok(reg) => Ok(Self::registered(&reg)),
@@ -154,11 +161,7 @@ fn lodonet_estimate(
     let threshold_m = config.threshold_m as f32;
     let agree = rows.iter().filter(|r| lodo_mkp::residual_m(r, next_from_prev) < threshold_m).count();
     if (agree as f64) < NETWORK_CHECK_SHARE * geometric.registration.inliers as f64 {
-        let mut replaced = PairEstimate::registered(&geometric.registration);
-        if let PairEstimate::Motion { recovered, .. } = &mut replaced {
-            *recovered = true;
-        }
-        return Ok(replaced);
+        return Ok(PairEstimate::registered(&geometric.registration).recovered(true));
     }
     Ok(estimate)
 }
@@ -224,11 +227,7 @@ impl Estimator for CachedLodonetEstimator {
 
 fn icp_step(step: Option<lodo_register::OdometryStep>) -> Result<Option<PairEstimate>> {
     let Some(step) = step else { return Ok(None) };
-    let mut estimate = PairEstimate::from_register(step.estimate)?;
-    if let PairEstimate::Motion { recovered, .. } = &mut estimate {
-        *recovered = step.recovered;
-    }
-    Ok(Some(estimate))
+    Ok(Some(PairEstimate::from_register(step.estimate)?.recovered(step.recovered)))
 }
 
 /// ICP (against a local map, or scan to scan) with a constant-velocity guess.

@@ -96,12 +96,11 @@ impl Scans {
             let (full_tx, full_rx) = mpsc::sync_channel::<Result<(Scan, f64)>>(1);
             let (empty_tx, empty_rx) = mpsc::channel::<Scan>();
             s.spawn(move || {
-                for i in 0..frames {
+                for &index in indices {
                     let mut scan = empty_rx.try_recv().unwrap_or_default();
                     let started = std::time::Instant::now();
-                    let read = self
-                        .read_into(indices[i], &mut scan)
-                        .map(|()| (scan, started.elapsed().as_secs_f64()));
+                    let read =
+                        self.read_into(index, &mut scan).map(|()| (scan, started.elapsed().as_secs_f64()));
                     let failed = read.is_err();
                     // A closed channel means the caller stopped: nothing more to read.
                     if full_tx.send(read).is_err() || failed {

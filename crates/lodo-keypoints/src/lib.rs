@@ -440,23 +440,75 @@ thread_local! {
 /// come out sorted by ratio, most distinctive first. A keypoint with a single candidate in its window passes the
 /// ratio test only if `ratio` ≥ 1 (no second candidate to compare against means no evidence of distinctiveness).
 pub fn match_features(a: &Features, b: &Features, config: &MatchConfig) -> Result<Vec<Match>, KeypointError> {
+    check_sizes(a, b)?;
+    if a.is_empty() || b.is_empty() {
+        return Ok(Vec::new());
+    }
+    let (h, w) = (a.height.max(1), a.width.max(1));
+    let centre = |_: usize, ka: &Keypoint| {
+        ka.pixel(h, w).map(|(r, c)| (r as i64, c as i64 + i64::from(config.col_offset)))
+    };
+    Ok(with_scratch(|s| match_window(a, b, config, centre, s)))
+}
+
+/// Guided matching: like [`match_features`], but the window of keypoint `i` of `a` is centred on `targets[i]`,
+/// where that keypoint is expected in `b` (image coordinates `[x, y]` as [`Keypoint`]'s; `None`: the keypoint is
+/// not matched). A motion estimated from a first, unguided pass predicts where each keypoint's 3D point lands in
+/// the second frame; a narrow window around that finds the matches a window at the keypoint's own pixel misses
+/// when the motion is large. `config.col_offset` is ignored. An error when `targets` is not one per keypoint.
+pub fn match_features_guided(
+    a: &Features,
+    b: &Features,
+    targets: &[Option<[f32; 2]>],
+    config: &MatchConfig,
+) -> Result<Vec<Match>, KeypointError> {
+    check_sizes(a, b)?;
+    if targets.len() != a.len() {
+        return Err(KeypointError::InvalidConfig(format!(
+            "{} guided targets for {} keypoints",
+            targets.len(),
+            a.len()
+        )));
+    }
+    if a.is_empty() || b.is_empty() {
+        return Ok(Vec::new());
+    }
+    let h = a.height.max(1) as f32;
+    let centre = |i: usize, _: &Keypoint| {
+        let [x, y] = targets[i]?;
+        let row = y.round();
+        (x.is_finite() && row >= 0.0 && row < h).then(|| (row as i64, x.round() as i64))
+    };
+    Ok(with_scratch(|s| match_window(a, b, config, centre, s)))
+}
+
+fn with_scratch<T>(f: impl FnOnce(&mut MatchScratch) -> T) -> T {
+    MATCH_SCRATCH.with(|s| match s.try_borrow_mut() {
+        Ok(mut scratch) => f(&mut scratch),
+        // Only reachable by re-entrance, which nothing here does; fresh buffers keep it correct anyway.
+        Err(_) => f(&mut MatchScratch::default()),
+    })
+}
+
+fn check_sizes(a: &Features, b: &Features) -> Result<(), KeypointError> {
     if a.width != b.width || a.height != b.height {
         return Err(KeypointError::InvalidConfig(format!(
             "frames of different size: {}x{} vs {}x{}",
             a.height, a.width, b.height, b.width
         )));
     }
-    if a.is_empty() || b.is_empty() {
-        return Ok(Vec::new());
-    }
-    MATCH_SCRATCH.with(|s| match s.try_borrow_mut() {
-        Ok(mut scratch) => Ok(match_window(a, b, config, &mut scratch)),
-        // Only reachable by re-entrance, which nothing here does; fresh buffers keep it correct anyway.
-        Err(_) => Ok(match_window(a, b, config, &mut MatchScratch::default())),
-    })
+    Ok(())
 }
 
-fn match_window(a: &Features, b: &Features, config: &MatchConfig, s: &mut MatchScratch) -> Vec<Match> {
+/// The windowed matcher: `centre(i, keypoint)` gives the (row, column; any integer, taken circularly) the window
+/// of `a`'s keypoint `i` is centred on in `b`, or `None` to skip it.
+fn match_window(
+    a: &Features,
+    b: &Features,
+    config: &MatchConfig,
+    centre: impl Fn(usize, &Keypoint) -> Option<(i64, i64)>,
+    s: &mut MatchScratch,
+) -> Vec<Match> {
     let (h, w) = (a.height.max(1), a.width.max(1));
     // Bucket b's keypoints by pixel (row-major cells of one pixel: exact windows without sorting).
     s.cell_start.clear();
@@ -497,12 +549,16 @@ fn match_window(a: &Features, b: &Features, config: &MatchConfig, s: &mut MatchS
     let max_sr = config.max_scale_ratio;
     let check_scale = max_sr > 0.0;
     for (i, ka) in a.keypoints.iter().enumerate() {
-        let Some((ra, ca)) = ka.pixel(h, w) else { continue };
+        let Some((ra, ca)) = centre(i, ka) else { continue };
         let da = a.descriptor(i);
-        let r0 = (ra as i64 - wr).max(0) as usize;
-        let r1 = (ra as i64 + wr).min(h as i64 - 1) as usize;
+        let r0 = (ra - wr).max(0) as usize;
+        let r1 = (ra + wr).min(h as i64 - 1);
+        if r1 < r0 as i64 {
+            continue;
+        }
+        let r1 = r1 as usize;
         // The window's columns as at most two contiguous ranges (it may straddle the seam).
-        let centre = (ca as i64 + i64::from(config.col_offset)).rem_euclid(w as i64);
+        let centre = ca.rem_euclid(w as i64);
         let (c0, c1) = (centre - wc, centre + wc);
         let mut ranges = [(0usize, 0usize); 2];
         let n_ranges = if 2 * wc + 1 >= w as i64 {
@@ -657,6 +713,27 @@ mod tests {
         let wrapped =
             match_features(&a, &b, &MatchConfig { col_offset: -206, ..Default::default() }).unwrap();
         assert_eq!(wrapped, guided);
+    }
+
+    #[test]
+    fn guided_targets_find_the_matches_of_a_large_shift_and_equal_the_offset_window() {
+        let (h, w) = (64, 256);
+        let cfg = SiftConfig::default();
+        let a = detect(&blobs(h, w, 0.0), h, w, None, &cfg).expect("detect a");
+        let b = detect(&blobs(h, w, 50.0), h, w, None, &cfg).expect("detect b");
+        let config = MatchConfig { window_cols: 6, ..Default::default() };
+        // Targets at each keypoint's pixel shifted by 50 columns (past the seam where they wrap): the same windows
+        // as a column offset of 50.
+        let targets: Vec<Option<[f32; 2]>> =
+            a.keypoints.iter().map(|k| Some([(k.x.round() + 50.0) % w as f32, k.y])).collect();
+        let guided = match_features_guided(&a, &b, &targets, &config).expect("guided");
+        let offset = match_features(&a, &b, &MatchConfig { col_offset: 50, ..config }).expect("offset");
+        assert!(guided.len() > 20, "only {} guided matches", guided.len());
+        assert_eq!(guided, offset);
+        // No target, no match; a target count that is not one per keypoint is an error.
+        let none = vec![None; a.len()];
+        assert!(match_features_guided(&a, &b, &none, &config).expect("none").is_empty());
+        assert!(match_features_guided(&a, &b, &targets[1..], &config).is_err());
     }
 
     #[test]

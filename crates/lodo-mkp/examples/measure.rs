@@ -3,6 +3,8 @@
 //! `cargo run --release -p lodo-mkp --example measure -- [preset] [key=value ...]`
 //! keys: sigma, ct (contrast threshold), edge, layers, nfeat, ratio, wc, wr, scale (max SIFT size ratio), mutual (0/1), mask (0/1),
 //! ground (off|det|static), slope (deg), base (min baseline m), shift (columns, for ground=static).
+//! Data: root (a KITTI-layout folder; default kitti-mini), seqs (comma list; default 00,04), frames (at most this
+//! many per sequence), search (0 = no guided search).
 use std::time::Instant;
 
 use lodo_kitti::{Sequence, next_from_prev};
@@ -16,6 +18,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let preset: Preset = args.next().unwrap_or_else(|| "default".into()).parse()?;
     let mut cfg = FrontEndConfig::preset(preset);
     let (mut ground_mode, mut seg, mut shift) = (None::<String>, GroundConfig::default(), 1.0f32);
+    let (mut root, mut seqs, mut max_frames) =
+        (None::<std::path::PathBuf>, vec!["00".to_string(), "04".into()], usize::MAX);
     for kv in args {
         let (k, v) = kv.split_once('=').ok_or("key=value")?;
         match k {
@@ -34,6 +38,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "slope" => seg.max_slope_deg = v.parse()?,
             "shift" => shift = v.parse()?,
             "base" => seg.min_baseline_m = v.parse()?,
+            "root" => root = Some(v.into()),
+            "seqs" => seqs = v.split(',').map(String::from).collect(),
+            "frames" => max_frames = v.parse()?,
+            "rivals" => {
+                if let Some(g) = cfg.guided.as_mut() {
+                    g.rivals = v.parse()?
+                }
+            }
+            "guided" => {
+                if v == "0" {
+                    cfg.guided = None
+                }
+            }
+            "search" => {
+                if v == "0" {
+                    cfg.search = None
+                }
+            }
             _ => return Err(format!("unknown key {k}").into()),
         }
     }
@@ -56,7 +78,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Some(o) => return Err(format!("ground={o}: off|det|static").into()),
     };
     println!("ground: {:?}\n", cfg.exclude_ground);
-    let root = lodo_kitti::testdata::kitti_mini_dir().ok_or("kitti-mini not found")?;
+    let root = match root {
+        Some(r) => r,
+        None => lodo_kitti::testdata::kitti_mini_dir().ok_or("kitti-mini not found")?,
+    };
     let mut proc = FrameProcessor::new(cfg)?;
     println!("| seq | pair | kp i | kp i+1 | matches | real MKPs | good | good % |");
     println!("|---|---|---|---|---|---|---|---|");
@@ -65,13 +90,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (mut t_proj, mut t_comp, mut t_eq, mut t_sift, mut t_match, mut n_frames, mut kps) =
         (0.0, 0.0, 0.0, 0.0, 0.0, 0usize, 0usize);
     let (mut t_ground, mut ground_px, mut valid_px) = (0.0, 0usize, 0usize);
+    let (mut n_guided, mut n_rival) = (0usize, 0usize);
     let t_all = Instant::now();
     let cpu0 = cpu_s();
-    for id in ["00", "04"] {
+    for id in &seqs {
         let seq = Sequence::open(&root, id)?;
         let gt = next_from_prev(&seq.lidar_poses().ok_or("no poses")?);
         let mut prev = None;
-        for i in 0..seq.len() {
+        for i in 0..seq.len().min(max_frames) {
             let scan = seq.scan(i)?;
             let f = proc.process(&scan.points)?;
             t_proj += f.timing.project_s;
@@ -100,7 +126,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         }
                         let dv = inf.pixel_next[1] - inf.pixel_prev[1];
                         eprintln!(
-                            "D {id} {} {du:.1} {dv:.1} {:.3} {:.3} {:.1} {:.1} {:.2} {:.2} {:.2}",
+                            "D {id} {} {du:.1} {dv:.1} {:.3} {:.3} {:.1} {:.1} {:.2} {:.2} {:.2} {:.2} {:.2} {:.2}",
                             u8::from(res[k] < 0.3),
                             res[k],
                             inf.ratio,
@@ -108,12 +134,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                             inf.pixel_prev[0],
                             m.rows[k][0],
                             m.rows[k][1],
-                            m.rows[k][2]
+                            m.rows[k][2],
+                            m.rows[k][3],
+                            m.rows[k][4],
+                            m.rows[k][5]
                         );
                     }
                 }
+                let gs = r.stats.guided;
+                n_guided += usize::from(gs.replaced);
+                n_rival += usize::from(gs.rival_won);
                 println!(
-                    "| {id} | {}-{} | {} | {} | {} | {} | {} | {:.0} |",
+                    "| {id} | {}-{} | {} | {} | {} | {} | {} | {:.0} |{}",
                     i - 1,
                     i,
                     r.stats.keypoints_prev,
@@ -121,7 +153,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     r.stats.matches,
                     real,
                     good,
-                    100.0 * good as f64 / real.max(1) as f64
+                    100.0 * good as f64 / real.max(1) as f64,
+                    match (gs.rival_won, gs.replaced) {
+                        (true, true) => " rival, guided",
+                        (true, false) => " rival",
+                        (false, true) => " guided",
+                        (false, false) => "",
+                    }
                 );
                 tot_real += real;
                 tot_good += good;
@@ -140,6 +178,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         tot_good as f64 / n_pairs as f64,
         100.0 * tot_good as f64 / tot_real.max(1) as f64
     );
+    println!("guided MKPs in {n_guided} pairs, the rival motion won in {n_rival}");
     println!(
         "ground: {:.0} % of valid pixels, segmentation {:.2} ms/frame",
         100.0 * ground_px as f64 / valid_px.max(1) as f64,

@@ -9,6 +9,7 @@ use lodo_keypoints::{Features, MatchConfig, SiftConfig, detect, match_features};
 use lodo_range::{GroundConfig, ProjectStats, RangeImage, Sensor, VOID, segment_ground};
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 
+use crate::guided::{GuidedMatching, GuidedStats};
 use crate::mkps::{MkpInfo, Mkps, ROWS_PER_PAIR};
 use crate::{MkpError, Result};
 
@@ -97,6 +98,9 @@ pub struct FrontEndConfig {
     /// A second look at a pair with few MKPs: the window guided by the yaw between the frames
     /// ([`MatchSearch`]); `None`: never.
     pub search: Option<MatchSearch>,
+    /// A second, motion-guided matching pass where the pair's own coarse motion is large ([`GuidedMatching`]);
+    /// `None`: never. Default on; off in the light preset (the hybrid's ICP takes large motion itself).
+    pub guided: Option<GuidedMatching>,
     /// Fewer MKPs than this in a pair → [`NoEstimate::TooFewMkps`]. Default 3 (a rigid motion needs 3 points).
     pub min_mkps: usize,
     /// Rows of the fixed-size tensor ([`ROWS_PER_PAIR`]).
@@ -313,6 +317,7 @@ impl FrontEndConfig {
             // ratio test; matching also gets ~30 % cheaper (docs/notes/frontend.md, "2026-12-14: seq 04").
             matching: MatchConfig { ratio: 0.85, window_rows: 1, ..MatchConfig::default() },
             search: Some(MatchSearch::default()),
+            guided: Some(GuidedMatching::default()),
             min_mkps: 3,
             rows_per_pair: ROWS_PER_PAIR,
             vertical_slide: false,
@@ -348,6 +353,7 @@ impl FrontEndConfig {
                 // every third frame and on kitti-mini (docs/notes/methods.md, "The hybrid's front end at 64 × 512"). The
                 // matching window stays 24 columns (now ±17° of azimuth).
                 column_divisor: 2,
+                guided: None,
                 ..base
             }
             .with_sensor(&Sensor::default()),
@@ -485,6 +491,12 @@ pub struct FrameFeatures {
     /// The raw range image's mean range per column ([`RangeImage::column_profile`]; empty for an unusable
     /// frame): what [`FrontEndConfig::search`] finds the yaw between two frames with.
     pub column_profile: Vec<f32>,
+    /// The raw range image, metres, row-major (0 where no point landed); only with [`FrontEndConfig::guided`],
+    /// else empty: what the guided stage scores the pair's coarse motions against.
+    pub check_range_m: Vec<f32>,
+    /// Non-ground points of the scan spread over its image ([`GuidedMatching::check_points`]); only with
+    /// [`FrontEndConfig::guided`], else empty.
+    pub check_xyz: Vec<[f32; 3]>,
 }
 
 impl FrameFeatures {
@@ -508,6 +520,8 @@ impl FrameFeatures {
             ground_plane: None,
             timing,
             column_profile: Vec::new(),
+            check_range_m: Vec::new(),
+            check_xyz: Vec::new(),
         }
     }
 
@@ -672,6 +686,10 @@ impl FrameProcessor {
             && n_ground_pixels > 0)
             .then(|| GroundPlane::fit(&self.image, points, &self.ground))
             .flatten();
+        let (check_range_m, check_xyz) = match self.config.guided {
+            Some(g) => crate::guided::check_sample(&self.image, points, &self.ground, g.check_points),
+            None => (Vec::new(), Vec::new()),
+        };
         Ok(FrameFeatures {
             status: FrameStatus::Ok,
             project,
@@ -685,6 +703,8 @@ impl FrameProcessor {
             ground_plane,
             timing,
             column_profile: self.image.column_profile(),
+            check_range_m,
+            check_xyz,
         })
     }
 }
@@ -729,6 +749,8 @@ pub struct PairStats {
     pub col_offset: i32,
     /// The guided search ran for this pair (its MKPs replaced the ordinary window's only where it found more).
     pub searched: bool,
+    /// What the motion-guided stage did ([`FrontEndConfig::guided`]).
+    pub guided: GuidedStats,
     /// Seconds spent matching.
     pub match_s: f64,
 }
@@ -818,6 +840,14 @@ pub fn match_frames(
             }
         }
     }
+    if let Some(g) = &config.guided
+        && mkps.len() >= 3
+        && let Some((found, n_matches, dropped)) =
+            crate::guided::guided_pass(&mkps, prev, next, config, g, &mut stats.guided)?
+    {
+        (mkps, dropped_ground) = (found, dropped);
+        stats.matches = n_matches;
+    }
     stats.match_s = t.elapsed().as_secs_f64();
     stats.dropped_ground = dropped_ground;
     stats.real_mkps = mkps.len();
@@ -831,7 +861,7 @@ pub fn match_frames(
 
 /// The matches whose both pixels hold real points (duplicates of the same point pair removed) as MKPs, and how
 /// many were dropped as in-place ground matches.
-fn lift_matches(
+pub(crate) fn lift_matches(
     prev: &FrameFeatures,
     next: &FrameFeatures,
     matches: &[lodo_keypoints::Match],

@@ -15,13 +15,18 @@
 //! - [`SequenceDataset`]: one safetensors file per sequence (`mkps`, `mask`, `residual_m`, `next_from_prev`), see
 //!   [`dataset`].
 //!
-//! Architecture invariant: no OpenCV here (it stays behind `lodo-keypoints`), no libtorch, no `lodo-kitti`.
+//! - [`guided`]: where a pair's own coarse motion (RANSAC on its MKPs, checked against the range images) is
+//!   large, a second matching pass searches each keypoint where that motion puts it ([`GuidedMatching`]).
+//!
+//! Architecture invariant: no OpenCV here (it stays behind `lodo-keypoints`), no libtorch, no `lodo-kitti`;
+//! `lodo-register` only for RANSAC in the guided stage.
 // `!(x > y)` is deliberate throughout: it is also true for NaN, which must be rejected.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod dataset;
 mod error;
 mod frontend;
+pub mod guided;
 mod mkps;
 
 pub use dataset::{
@@ -33,6 +38,7 @@ pub use frontend::{
     GroundPlane, LEGACY_SLIDE_STEEPNESS, MatchSearch, NoEstimate, PairFrame, PairOutcome, PairResult,
     PairStats, Preset, SlideReference, match_frames,
 };
+pub use guided::{GuidedMatching, GuidedStats, SweepSteps};
 pub use lodo_keypoints::opencv_single_threaded;
 pub use lodo_range::{GroundConfig, RangeError, Sensor};
 pub use mkps::{DEFAULT_RESIDUAL_THRESHOLD_M, MkpInfo, Mkps, ROWS_PER_PAIR, residual_m};

@@ -235,8 +235,10 @@ fn the_guided_search_matches_across_a_fast_turn() {
     );
     let (a, b) = (simulate(&prev_pose), simulate(&next_pose));
     let next_from_prev = next_pose.inverse() * prev_pose;
+    // The motion-guided stage finds this turn too (its sweep tries the profiles' yaw): off here, to see the search.
     let run = |search| {
-        let mut fe = FrontEnd::new(FrontEndConfig { search, ..FrontEndConfig::default() }).unwrap();
+        let mut fe =
+            FrontEnd::new(FrontEndConfig { search, guided: None, ..FrontEndConfig::default() }).unwrap();
         fe.push(&a).unwrap();
         fe.push(&b).unwrap().unwrap()
     };
@@ -251,4 +253,34 @@ fn the_guided_search_matches_across_a_fast_turn() {
     let plain = run(None);
     let plain_good = plain.mkps().map_or(0, |m| m.count_good(&next_from_prev, DEFAULT_RESIDUAL_THRESHOLD_M));
     assert!(plain_good < 10, "{plain_good} good MKPs without the search");
+}
+
+/// A large motion between two scans (3.5 m forward and a 20° turn: every third scan of a car at 75 km/h in a
+/// bend): the ordinary window and the search find few good MKPs; the motion-guided stage finds the motion from
+/// the pair itself and matches many. Without any guess, and with the search off so it is the guided stage alone.
+#[test]
+fn the_motion_guided_pass_matches_across_a_large_motion() {
+    let prev_pose = Isometry3::identity();
+    let next_pose = Isometry3::from_parts(
+        Translation3::new(3.5, 0.4, 0.0),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, 20f64.to_radians()),
+    );
+    let (a, b) = (simulate(&prev_pose), simulate(&next_pose));
+    let next_from_prev = next_pose.inverse() * prev_pose;
+    let run = |guided| {
+        let mut fe =
+            FrontEnd::new(FrontEndConfig { search: None, guided, ..FrontEndConfig::default() }).unwrap();
+        fe.push(&a).unwrap();
+        fe.push(&b).unwrap().unwrap()
+    };
+    let good_of = |r: &lodo_mkp::PairResult| {
+        r.mkps().map_or((0, 0), |m| (m.count_good(&next_from_prev, DEFAULT_RESIDUAL_THRESHOLD_M), m.len()))
+    };
+    let plain = run(None);
+    let guided = run(Some(lodo_mkp::GuidedMatching::default()));
+    let ((plain_good, plain_n), (good, n)) = (good_of(&plain), good_of(&guided));
+    assert!(guided.stats.guided.ran && guided.stats.guided.replaced, "{:?}", guided.stats.guided);
+    // Measured: 6 good of 89 without, 39 good of 84 with the guided stage (the rival RANSAC motion won).
+    assert!(plain_good < 15, "{plain_good} good of {plain_n} without the guided stage");
+    assert!(good >= 30 && good * 10 >= n * 4, "guided {good} good of {n}, plain {plain_good} of {plain_n}");
 }

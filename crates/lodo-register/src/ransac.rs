@@ -8,7 +8,7 @@ use crate::kabsch::{Pair, kabsch_pairs, pairs_from_mkps};
 use crate::{Mkp, RegisterError, Registration, Result};
 
 /// RANSAC settings.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RansacConfig {
     /// A correspondence is an inlier when `‖R·prev + t − next‖` is below this, metres.
     pub threshold_m: f64,

@@ -177,6 +177,21 @@ pub fn run(args: Args) -> Result<()> {
             String::new()
         }
     );
+    let g = s.guided;
+    if g.ran {
+        println!(
+            "motion-guided matching: coarse motion {:.2} m ({}), its MKPs {}",
+            g.translation_m,
+            if g.sweep_won {
+                "from the sweep"
+            } else if g.rival_won {
+                "from a rival RANSAC motion"
+            } else {
+                "from RANSAC"
+            },
+            if g.replaced { "replaced the first pass's" } else { "did not beat the first pass's" }
+        );
+    }
     if let Some(r) = pair.no_estimate() {
         println!("no estimate: {r}");
     }

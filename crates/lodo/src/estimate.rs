@@ -139,14 +139,20 @@ impl Estimator for LodonetEstimator {
     }
 }
 
-/// A network motion is doubtful when fewer than this share of RANSAC's inliers on the same rows agree with it.
+/// A network motion is doubtful when it fits fewer than this share of the rows RANSAC's motion fits (both
+/// within [`NETWORK_CHECK_TIGHTNESS`] × RANSAC's threshold).
 pub(crate) const NETWORK_CHECK_SHARE: f64 = 0.7;
 
+/// The check counts a row as fitting a motion within this share of RANSAC's threshold: half (0.15 m by
+/// default). At the whole threshold a network that underestimates a 2.7 m motion by 20 cm (beyond the motions
+/// it was trained on) still fits most rows.
+pub(crate) const NETWORK_CHECK_TIGHTNESS: f64 = 0.5;
+
 /// The network method's motion for one pair's MKP rows, or "no estimate" when there are too few. With `check`,
-/// the motion is checked against RANSAC on the same rows: where fewer than [`NETWORK_CHECK_SHARE`] of RANSAC's
-/// inliers agree with the network's motion (within RANSAC's threshold) the pair lies outside what the network
-/// learned (a motion larger than its training's, a scene unlike it), and RANSAC's motion stands instead
-/// (`recovered`).
+/// the motion is checked against RANSAC on the same rows: where the network's motion fits fewer than
+/// [`NETWORK_CHECK_SHARE`] of the rows RANSAC's motion fits (residuals below [`NETWORK_CHECK_TIGHTNESS`] ×
+/// RANSAC's threshold) the pair lies outside what the network learned (a motion larger than its training's, a
+/// scene unlike it), and RANSAC's motion stands instead (`recovered`).
 fn lodonet_estimate(
     model: &lodo_model::LodoNet,
     rows: &[[f32; 6]],
@@ -158,9 +164,11 @@ fn lodonet_estimate(
         return Ok(estimate);
     };
     let Ok(geometric) = ransac(rows, None, config) else { return Ok(estimate) };
-    let threshold_m = config.threshold_m as f32;
-    let agree = rows.iter().filter(|r| lodo_mkp::residual_m(r, next_from_prev) < threshold_m).count();
-    if (agree as f64) < NETWORK_CHECK_SHARE * geometric.registration.inliers as f64 {
+    let threshold_m = (config.threshold_m * NETWORK_CHECK_TIGHTNESS) as f32;
+    let agree = |t: &nalgebra::Isometry3<f64>| {
+        rows.iter().filter(|r| lodo_mkp::residual_m(r, t) < threshold_m).count() as f64
+    };
+    if agree(next_from_prev) < NETWORK_CHECK_SHARE * agree(&geometric.registration.next_from_prev) {
         return Ok(PairEstimate::registered(&geometric.registration).recovered(true));
     }
     Ok(estimate)

@@ -13,6 +13,39 @@
 //!   Lowe's ratio test is applied among them, and a match is kept only if it is mutual (each is the other's best
 //!   candidate). Consecutive scans at 10 Hz move little in image space, so the window both removes most wrong
 //!   candidates and turns a 7000 × 7000 brute-force search (seconds) into milliseconds.
+//! - [`match_features_guided`] centres each keypoint's window on a target pixel instead (where a motion
+//!   estimated from a first pass puts it): the matches of a large motion, beyond any window at the same pixel.
+//!
+//! Keypoints of an image and of the same image turned by 12 columns, matched with the window moved along:
+//!
+//! ```
+//! # fn main() -> Result<(), lodo_keypoints::KeypointError> {
+//! use lodo_keypoints::{MatchConfig, SiftConfig, detect, match_features};
+//!
+//! let (h, w) = (64, 256);
+//! let image = |shift: f32| -> Vec<u8> {
+//!     (0..h * w)
+//!         .map(|i| {
+//!             let (r, c) = ((i / w) as f32, (i % w) as f32 - shift);
+//!             let v = 128.0 + 60.0 * (c * 0.21).sin() * (r * 0.33).cos() + 40.0 * (c * 0.057 + r * 0.11).sin();
+//!             v.clamp(0.0, 255.0) as u8
+//!         })
+//!         .collect()
+//! };
+//! let a = detect(&image(0.0), h, w, None, &SiftConfig::default())?;
+//! let b = detect(&image(12.0), h, w, None, &SiftConfig::default())?;
+//! let matches = match_features(&a, &b, &MatchConfig { col_offset: 12, ..MatchConfig::default() })?;
+//! let shifted_by_12 = matches
+//!     .iter()
+//!     .filter(|m| {
+//!         let (ka, kb) = (a.keypoints[m.a as usize], b.keypoints[m.b as usize]);
+//!         (kb.x - ka.x - 12.0).abs() < 1.5 && (kb.y - ka.y).abs() < 1.5
+//!     })
+//!     .count();
+//! assert!(shifted_by_12 * 10 >= matches.len() * 8, "{shifted_by_12} of {}", matches.len());
+//! # Ok(())
+//! # }
+//! ```
 //!
 //! OpenCV must run single-threaded inside rayon workers: call [`opencv_single_threaded`] once per process (done by
 //! [`detect`] itself on first use).

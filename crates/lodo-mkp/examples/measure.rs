@@ -41,6 +41,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "root" => root = Some(v.into()),
             "seqs" => seqs = v.split(',').map(String::from).collect(),
             "frames" => max_frames = v.parse()?,
+            "margin" => {
+                if let Some(g) = cfg.guided.as_mut() {
+                    g.rival_margin = v.parse()?
+                }
+            }
             "rivals" => {
                 if let Some(g) = cfg.guided.as_mut() {
                     g.rivals = v.parse()?
@@ -154,12 +159,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     real,
                     good,
                     100.0 * good as f64 / real.max(1) as f64,
-                    match (gs.rival_won, gs.replaced) {
-                        (true, true) => " rival, guided",
-                        (true, false) => " rival",
-                        (false, true) => " guided",
-                        (false, false) => "",
-                    }
+                    format!(
+                        "{}{}{}{}",
+                        if gs.rival_won { " rival" } else { "" },
+                        if gs.sweep_won { " sweep" } else { "" },
+                        if gs.replaced { " guided" } else { "" },
+                        if gs.ran { format!(" {:.2} m", gs.translation_m) } else { String::new() }
+                    )
                 );
                 tot_real += real;
                 tot_good += good;

@@ -110,9 +110,18 @@ pub struct GuidedStats {
     pub translation_m: f64,
 }
 
+/// The sweep scores its hypotheses on at most this many check points.
+const SWEEP_POINTS: usize = 1000;
+
+/// The sweep's motion is refined on the MKPs of a wider guided pass within this distance of it, metres.
+const SWEEP_REFINE_M: f64 = 1.0;
+
 /// A scored coarse motion.
 struct Scored {
     next_from_prev: Isometry3<f64>,
+    /// Per check point of the first scan, whether the motion carries it onto the second scan ([`fits`]).
+    fits: Vec<bool>,
+    /// How many do.
     agreement: usize,
 }
 
@@ -156,30 +165,63 @@ pub(crate) fn check_sample(
     (range_m, sample)
 }
 
-/// How many of `prev`'s check points `next_from_prev` carries onto a measured range of `next`'s image: the
+/// Which of `prev`'s check points `t` (next_from_prev) carries onto a measured range of `next`'s image: the
 /// predicted pixel or a horizontal neighbour holds a range within 0.1 m + 1 % of the point's predicted range.
-fn agreement(prev: &FrameFeatures, next: &FrameFeatures, range: &RangeConfig, t: &Isometry3<f64>) -> usize {
+/// Every `stride`-th check point only with `stride` > 1 (the sweep's many hypotheses).
+fn fits(
+    prev: &FrameFeatures,
+    next: &FrameFeatures,
+    range: &RangeConfig,
+    t: &Isometry3<f64>,
+    stride: usize,
+) -> Vec<bool> {
     let (h, w) = (range.height, range.width);
+    let points = prev.check_xyz.iter().step_by(stride.max(1));
     if next.check_range_m.len() != h * w {
-        return 0;
+        return vec![false; points.len()];
     }
     let t = t.cast::<f32>();
-    let mut n = 0;
-    for p in &prev.check_xyz {
-        let q = t * Point3::new(p[0], p[1], p[2]);
-        let Some((u, v, r)) = range.image_coords(q.x, q.y, q.z) else { continue };
-        if !(v >= 0.0 && v < h as f32) {
-            continue;
-        }
-        let (row, col) = (v as usize, u as usize % w);
-        let tol = 0.1 + 0.01 * r;
-        let hit = [col + w - 1, col, col + 1].into_iter().any(|c| {
-            let m = next.check_range_m[row * w + c % w];
-            m > 0.0 && (m - r).abs() < tol
-        });
-        n += usize::from(hit);
+    points
+        .map(|p| {
+            let q = t * Point3::new(p[0], p[1], p[2]);
+            let Some((u, v, r)) = range.image_coords(q.x, q.y, q.z) else { return false };
+            if !(v >= 0.0 && v < h as f32) {
+                return false;
+            }
+            let (row, col) = (v as usize, u as usize % w);
+            let tol = 0.1 + 0.01 * r;
+            [col + w - 1, col, col + 1].into_iter().any(|c| {
+                let m = next.check_range_m[row * w + c % w];
+                m > 0.0 && (m - r).abs() < tol
+            })
+        })
+        .collect()
+}
+
+impl Scored {
+    /// `self` explains clearly more of the scan than `other`: of the check points exactly one of them fits (a
+    /// wall along the road or the ground fits both, and tells nothing), `self` fits more than `margin` times as
+    /// many, and at least 1 % of all check points.
+    fn beats(&self, other: &Scored, margin: f64) -> bool {
+        let (mine, theirs) = self.exclusive(other);
+        mine as f64 > margin * theirs as f64 && mine * 100 >= self.fits.len()
     }
-    n
+
+    /// (check points only `self` fits, check points only `other` fits).
+    fn exclusive(&self, other: &Scored) -> (usize, usize) {
+        let (mut mine, mut theirs) = (0usize, 0usize);
+        for (&a, &b) in self.fits.iter().zip(&other.fits) {
+            mine += usize::from(a && !b);
+            theirs += usize::from(b && !a);
+        }
+        (mine, theirs)
+    }
+
+    /// How many more check points only `self` fits than only `other` does.
+    fn gain_over(&self, other: &Scored) -> i64 {
+        let (mine, theirs) = self.exclusive(other);
+        mine as i64 - theirs as i64
+    }
 }
 
 /// The coarse motion of a pair from its MKPs: RANSAC's, or its rival's where the range images prefer it. `None`
@@ -194,40 +236,39 @@ fn coarse_motion(
 ) -> Option<(Isometry3<f64>, bool)> {
     let first = ransac(&mkps.rows, None, &g.ransac).ok()?;
     stats.coarse = true;
-    let score =
-        |t: Isometry3<f64>| Scored { agreement: agreement(prev, next, &config.range, &t), next_from_prev: t };
+    let score_every = |t: Isometry3<f64>, stride: usize| {
+        let fits = fits(prev, next, &config.range, &t, stride);
+        Scored { agreement: fits.iter().filter(|&&f| f).count(), fits, next_from_prev: t }
+    };
+    let score = |t: Isometry3<f64>| score_every(t, 1);
     // Sequential RANSAC: each rival from the MKPs that none of the motions before it explains.
     let mut left: Vec<bool> = first.inlier_mask.iter().map(|inlier| !inlier).collect();
-    let first = score(first.registration.next_from_prev);
-    let mut best: Option<Scored> = None;
+    let mut chosen = score(first.registration.next_from_prev);
     for _ in 0..g.rivals {
         let rest: Vec<Mkp> = mkps.rows.iter().zip(&left).filter(|(_, l)| **l).map(|(r, _)| *r).collect();
         if rest.len() < g.ransac.min_inliers.max(3) {
             break;
         }
         let Ok(e) = ransac(&rest, None, &g.ransac) else { break };
-        let mut k = 0;
-        for l in left.iter_mut().filter(|l| **l) {
-            if e.inlier_mask[k] {
+        for (l, &inlier) in left.iter_mut().filter(|l| **l).zip(&e.inlier_mask) {
+            if inlier {
                 *l = false;
             }
-            k += 1;
         }
         let rival = score(e.registration.next_from_prev);
-        if best.as_ref().is_none_or(|b| rival.agreement > b.agreement) {
-            best = Some(rival);
+        if rival.beats(&chosen, g.rival_margin) {
+            stats.rival_won = true;
+            chosen = rival;
         }
     }
-    let mut chosen = match best {
-        Some(r) if r.agreement as f64 > g.rival_margin * first.agreement as f64 => {
-            stats.rival_won = true;
-            r
-        }
-        _ => first,
-    };
     let checked = prev.check_xyz.len().max(1) as f64;
     let mut from_sweep = false;
-    if (chosen.agreement as f64) < g.sweep_below_share * checked {
+    // The sweep where no motion fits well, or where the motion found is small: a consensus of matches that stay
+    // in place (kerbs, rails, walls along the road) can hide a large motion whose few right matches no RANSAC
+    // finds (a highway at 4 m per scan).
+    // So too where a rival won: the scene was contested.
+    let small = chosen.next_from_prev.translation.vector.norm() < g.min_translation_m;
+    if small || stats.rival_won || (chosen.agreement as f64) < g.sweep_below_share * checked {
         let w = next.column_profile.len().max(1) as f64;
         let mut yaws = vec![0.0];
         // next(c) ≈ prev(c + s): a point's azimuth grows by 2π·s/W from frame i to i+1, next_from_prev's yaw.
@@ -236,21 +277,33 @@ fn coarse_motion(
                 .into_iter()
                 .map(|s| s * std::f64::consts::TAU / w),
         );
-        let mut sweep_best: Option<Scored> = None;
+        // Hypotheses scored on at most SWEEP_POINTS check points; the best on all of them.
+        let stride = prev.check_xyz.len().div_ceil(SWEEP_POINTS).max(1);
+        // Ranked by what they explain that the chosen motion does not (the points both fit tell nothing).
+        let chosen_sub = score_every(chosen.next_from_prev, stride);
+        let mut sweep_best: Option<(i64, Scored)> = None;
         for &yaw in &yaws {
             for d in g.sweep_steps_m.values() {
                 let h = Isometry3::from_parts(
                     Translation3::new(-d, 0.0, 0.0),
                     UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
                 );
-                let sc = score(h);
-                if sweep_best.as_ref().is_none_or(|b| sc.agreement > b.agreement) {
-                    sweep_best = Some(sc);
+                // Near the chosen motion the sweep has nothing to add.
+                let near_chosen = (h.translation.vector - chosen.next_from_prev.translation.vector).norm()
+                    < SWEEP_REFINE_M / 2.0;
+                if near_chosen {
+                    continue;
+                }
+                let sc = score_every(h, stride);
+                let gain = sc.gain_over(&chosen_sub);
+                if sweep_best.as_ref().is_none_or(|b| gain > b.0) {
+                    sweep_best = Some((gain, sc));
                 }
             }
         }
-        if let Some(sw) = sweep_best
-            && sw.agreement as f64 > g.rival_margin * chosen.agreement as f64
+        let sweep_best = sweep_best.map(|(_, b)| b);
+        if let Some(sw) = sweep_best.map(|b| score(b.next_from_prev))
+            && sw.beats(&chosen, g.rival_margin)
         {
             stats.sweep_won = true;
             from_sweep = true;
@@ -304,8 +357,12 @@ pub(crate) fn guided_pass(
     };
     if from_sweep {
         // The sweep's motion is a straight line on a grid: a wider guided pass and RANSAC on it come closer.
+        // Only the MKPs within SWEEP_REFINE_M of the sweep's motion: the wider window finds the matches that
+        // stay in place again, and RANSAC on all of them would settle there again.
         let (wide, _, _) = guided_mkps(prev, next, config, &t, (2 * g.window_cols, 2 * g.window_rows))?;
-        if let Ok(e) = ransac(&wide.rows, None, &g.ransac) {
+        let near: Vec<Mkp> =
+            wide.rows.iter().filter(|r| f64::from(residual_m(r, &t)) < SWEEP_REFINE_M).copied().collect();
+        if let Ok(e) = ransac(&near, None, &g.ransac) {
             t = e.registration.next_from_prev;
         }
     }

@@ -18,6 +18,41 @@
 //! - [`guided`]: where a pair's own coarse motion (RANSAC on its MKPs, checked against the range images) is
 //!   large, a second matching pass searches each keypoint where that motion puts it ([`GuidedMatching`]).
 //!
+//! Two scans of a textured room, the second turned by 3°, through the streaming front end:
+//!
+//! ```
+//! # fn main() -> Result<(), lodo_mkp::MkpError> {
+//! use lodo_mkp::{DEFAULT_RESIDUAL_THRESHOLD_M, FrontEnd, FrontEndConfig};
+//! use nalgebra::{Isometry3, Vector3};
+//!
+//! // An HDL-64E-like sensor (64 rings over +2°…−24.8°, 1024 steps) in a room whose walls are at a range
+//! // that varies with azimuth and height; `turn` rad is the sensor's yaw in the room.
+//! let scan = |turn: f32| -> Vec<[f32; 4]> {
+//!     let mut points = Vec::new();
+//!     for ring in 0..64 {
+//!         let pitch = (2.0 - 26.8 * ring as f32 / 63.0).to_radians();
+//!         for step in 0..1024 {
+//!             let yaw = step as f32 / 1024.0 * std::f32::consts::TAU - std::f32::consts::PI;
+//!             let a = yaw + turn;
+//!             let r = 12.0 + 3.0 * (5.0 * a).sin() * (9.0 * pitch).cos() + 1.5 * (13.0 * a + 4.0 * pitch).sin();
+//!             points.push([r * pitch.cos() * yaw.cos(), r * pitch.cos() * yaw.sin(), r * pitch.sin(), 0.5]);
+//!         }
+//!     }
+//!     points
+//! };
+//! let turn = 3f32.to_radians();
+//! let mut front_end = FrontEnd::new(FrontEndConfig::default())?;
+//! assert!(front_end.push(&scan(0.0))?.is_none()); // the first scan: no pair yet
+//! let pair = front_end.push(&scan(turn))?.expect("a pair from the second scan on");
+//! let mkps = pair.mkps().expect("enough MKPs");
+//! // The sensor turned left by 3°, so a point's azimuth falls by 3° from scan i to scan i+1.
+//! let next_from_prev = Isometry3::rotation(Vector3::z() * -f64::from(turn));
+//! let good = mkps.count_good(&next_from_prev, DEFAULT_RESIDUAL_THRESHOLD_M);
+//! assert!(good * 10 >= mkps.len() * 7, "{good} of {} MKPs agree with the turn", mkps.len());
+//! # Ok(())
+//! # }
+//! ```
+//!
 //! Architecture invariant: no OpenCV here (it stays behind `lodo-keypoints`), no libtorch, no `lodo-kitti`;
 //! `lodo-register` only for RANSAC in the guided stage.
 // `!(x > y)` is deliberate throughout: it is also true for NaN, which must be rejected.

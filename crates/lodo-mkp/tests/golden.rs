@@ -153,8 +153,11 @@ fn ground_exclusion_raises_good_share() {
         let m = pair.mkps().expect("mkps");
         m.count_good(&next_from_prev, DEFAULT_RESIDUAL_THRESHOLD_M) as f64 / m.len() as f64
     };
-    let on = share(FrontEndConfig::default());
-    let off = share(FrontEndConfig { exclude_ground: GroundExclusion::Off, ..FrontEndConfig::default() });
+    // The motion-guided stage off: it would take the in-place ground matches out too, and hide what the
+    // exclusion does.
+    let plain = FrontEndConfig { guided: None, ..FrontEndConfig::default() };
+    let on = share(plain);
+    let off = share(FrontEndConfig { exclude_ground: GroundExclusion::Off, ..plain });
     assert!(on > off + 0.03, "good share with ground exclusion {on:.3}, without {off:.3}");
 }
 

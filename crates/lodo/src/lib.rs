@@ -248,9 +248,9 @@ pub struct OdometryConfig {
     /// [`Method::default_mirror_selection`] (on wherever the mirror average is).
     pub mirror_selection: Option<bool>,
     /// The network methods: check each network motion against RANSAC on the same MKPs ([`OdometryConfig::ransac`])
-    /// and take RANSAC's where clearly more MKPs agree with it (fewer than 70 % of its inliers agree with the
-    /// network: a pair outside what the network learned, such as a motion larger than its training's;
-    /// [`Step::recovered`]); `None`: on.
+    /// and take RANSAC's where clearly more MKPs agree with it (the network's motion fits fewer than 70 % as many
+    /// MKPs as RANSAC's within half RANSAC's threshold: a pair outside what the network learned, such as a motion
+    /// larger than its training's; [`Step::recovered`]); `None`: on.
     pub network_check: Option<bool>,
     /// cv-prior's motion, repeated for every pair (required by cv-prior; see [`mean_motion`]).
     pub cv_prior_next_from_prev: Option<Isometry3<f64>>,

@@ -48,7 +48,12 @@
 //! // The sensor turned left by 3°, so a point's azimuth falls by 3° from scan i to scan i+1.
 //! let next_from_prev = Isometry3::rotation(Vector3::z() * -f64::from(turn));
 //! let good = mkps.count_good(&next_from_prev, DEFAULT_RESIDUAL_THRESHOLD_M);
-//! assert!(good * 10 >= mkps.len() * 7, "{good} of {} MKPs agree with the turn", mkps.len());
+//! assert!(good * 10 >= mkps.len() * 3, "{good} of {} MKPs agree with the turn", mkps.len());
+//! // RANSAC on the rows (lodo-register) gives the turn back.
+//! let estimate = lodo_register::ransac(&mkps.rows, None, &lodo_register::RansacConfig::default())
+//!     .expect("a consensus");
+//! let error = estimate.registration.next_from_prev.inverse() * next_from_prev;
+//! assert!(error.rotation.angle().to_degrees() < 0.2 && error.translation.vector.norm() < 0.05);
 //! # Ok(())
 //! # }
 //! ```

@@ -29,8 +29,10 @@ use crate::mkps::{Mkps, residual_m};
 pub struct GuidedMatching {
     /// RANSAC for the coarse motions (its threshold is also what "agrees with the motion" means for the MKPs).
     pub ransac: RansacConfig,
-    /// The guided pass runs when the coarse motion translates at least this far, metres (default 1.0: the
-    /// ordinary window of ±24 columns holds the matches of near structure up to about that).
+    /// The guided pass runs when the coarse motion translates at least this far, metres (default 1.5: up to
+    /// about that the ordinary window of ±24 columns holds the matches, and the networks were trained on its
+    /// MKPs: at 1.0 m the guided MKPs took `lodonet` on kitti-mini 04 from 1.82 to 2.47 cm per pair). The
+    /// sweep also runs for a motion below this.
     pub min_translation_m: f64,
     /// … or rotates at least this much, degrees (default 3).
     pub min_rotation_deg: f64,
@@ -48,7 +50,8 @@ pub struct GuidedMatching {
     pub sweep_steps_m: SweepSteps,
     /// Half-width of the guided window in columns (default 8).
     pub window_cols: usize,
-    /// Half-height of the guided window in rows (default 2).
+    /// Half-height of the guided window in rows (default 1, as the ordinary window: matches two rows away are
+    /// mostly wrong).
     pub window_rows: usize,
     /// Points of each scan kept for scoring motions (non-ground, spread over the image; default 4000).
     pub check_points: usize,
@@ -58,14 +61,14 @@ impl Default for GuidedMatching {
     fn default() -> Self {
         Self {
             ransac: RansacConfig::default(),
-            min_translation_m: 1.0,
+            min_translation_m: 1.5,
             min_rotation_deg: 3.0,
             rivals: 4,
             rival_margin: 1.1,
             sweep_below_share: 0.55,
             sweep_steps_m: SweepSteps { from_m: -2.0, to_m: 8.0, step_m: 0.25 },
             window_cols: 8,
-            window_rows: 2,
+            window_rows: 1,
             check_points: 4000,
         }
     }

@@ -89,6 +89,11 @@ pub struct Args {
     /// between the scans (`FrontEndConfig::search`). Default: on.
     #[arg(long)]
     match_search: Option<bool>,
+    /// Methods with the MKP front end: where the pair's own coarse motion (RANSAC on its MKPs, checked against
+    /// the range images) is large, match again around where that motion puts each keypoint
+    /// (`FrontEndConfig::guided`). Default: on, off in the light preset (the hybrid's).
+    #[arg(long)]
+    guided_matching: Option<bool>,
     /// Network methods: check each network motion against RANSAC on the same MKPs and take RANSAC's where
     /// clearly more MKPs agree with it (`OdometryConfig::network_check`). Default: on.
     #[arg(long)]
@@ -223,6 +228,7 @@ fn check_options(args: &Args) -> Result<()> {
     given("--recovery", args.recovery.is_some(), m.uses_icp())?;
     given("--network-check", args.network_check.is_some(), m.uses_model())?;
     given("--match-search", args.match_search.is_some(), m.uses_front_end())?;
+    given("--guided-matching", args.guided_matching.is_some(), m.uses_front_end())?;
     given(
         "--local-map-scans (only with the window map, --map window)",
         args.local_map_scans.is_some(),
@@ -278,6 +284,11 @@ fn make_odometry(args: &Args, sensor: &lodo_mkp::Sensor) -> Result<lodo::Odometr
             slide.apply(&mut c);
             if args.match_search == Some(false) {
                 c.search = None;
+            }
+            match args.guided_matching {
+                Some(false) => c.guided = None,
+                Some(true) if c.guided.is_none() => c.guided = Some(lodo_mkp::GuidedMatching::default()),
+                _ => {}
             }
             c
         }),

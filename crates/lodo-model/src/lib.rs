@@ -7,6 +7,33 @@
 //! - [`LodoNet`]: a trained model from a run folder; `predict(rows, mask) -> next_from_prev`.
 //! - [`Odometry`]: streaming `push(scan) -> motion` over any [`MkpFrontEnd`].
 //!
+//! A model's interface, on fresh (untrained) networks: MKP rows in, one motion `next_from_prev` out. A trained
+//! one comes from [`LodoNet::load`] (a `lodo train` run folder) or `lodo::shipped`.
+//!
+//! ```
+//! # fn main() -> Result<(), lodo_model::ModelError> {
+//! use lodo_model::model::Networks;
+//! use lodo_model::{LodoConfig, LodoNet};
+//!
+//! tch::manual_seed(7);
+//! let config = LodoConfig::default();
+//! let model = LodoNet::from_networks(Networks::new(&config.model), config);
+//! // 300 MKPs: a point of scan i and the same point in scan i+1 (here a motion of 0.8 m forward).
+//! let rows: Vec<[f32; 6]> = (0..300)
+//!     .map(|k| {
+//!         let a = k as f32 * 0.37;
+//!         let p = [12.0 * a.cos(), 12.0 * a.sin(), (k % 7) as f32 * 0.4 - 1.5];
+//!         [p[0], p[1], p[2], p[0] - 0.8, p[1], p[2]]
+//!     })
+//!     .collect();
+//! let next_from_prev = model.predict(&rows, None)?;
+//! let scores = model.scores(&rows, None)?; // the selection network's score of every row
+//! assert_eq!(scores.len(), rows.len());
+//! assert!(next_from_prev.translation.vector.iter().all(|v| v.is_finite()));
+//! # Ok(())
+//! # }
+//! ```
+//!
 //! See `docs/model.md` for the design decisions (quaternion convention, augmentation ratio, training schedule).
 //!
 //! Architecture invariant: this is the only lodo crate that links libtorch. It depends on lodo-kitti (atomic

@@ -283,7 +283,7 @@ fn the_motion_guided_pass_matches_across_a_large_motion() {
     let guided = run(Some(lodo_mkp::GuidedMatching::default()));
     let ((plain_good, plain_n), (good, n)) = (good_of(&plain), good_of(&guided));
     assert!(guided.stats.guided.ran && guided.stats.guided.replaced, "{:?}", guided.stats.guided);
-    // Measured: 6 good of 89 without, 39 good of 84 with the guided stage (the rival RANSAC motion won).
+    // Measured: 6 good of 89 without, 45 good of 94 with the guided stage (the rival RANSAC motion won).
     assert!(plain_good < 15, "{plain_good} good of {plain_n} without the guided stage");
     assert!(good >= 30 && good * 10 >= n * 4, "guided {good} good of {n}, plain {plain_good} of {plain_n}");
 }

@@ -150,7 +150,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 n_guided += usize::from(gs.replaced);
                 n_rival += usize::from(gs.rival_won);
                 println!(
-                    "| {id} | {}-{} | {} | {} | {} | {} | {} | {:.0} |{}",
+                    "| {id} | {}-{} | {} | {} | {} | {} | {} | {:.0} |{}{}{}{}",
                     i - 1,
                     i,
                     r.stats.keypoints_prev,
@@ -159,13 +159,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     real,
                     good,
                     100.0 * good as f64 / real.max(1) as f64,
-                    format!(
-                        "{}{}{}{}",
-                        if gs.rival_won { " rival" } else { "" },
-                        if gs.sweep_won { " sweep" } else { "" },
-                        if gs.replaced { " guided" } else { "" },
-                        if gs.ran { format!(" {:.2} m", gs.translation_m) } else { String::new() }
-                    )
+                    if gs.rival_won { " rival" } else { "" },
+                    if gs.sweep_won { " sweep" } else { "" },
+                    if gs.replaced { " guided" } else { "" },
+                    if gs.ran { format!(" {:.2} m", gs.translation_m) } else { String::new() }
                 );
                 tot_real += real;
                 tot_good += good;

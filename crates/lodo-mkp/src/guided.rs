@@ -157,7 +157,7 @@ pub(crate) fn check_sample(
                 continue;
             }
             if let Some(i) = image.index_at(r, c) {
-                if k % stride == 0 {
+                if k.is_multiple_of(stride) {
                     let p = points[i as usize];
                     sample.push([p[0], p[1], p[2]]);
                 }

@@ -362,7 +362,7 @@ fn icp_odometry(method: Method, config: &OdometryConfig) -> Result<IcpOdometry> 
 
 /// The network methods' geometric check ([`OdometryConfig::network_check`]): RANSAC's settings, when on.
 fn network_check(config: &OdometryConfig) -> Option<RansacConfig> {
-    config.network_check.unwrap_or(true).then(|| config.ransac.clone())
+    config.network_check.unwrap_or(true).then_some(config.ransac)
 }
 
 fn invalid(method: Method, message: impl Into<String>) -> LodoError {
@@ -402,7 +402,7 @@ fn network(method: Method, config: &OdometryConfig) -> Result<(lodo_model::LodoN
 impl Odometry {
     /// Set up `method` with `config` (loads the model for the network methods).
     pub fn new(method: Method, config: &OdometryConfig) -> Result<Self> {
-        let ransac = config.ransac.clone();
+        let ransac = config.ransac;
         let estimator: Box<dyn Estimator> = match method {
             Method::MkpRansac | Method::Linearized => Box::new(MkpEstimator {
                 front_end: front_end(method, config, None)?,

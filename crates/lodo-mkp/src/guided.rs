@@ -6,13 +6,18 @@
 //! correct MKPs falls from ~45 % to ~15 %, and matches that stay in place — walls and kerbs parallel to the
 //! motion look the same from one scan to the next, so their keypoints match at the same pixel and the same 3D
 //! point — become as many. RANSAC then settles on "no motion" about a pair in six. Here:
-//! 1. RANSAC on all MKPs gives a first motion; RANSAC again on the MKPs that motion leaves out gives its rival.
-//! 2. Each is scored by how many points of the first scan it carries onto a measured range of the second scan's
-//!    range image (within 0.1 m + 1 % of the range, ground left out: the ground looks the same under any planar
-//!    motion). The rival wins only with clearly more agreement.
-//! 3. Where the winner moves the sensor by more than the ordinary window covers (or the rival won), every
-//!    keypoint of the first frame is searched for in a narrow window around its point's predicted pixel. The
-//!    guided MKPs replace the first pass's when more of them agree with the motion.
+//! 1. RANSAC on all MKPs gives a first motion; RANSAC again on the MKPs the motions before leave out gives up
+//!    to [`GuidedMatching::rivals`] rivals.
+//! 2. Each is scored on a sample of the first scan's non-ground points (the ground looks the same under any
+//!    planar motion): which of them it carries onto a measured range of the second scan's range image (within
+//!    0.1 m + 1 % of the range). Two motions are compared on the points only one of them fits — a wall or a
+//!    guard rail along the road fits both and tells nothing — and a rival wins only where it fits clearly more.
+//! 3. Where the motion found is small, contested or fits poorly, a sweep of straight motions (forward and back
+//!    along the sensor's x axis at the column profiles' yaws) is compared the same way; a sweep motion that wins
+//!    is refined by RANSAC on the MKPs near it.
+//! 4. Where the winner moves the sensor by more than the ordinary window covers (or a rival or the sweep won),
+//!    every keypoint of the first frame is searched for in a narrow window around its point's predicted pixel.
+//!    The guided MKPs replace the first pass's when more of them agree with the motion.
 //!
 //! Nothing here is a guess from outside the pair: the motion comes from the pair's own keypoints.
 
@@ -38,10 +43,12 @@ pub struct GuidedMatching {
     pub min_rotation_deg: f64,
     /// Rival motions tried, each RANSAC on the MKPs the motions before it leave out (default 4).
     pub rivals: usize,
-    /// A rival motion wins when it carries this many times as many points onto the second scan (default 1.1).
+    /// A rival (or sweep) motion wins when, of the check points only one of the two motions fits, it fits more
+    /// than this many times as many as the motion it competes with, and at least 1 % of all (default 1.1).
     pub rival_margin: f64,
     /// Where the best RANSAC motion carries fewer than this share of the check points onto the second scan
-    /// (default 0.55; a right motion carries 60–85 %, a wrong one 30–50 %), a sweep of motions is scored too:
+    /// (default 0.55; a right motion carries 60–85 %, a wrong one 30–50 %), where it moves less than
+    /// [`Self::min_translation_m`], or where a rival won, a sweep of motions is scored too:
     /// every yaw of {0, the column profiles' best shifts} with every straight translation of
     /// [`Self::sweep_steps_m`] along the sensor's x axis (a vehicle moves mostly forward). A sweep motion that
     /// wins is refined by a guided pass with twice the window and RANSAC before the guided pass proper.
@@ -103,7 +110,7 @@ pub struct GuidedStats {
     pub coarse: bool,
     /// A rival motion (from the MKPs the first RANSAC motion left out) won on the range images.
     pub rival_won: bool,
-    /// The sweep ran (the RANSAC motions agreed poorly with the second scan) and its motion won.
+    /// The sweep ran ([`GuidedMatching::sweep_below_share`]) and its motion won.
     pub sweep_won: bool,
     /// The guided matching pass ran.
     pub ran: bool,
@@ -227,8 +234,8 @@ impl Scored {
     }
 }
 
-/// The coarse motion of a pair from its MKPs: RANSAC's, or its rival's where the range images prefer it. `None`
-/// without a consensus.
+/// The coarse motion of a pair from its MKPs: RANSAC's, a rival's or the sweep's, whichever the range images
+/// prefer, and whether it came from the sweep. `None` without a consensus.
 fn coarse_motion(
     mkps: &Mkps,
     prev: &FrameFeatures,

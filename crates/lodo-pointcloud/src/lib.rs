@@ -17,13 +17,25 @@
 //! emit for missing returns) are dropped and counted ([`Cloud::dropped_non_finite`]), as `lodo-kitti` does for
 //! `.bin` scans; a cloud with no finite point left is [`PointCloudError::EmptyCloud`].
 //!
-//! ```no_run
-//! # fn main() -> Result<(), lodo_pointcloud::PointCloudError> {
-//! let source = lodo_pointcloud::ScanSource::open("drive.mcap".as_ref(), None)?;
-//! for i in 0..source.len() {
-//!     let cloud = source.read(i)?;
-//!     println!("{}: {} points at {:?} s", source.frame_name(i), cloud.len(), cloud.stamp_s);
+//! A folder of two ASCII PCD scans, read as a source (a bag or a folder of `.bin` / `.ply` reads the same way):
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let folder = tempfile::tempdir()?;
+//! for (name, x) in [("scan10.pcd", 2.0), ("scan9.pcd", 1.0)] {
+//!     let pcd = format!(
+//!         "VERSION 0.7\nFIELDS x y z intensity\nSIZE 4 4 4 4\nTYPE F F F F\nCOUNT 1 1 1 1\nWIDTH 2\n\
+//!          HEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n{x} 0 0 0.5\n{x} 1 0 nan\n"
+//!     );
+//!     std::fs::write(folder.path().join(name), pcd)?;
 //! }
+//! let source = lodo_pointcloud::ScanSource::open(folder.path(), None)?;
+//! assert_eq!(source.len(), 2);
+//! // Natural order: scan9 before scan10. The point with a NaN intensity is dropped and counted.
+//! let first = source.read(0)?;
+//! assert!(source.frame_name(0).ends_with("scan9.pcd"));
+//! assert_eq!((first.len(), first.dropped_non_finite), (1, 1));
+//! assert_eq!(first.points[0], [1.0, 0.0, 0.0, 0.5]);
 //! # Ok(()) }
 //! ```
 //!

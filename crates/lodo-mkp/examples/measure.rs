@@ -41,6 +41,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "root" => root = Some(v.into()),
             "seqs" => seqs = v.split(',').map(String::from).collect(),
             "frames" => max_frames = v.parse()?,
+            "sweep" => {
+                if let (Some(g), "0") = (cfg.guided.as_mut(), v) {
+                    g.sweep_steps_m.step_m = 0.0
+                }
+            }
             "margin" => {
                 if let Some(g) = cfg.guided.as_mut() {
                     g.rival_margin = v.parse()?

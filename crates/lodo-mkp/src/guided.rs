@@ -53,7 +53,8 @@ pub struct GuidedMatching {
     /// [`Self::sweep_steps_m`] along the sensor's x axis (a vehicle moves mostly forward). A sweep motion that
     /// wins is refined by a guided pass with twice the window and RANSAC before the guided pass proper.
     pub sweep_below_share: f64,
-    /// The sweep's translations along x, metres (default −2 to 8 in steps of 0.25).
+    /// The sweep's translations along x, metres (default −2 to 8 in steps of 0.5; the refinement after it
+    /// searches twice the guided window, which holds a motion 0.25 m off).
     pub sweep_steps_m: SweepSteps,
     /// Half-width of the guided window in columns (default 8).
     pub window_cols: usize,
@@ -73,7 +74,7 @@ impl Default for GuidedMatching {
             rivals: 4,
             rival_margin: 1.1,
             sweep_below_share: 0.55,
-            sweep_steps_m: SweepSteps { from_m: -2.0, to_m: 8.0, step_m: 0.25 },
+            sweep_steps_m: SweepSteps { from_m: -2.0, to_m: 8.0, step_m: 0.5 },
             window_cols: 8,
             window_rows: 1,
             check_points: 4000,
@@ -120,8 +121,11 @@ pub struct GuidedStats {
     pub translation_m: f64,
 }
 
+/// Hypotheses of each rival RANSAC at most: 99 % confidence of an all-inlier sample at 16 % inliers.
+const RIVAL_ITERATIONS: usize = 1100;
+
 /// The sweep scores its hypotheses on at most this many check points.
-const SWEEP_POINTS: usize = 1000;
+const SWEEP_POINTS: usize = 500;
 
 /// The sweep's motion is refined on the MKPs of a wider guided pass within this distance of it, metres.
 const SWEEP_REFINE_M: f64 = 1.0;
@@ -251,7 +255,9 @@ fn coarse_motion(
         Scored { agreement: fits.iter().filter(|&&f| f).count(), fits, next_from_prev: t }
     };
     let score = |t: Isometry3<f64>| score_every(t, 1);
-    // Sequential RANSAC: each rival from the MKPs that none of the motions before it explains.
+    // Sequential RANSAC: each rival from the MKPs that none of the motions before it explains, with at most
+    // RIVAL_ITERATIONS hypotheses (a rival that needs more is too weak to win on the range images anyway).
+    let rival_ransac = RansacConfig { max_iterations: RIVAL_ITERATIONS.min(g.ransac.max_iterations), ..g.ransac };
     let mut left: Vec<bool> = first.inlier_mask.iter().map(|inlier| !inlier).collect();
     let mut chosen = score(first.registration.next_from_prev);
     for _ in 0..g.rivals {
@@ -259,7 +265,7 @@ fn coarse_motion(
         if rest.len() < g.ransac.min_inliers.max(3) {
             break;
         }
-        let Ok(e) = ransac(&rest, None, &g.ransac) else { break };
+        let Ok(e) = ransac(&rest, None, &rival_ransac) else { break };
         for (l, &inlier) in left.iter_mut().filter(|l| **l).zip(&e.inlier_mask) {
             if inlier {
                 *l = false;

@@ -257,7 +257,8 @@ fn coarse_motion(
     let score = |t: Isometry3<f64>| score_every(t, 1);
     // Sequential RANSAC: each rival from the MKPs that none of the motions before it explains, with at most
     // RIVAL_ITERATIONS hypotheses (a rival that needs more is too weak to win on the range images anyway).
-    let rival_ransac = RansacConfig { max_iterations: RIVAL_ITERATIONS.min(g.ransac.max_iterations), ..g.ransac };
+    let rival_ransac =
+        RansacConfig { max_iterations: RIVAL_ITERATIONS.min(g.ransac.max_iterations), ..g.ransac };
     let mut left: Vec<bool> = first.inlier_mask.iter().map(|inlier| !inlier).collect();
     let mut chosen = score(first.registration.next_from_prev);
     for _ in 0..g.rivals {

@@ -239,7 +239,7 @@ impl Scored {
 }
 
 /// The coarse motion of a pair from its MKPs: RANSAC's, a rival's or the sweep's, whichever the range images
-/// prefer, and whether it came from the sweep. `None` without a consensus.
+/// prefer (`stats.sweep_won` says whether it came from the sweep). `None` without a consensus.
 fn coarse_motion(
     mkps: &Mkps,
     prev: &FrameFeatures,
@@ -247,7 +247,7 @@ fn coarse_motion(
     config: &FrontEndConfig,
     g: &GuidedMatching,
     stats: &mut GuidedStats,
-) -> Option<(Isometry3<f64>, bool)> {
+) -> Option<Isometry3<f64>> {
     let first = ransac(&mkps.rows, None, &g.ransac).ok()?;
     stats.coarse = true;
     let score_every = |t: Isometry3<f64>, stride: usize| {
@@ -279,7 +279,6 @@ fn coarse_motion(
         }
     }
     let checked = prev.check_xyz.len().max(1) as f64;
-    let mut from_sweep = false;
     // The sweep where no motion fits well, or where the motion found is small: a consensus of matches that stay
     // in place (kerbs, rails, walls along the road) can hide a large motion whose few right matches no RANSAC
     // finds (a highway at 4 m per scan).
@@ -296,8 +295,14 @@ fn coarse_motion(
         );
         // Hypotheses scored on at most SWEEP_POINTS check points; the best on all of them.
         let stride = prev.check_xyz.len().div_ceil(SWEEP_POINTS).max(1);
-        // Ranked by what they explain that the chosen motion does not (the points both fit tell nothing).
-        let chosen_sub = score_every(chosen.next_from_prev, stride);
+        // Ranked by what they explain that the chosen motion does not (the points both fit tell nothing): the
+        // chosen motion's fits on the same every stride-th point.
+        let fits_sub: Vec<bool> = chosen.fits.iter().step_by(stride).copied().collect();
+        let chosen_sub = Scored {
+            agreement: fits_sub.iter().filter(|&&f| f).count(),
+            fits: fits_sub,
+            next_from_prev: chosen.next_from_prev,
+        };
         let mut sweep_best: Option<(i64, Scored)> = None;
         for &yaw in &yaws {
             for d in g.sweep_steps_m.values() {
@@ -323,11 +328,10 @@ fn coarse_motion(
             && sw.beats(&chosen, g.rival_margin)
         {
             stats.sweep_won = true;
-            from_sweep = true;
             chosen = sw;
         }
     }
-    Some((chosen.next_from_prev, from_sweep))
+    Some(chosen.next_from_prev)
 }
 
 /// Guided matching around where `t` puts each of `prev`'s keypoints (windows of ± `window_cols` × `window_rows`),
@@ -369,10 +373,8 @@ pub(crate) fn guided_pass(
     g: &GuidedMatching,
     stats: &mut GuidedStats,
 ) -> crate::Result<Option<(Mkps, usize, usize)>> {
-    let Some((mut t, from_sweep)) = coarse_motion(mkps, prev, next, config, g, stats) else {
-        return Ok(None);
-    };
-    if from_sweep {
+    let Some(mut t) = coarse_motion(mkps, prev, next, config, g, stats) else { return Ok(None) };
+    if stats.sweep_won {
         // The sweep's motion is a straight line on a grid: a wider guided pass and RANSAC on it come closer.
         // Only the MKPs within SWEEP_REFINE_M of the sweep's motion: the wider window finds the matches that
         // stay in place again, and RANSAC on all of them would settle there again.

@@ -1,5 +1,5 @@
-//! `lodo odometry --scans` on the interop fixtures (files written by pypcd4, plyfile and mcap-ros2-support from
-//! two kitti-mini scans, `fixtures/pointcloud/make_fixtures.py`): every format gives the `.bin` folder's
+//! `lodo odometry --scans` on the interop fixtures (files written by pypcd4, plyfile, mcap-ros2-support and
+//! rosbags from two kitti-mini scans, `fixtures/pointcloud/make_fixtures.py`): every format gives the `.bin` folder's
 //! icp-po2pl motion, that motion is the KITTI ground truth's to a few centimetres, and TUM output carries the
 //! bag's timestamps.
 #![allow(clippy::unwrap_used)]
@@ -57,6 +57,14 @@ fn every_format_gives_the_bin_motion_and_the_ground_truth() {
         ("pcd-binary-compressed", 1e-12),
         ("ply-binary", 1e-12),
         ("bag/points.mcap", 1e-12),
+        // The rosbags package's bags: ROS 1 (three chunk compressions), ROS 2 SQLite (file and folder), ROS 2
+        // MCAP split in two files.
+        ("bag/points.bag", 1e-12),
+        ("bag/points-bz2.bag", 1e-12),
+        ("bag/points-lz4.bag", 1e-12),
+        ("bag/ros2-sqlite", 1e-12),
+        ("bag/ros2-sqlite/ros2-sqlite.db3", 1e-12),
+        ("bag/ros2-mcap-split", 1e-12),
         // pypcd4 writes ASCII with "%.10f": a few coordinates below 1e-2 m differ by < 5e-11 m.
         ("pcd-ascii", 1e-6),
     ] {
@@ -104,6 +112,19 @@ fn tum_output_of_a_bag_has_its_timestamps() {
         .map(|l| l.split_whitespace().next().unwrap().parse().unwrap())
         .collect();
     assert_eq!(t, vec![0.0, 0.1]);
+}
+
+#[test]
+fn a_bag_cut_short_runs_with_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let bytes = std::fs::read(fixtures().join("bag/points.bag")).unwrap();
+    let cut = dir.path().join("cut.bag");
+    std::fs::write(&cut, &bytes[..bytes.len() * 6 / 10]).unwrap();
+    let out = dir.path().join("t.txt");
+    let stdout = odometry(&cut, &out, &[]);
+    assert!(stdout.contains("warning: ") && stdout.contains("cut short or corrupt at byte"), "{stdout}");
+    assert!(stdout.contains("read 1 point clouds"), "{stdout}");
+    assert_eq!(lodo_kitti::read_poses(&out).unwrap().len(), 1, "the pose of the one message before the cut");
 }
 
 #[test]

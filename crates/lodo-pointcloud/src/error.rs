@@ -39,6 +39,31 @@ pub enum PointCloudError {
         /// What is wrong.
         message: String,
     },
+    /// A ROS 1 `.bag` that is not one, or is corrupt (one cut short is read up to its last complete chunk:
+    /// [`crate::bag::Truncation`]).
+    #[error("{path}: ROS 1 bag: {message}")]
+    Ros1 {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A ROS 2 `.db3` that SQLite cannot read, or that is not a rosbag2 database.
+    #[error("{path}: ROS 2 SQLite bag: {message}")]
+    Sqlite {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong (SQLite's message).
+        message: String,
+    },
+    /// A ROS 2 bag folder whose `metadata.yaml` does not parse or names files that are not there.
+    #[error("{path}: {message}")]
+    BagMetadata {
+        /// The `metadata.yaml`.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// A `sensor_msgs/msg/PointCloud2` message that does not decode (CDR truncated, sizes that do not fit, a
     /// field outside the point).
     #[error("{path}: {topic} message {index}: PointCloud2: {message}")]
@@ -52,8 +77,8 @@ pub enum PointCloudError {
         /// What is wrong.
         message: String,
     },
-    /// A bag without any `sensor_msgs/msg/PointCloud2` channel.
-    #[error("{path}: no sensor_msgs/msg/PointCloud2 topic in this bag (topics: {topics})")]
+    /// A bag without any `sensor_msgs/PointCloud2` topic.
+    #[error("{path}: no sensor_msgs/PointCloud2 topic in this bag (topics: {topics})")]
     NoPointClouds {
         /// The bag.
         path: PathBuf,
@@ -132,8 +157,10 @@ pub enum PointCloudError {
         /// Another.
         second: String,
     },
-    /// A path that is neither a folder of scans nor an `.mcap` file.
-    #[error("{path}: not a folder of scans nor an .mcap bag")]
+    /// A path that is neither a folder of scans nor a bag.
+    #[error(
+        "{path}: not a folder of scans (.bin, .pcd, .ply) nor a bag (.bag, .db3, .mcap, or a ROS 2 bag folder)"
+    )]
     NotASource {
         /// The path.
         path: PathBuf,

@@ -3,15 +3,16 @@
 //! - a folder of scan files of one format, read in file-name order: KITTI `.bin` (float32 x, y, z, reflectance),
 //!   PCD (`.pcd`: `DATA ascii`, `binary` and `binary_compressed`, with the `pcd-rs` crate), or PLY (`.ply`: ASCII
 //!   and binary, with `ply-rs-bw`);
-//! - an MCAP file (a ROS 2 bag in MCAP storage) with `sensor_msgs/msg/PointCloud2` messages (CDR), one topic:
-//!   the one asked for, or the bag's only point-cloud topic ([`bag`]).
+//! - a bag with `sensor_msgs/PointCloud2` messages, one topic (the one asked for, or the bag's only point-cloud
+//!   topic), streamed ([`bag`]): a ROS 1 `.bag`, a ROS 2 `.db3` (SQLite) or `.mcap` file, or a ROS 2 bag folder
+//!   (`metadata.yaml` and its split files). A bag cut short is read up to its last complete message.
 //!
 //! Every cloud comes out as [`Cloud`]: points `[x, y, z, intensity]` as `f32` in the sensor frame (intensity 0
 //! when the file has none; fields named `intensity`, `reflectance` or `i` are taken, unscaled), and the
 //! acquisition time in seconds where the format has one (bag messages: `header.stamp`; files: none).
 //!
 //! Bad input is a [`PointCloudError`] naming the file (and, in a bag, the topic and message; in a text file the
-//! line where the parser names it), never a panic: truncated or corrupt PCD / PLY / MCAP, a bag without
+//! line where the parser names it), never a panic: truncated or corrupt PCD / PLY, a corrupt bag, a bag without
 //! point clouds, a cloud without `x` / `y` / `z`, unsorted or duplicate message timestamps, an empty cloud.
 //! **Non-finite points** (NaN or infinite in a coordinate or the intensity, as organized clouds and drivers
 //! emit for missing returns) are dropped and counted ([`Cloud::dropped_non_finite`]), as `lodo-kitti` does for
@@ -50,7 +51,7 @@ mod ply;
 
 use std::path::{Path, PathBuf};
 
-pub use bag::{Bag, decode_point_cloud2};
+pub use bag::{Bag, BagFormat, Truncation, decode_point_cloud2};
 pub use cloud::{Cloud, INTENSITY_NAMES};
 pub use error::PointCloudError;
 pub use pcd::{parse_pcd, read_pcd};
@@ -193,10 +194,10 @@ fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
 #[derive(Debug)]
 enum Kind {
     Folder { format: FileFormat, files: Vec<PathBuf>, order: FolderOrder },
-    Bag(Bag),
+    Bag(Box<Bag>),
 }
 
-/// A sequence of point clouds: a folder of scan files or one topic of a bag.
+/// A sequence of point clouds: a folder of scan files or one topic of a bag (a file, or a ROS 2 bag folder).
 #[derive(Debug)]
 pub struct ScanSource {
     path: PathBuf,
@@ -205,22 +206,28 @@ pub struct ScanSource {
 
 impl ScanSource {
     /// Open a folder of scan files (every `.bin`, `.pcd` or `.ply` file in it, one format, in the order of
-    /// [`sort_scan_files`]; other
-    /// files are ignored) or an `.mcap` bag (`topic`: the PointCloud2 topic to read, else the only one).
-    /// A `topic` given for a folder is refused ([`PointCloudError::NotASource`] names the path).
+    /// [`sort_scan_files`]; other files are ignored), or a bag: a `.bag`, `.db3` or `.mcap` file, or a ROS 2 bag
+    /// folder (one with a `metadata.yaml`, or with `.db3` / `.mcap` files and no scan files). `topic`: the
+    /// PointCloud2 topic to read, else the bag's only one. A `topic` given for a folder of scans is refused
+    /// ([`PointCloudError::NotASource`] names the path).
     pub fn open(path: &Path, topic: Option<&str>) -> Result<Self> {
+        let bag =
+            || Ok(Self { path: path.to_path_buf(), kind: Kind::Bag(Box::new(Bag::open(path, topic)?)) });
         if path.is_dir() {
-            if topic.is_some() {
-                return Err(PointCloudError::NotASource { path: path.to_path_buf() });
+            if path.join("metadata.yaml").is_file() {
+                return bag();
             }
-            return Self::open_folder(path);
+            return match Self::open_folder(path) {
+                Ok(_) if topic.is_some() => Err(PointCloudError::NotASource { path: path.to_path_buf() }),
+                // A ROS 2 recording that never wrote its metadata.yaml: its .db3 / .mcap files.
+                Err(PointCloudError::NoScans { .. }) if has_bag_files(path) => bag(),
+                other => other,
+            };
         }
-        let is_mcap =
-            path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
-        if !is_mcap {
+        if BagFormat::from_path(path).is_none() {
             return Err(PointCloudError::NotASource { path: path.to_path_buf() });
         }
-        Ok(Self { path: path.to_path_buf(), kind: Kind::Bag(Bag::open(path, topic)?) })
+        bag()
     }
 
     fn open_folder(dir: &Path) -> Result<Self> {
@@ -261,13 +268,30 @@ impl ScanSource {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
-    /// What the source is, for messages: "folder of .pcd files", "bag topic /points".
+    /// What the source is, for messages: "folder of .pcd files, …", "ROS 1 bag, topic /points".
     pub fn describe(&self) -> String {
         match &self.kind {
             Kind::Folder { format, order, .. } => {
                 format!("folder of .{} files, {}", format.extension(), order.describe())
             }
-            Kind::Bag(b) => format!("bag topic {}", b.topic()),
+            Kind::Bag(b) => match b.files().len() {
+                1 => format!("{}, topic {}", b.format().describe(), b.topic()),
+                n => format!("{} of {n} files, topic {}", b.format().describe(), b.topic()),
+            },
+        }
+    }
+    /// The bag read (`None` for a folder of scans): its format, truncation and notes.
+    pub fn bag(&self) -> Option<&Bag> {
+        match &self.kind {
+            Kind::Folder { .. } => None,
+            Kind::Bag(b) => Some(b),
+        }
+    }
+    /// Warnings for the user: a bag cut short ([`Bag::truncation`]), a bag folder without `metadata.yaml`.
+    pub fn warnings(&self) -> Vec<String> {
+        match &self.kind {
+            Kind::Folder { .. } => Vec::new(),
+            Kind::Bag(b) => b.notes().iter().cloned().chain(b.truncation().map(|t| t.to_string())).collect(),
         }
     }
     /// The bag topic read (`None` for a folder).
@@ -307,6 +331,15 @@ impl ScanSource {
             Kind::Bag(b) => b.read(index),
         }
     }
+}
+
+/// True when `dir` holds a `.db3` or `.mcap` file.
+fn has_bag_files(dir: &Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|entries| {
+        entries
+            .filter_map(|e| e.ok())
+            .any(|e| matches!(BagFormat::from_path(&e.path()), Some(BagFormat::Mcap | BagFormat::Ros2Sqlite)))
+    })
 }
 
 #[cfg(test)]

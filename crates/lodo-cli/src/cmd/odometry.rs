@@ -39,9 +39,10 @@ pub struct Args {
     /// Sequence id, e.g. 07.
     #[arg(long, requires = "kitti")]
     sequence: Option<String>,
-    /// Scans from anywhere instead of a KITTI sequence: a folder of `.bin`, `.pcd` or `.ply` files (name order)
-    /// or an `.mcap` ROS 2 bag with sensor_msgs/msg/PointCloud2 messages. No calibration: the trajectory is
-    /// written in the LiDAR frame.
+    /// Scans from anywhere instead of a KITTI sequence: a folder of `.bin`, `.pcd` or `.ply` files (natural name
+    /// order), or a bag with sensor_msgs/PointCloud2 messages, streamed: a ROS 1 `.bag`, a ROS 2 `.db3` or
+    /// `.mcap`, or a ROS 2 bag folder (metadata.yaml and its split files). A bag cut short is read up to its last
+    /// complete message, with a warning. No calibration: the trajectory is written in the LiDAR frame.
     #[arg(long, conflicts_with_all = ["kitti", "sequence"])]
     scans: Option<PathBuf>,
     /// The PointCloud2 topic of a `--scans` bag (default: its only point-cloud topic).
@@ -412,6 +413,9 @@ pub fn run(args: Args) -> Result<()> {
         args.topic.as_deref(),
         &args.correction,
     )?;
+    for warning in seq.warnings() {
+        eprintln!("warning: {warning}");
+    }
     let every = usize::try_from(args.every).unwrap_or(usize::MAX);
     let kept: Vec<usize> =
         (0..seq.len()).step_by(every).take(args.max_frames.unwrap_or(usize::MAX)).collect();
@@ -551,6 +555,9 @@ pub fn run(args: Args) -> Result<()> {
             t[t.len() / 2] * 100.0,
             errors.iter().map(|e| e.1.to_degrees()).sum::<f64>() / n
         );
+    }
+    for warning in seq.warnings() {
+        println!("  warning: {warning}");
     }
     println!("  trajectory: {} ({:?} format, {frame})", args.out.display(), args.format);
     if let Some(note) = note {

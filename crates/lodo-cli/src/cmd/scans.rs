@@ -52,6 +52,15 @@ impl Scans {
         }
     }
 
+    /// What the user should know about how the scans were read: a bag cut short, a bag folder without
+    /// `metadata.yaml`.
+    pub fn warnings(&self) -> Vec<String> {
+        match self {
+            Self::Kitti(_) => Vec::new(),
+            Self::Source(src) => src.warnings(),
+        }
+    }
+
     /// A name for scan `index` in messages: its file, or the bag message.
     pub fn frame_name(&self, index: usize) -> String {
         match self {

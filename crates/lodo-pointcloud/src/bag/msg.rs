@@ -1,0 +1,208 @@
+//! `sensor_msgs/PointCloud2` as ROS 1 and ROS 2 serialize it, decoded into a [`Cloud`].
+//!
+//! - **ROS 2** (CDR, what rosbag2 stores in SQLite and MCAP): a 4-byte encapsulation header (big- or
+//!   little-endian), then every field aligned to its size relative to the end of that header; strings carry a
+//!   trailing NUL; `std_msgs/Header` is `stamp` (`int32 sec`, `uint32 nanosec`) and `frame_id`.
+//! - **ROS 1** (the ROS 1 wire format, what `.bag` files store): little-endian, packed (no alignment), strings
+//!   without a NUL; `std_msgs/Header` is `uint32 seq`, `stamp` (`uint32 secs`, `uint32 nsecs`) and `frame_id`.
+
+use std::path::Path;
+
+use crate::cloud::{Builder, Cloud, find_fields};
+use crate::{PointCloudError, Result};
+
+/// How a bag serializes its messages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Serialization {
+    /// ROS 2: OMG CDR with its encapsulation header.
+    Cdr,
+    /// ROS 1: packed little-endian.
+    Ros1,
+}
+
+/// A reader over one serialized message.
+struct Reader<'a> {
+    body: &'a [u8],
+    pos: usize,
+    little: bool,
+    aligned: bool,
+}
+
+impl<'a> Reader<'a> {
+    fn new(bytes: &'a [u8], serialization: Serialization) -> std::result::Result<Self, String> {
+        match serialization {
+            Serialization::Ros1 => Ok(Self { body: bytes, pos: 0, little: true, aligned: false }),
+            Serialization::Cdr => {
+                let little = match bytes.get(0..2) {
+                    Some([0, 0]) => false,
+                    Some([0, 1]) => true,
+                    Some(h) => return Err(format!("encapsulation {h:02x?} is not plain CDR")),
+                    None => return Err("truncated before the CDR header".into()),
+                };
+                Ok(Self { body: &bytes[4.min(bytes.len())..], pos: 0, little, aligned: true })
+            }
+        }
+    }
+    fn take(&mut self, n: usize, what: &str) -> std::result::Result<&'a [u8], String> {
+        let end = self.pos.checked_add(n).filter(|&e| e <= self.body.len()).ok_or_else(|| {
+            format!("truncated in {what}: {n} bytes at offset {} of {}", self.pos, self.body.len())
+        })?;
+        let s = &self.body[self.pos..end];
+        self.pos = end;
+        Ok(s)
+    }
+    fn u32(&mut self, what: &str) -> std::result::Result<u32, String> {
+        if self.aligned {
+            self.pos = self.pos.div_ceil(4) * 4;
+        }
+        let b: [u8; 4] = self.take(4, what)?.try_into().map_err(|_| what.to_string())?;
+        Ok(if self.little { u32::from_le_bytes(b) } else { u32::from_be_bytes(b) })
+    }
+    fn u8(&mut self, what: &str) -> std::result::Result<u8, String> {
+        Ok(self.take(1, what)?[0])
+    }
+    fn bytes(&mut self, what: &str) -> std::result::Result<&'a [u8], String> {
+        let n = self.u32(what)? as usize;
+        self.take(n, what)
+    }
+    fn string(&mut self, what: &str) -> std::result::Result<String, String> {
+        let b = self.bytes(what)?;
+        let b = b.strip_suffix(&[0]).unwrap_or(b);
+        String::from_utf8(b.to_vec()).map_err(|_| format!("{what} is not UTF-8"))
+    }
+    /// `std_msgs/Header`'s stamp in seconds (`None` when zero); leaves the reader after the stamp.
+    fn header_stamp(&mut self, serialization: Serialization) -> std::result::Result<Option<f64>, String> {
+        if serialization == Serialization::Ros1 {
+            self.u32("header.seq")?;
+        }
+        let sec = self.u32("header.stamp.sec")?;
+        let nanosec = self.u32("header.stamp.nanosec")?;
+        // ROS 2's `sec` is signed, ROS 1's `secs` unsigned.
+        let sec = if serialization == Serialization::Cdr { f64::from(sec as i32) } else { f64::from(sec) };
+        Ok((sec != 0.0 || nanosec != 0).then(|| sec + f64::from(nanosec) * 1e-9))
+    }
+}
+
+/// `header.stamp` of a PointCloud2 message in seconds; `None` when it is zero. Reads only the message's first
+/// bytes (16 are enough).
+pub(crate) fn header_stamp_s(
+    data: &[u8],
+    serialization: Serialization,
+) -> std::result::Result<Option<f64>, String> {
+    Reader::new(data, serialization)?.header_stamp(serialization)
+}
+
+/// One `sensor_msgs/PointField`.
+struct PointField {
+    name: String,
+    offset: usize,
+    datatype: u8,
+    count: u32,
+}
+
+/// Bytes of a PointField datatype (1 INT8 … 8 FLOAT64); `None` for an unknown one.
+fn datatype_size(datatype: u8) -> Option<usize> {
+    match datatype {
+        1 | 2 => Some(1),
+        3 | 4 => Some(2),
+        5..=7 => Some(4),
+        8 => Some(8),
+        _ => None,
+    }
+}
+
+/// Decode the CDR bytes of a ROS 2 `sensor_msgs/msg/PointCloud2` into a cloud (stamp not set; `path`, `topic`
+/// and `index` name the message in errors). [`decode_point_cloud2_as`] reads ROS 1 messages too.
+pub fn decode_point_cloud2(data: &[u8], path: &Path, topic: &str, index: usize) -> Result<Cloud> {
+    decode_point_cloud2_as(data, Serialization::Cdr, path, topic, index)
+}
+
+/// Decode a `sensor_msgs/PointCloud2` serialized as `serialization` into a cloud (stamp not set; `path`,
+/// `topic` and `index` name the message in errors).
+pub fn decode_point_cloud2_as(
+    data: &[u8],
+    serialization: Serialization,
+    path: &Path,
+    topic: &str,
+    index: usize,
+) -> Result<Cloud> {
+    let bad = |message: String| PointCloudError::BadMessage {
+        path: path.to_path_buf(),
+        topic: topic.to_string(),
+        index,
+        message,
+    };
+    let mut c = Reader::new(data, serialization).map_err(bad)?;
+    c.header_stamp(serialization).map_err(bad)?;
+    c.string("header.frame_id").map_err(bad)?;
+    let height = c.u32("height").map_err(bad)? as usize;
+    let width = c.u32("width").map_err(bad)? as usize;
+    let n_fields = c.u32("fields").map_err(bad)? as usize;
+    let mut fields = Vec::new();
+    for _ in 0..n_fields {
+        let name = c.string("fields[].name").map_err(bad)?;
+        let offset = c.u32("fields[].offset").map_err(bad)? as usize;
+        let datatype = c.u8("fields[].datatype").map_err(bad)?;
+        let count = c.u32("fields[].count").map_err(bad)?;
+        fields.push(PointField { name, offset, datatype, count });
+    }
+    let big_endian = c.u8("is_bigendian").map_err(bad)? != 0;
+    let point_step = c.u32("point_step").map_err(bad)? as usize;
+    let row_step = c.u32("row_step").map_err(bad)? as usize;
+    let payload = c.bytes("data").map_err(bad)?;
+
+    let at = format!(" {topic} message {index}");
+    let usable = |f: &PointField| {
+        f.count >= 1
+            && datatype_size(f.datatype)
+                .is_some_and(|s| f.offset.checked_add(s).is_some_and(|e| e <= point_step))
+    };
+    let (xyz, intensity) = find_fields(fields.iter().map(|f| (f.name.as_str(), usable(f))), path, &at)?;
+    let points =
+        height.checked_mul(width).ok_or_else(|| bad(format!("{height} × {width} points overflow")))?;
+    if width > 0 && height > 0 {
+        let row_bytes = (width - 1).checked_mul(point_step).and_then(|b| b.checked_add(point_step));
+        let need = (height - 1).checked_mul(row_step).and_then(|b| row_bytes.and_then(|r| b.checked_add(r)));
+        let rows_fit = row_bytes.is_some_and(|r| r <= row_step || height == 1);
+        if !rows_fit || need.is_none_or(|n| n > payload.len()) {
+            return Err(bad(format!(
+                "{height} × {width} points of {point_step} bytes (row_step {row_step}) do not fit in {} data bytes",
+                payload.len()
+            )));
+        }
+    }
+    let read = |point: &[u8], f: &PointField| -> f64 {
+        let b = &point[f.offset..];
+        macro_rules! num {
+            ($t:ty, $n:expr) => {{
+                let a: [u8; $n] = b[..$n].try_into().unwrap_or([0; $n]);
+                (if big_endian { <$t>::from_be_bytes(a) } else { <$t>::from_le_bytes(a) }) as f64
+            }};
+        }
+        match f.datatype {
+            1 => f64::from(b[0] as i8),
+            2 => f64::from(b[0]),
+            3 => num!(i16, 2),
+            4 => num!(u16, 2),
+            5 => num!(i32, 4),
+            6 => num!(u32, 4),
+            7 => num!(f32, 4),
+            _ => num!(f64, 8),
+        }
+    };
+    let mut out = Builder::with_capacity(points);
+    for row in 0..height {
+        for col in 0..width {
+            let start = row * row_step + col * point_step;
+            let point = &payload[start..start + point_step];
+            let i = intensity.map_or(0.0, |k| read(point, &fields[k]));
+            out.push([
+                read(point, &fields[xyz[0]]),
+                read(point, &fields[xyz[1]]),
+                read(point, &fields[xyz[2]]),
+                i,
+            ]);
+        }
+    }
+    out.finish(path, &at)
+}

@@ -1,0 +1,587 @@
+//! The bag formats as streams of messages in file order, read with bounded memory: a ROS 1 `.bag` (records
+//! parsed here; chunks decompressed with `bzip2` / `lz4`), an MCAP file (the `mcap` crate's sans-io reader fed
+//! from the file) and a ROS 2 SQLite `.db3` (`rusqlite`, a few rows at a time).
+//!
+//! Why not the `rosbag` crate for ROS 1: it maps the whole file and slices `[start, index_pos)` from the bag
+//! header, which panics on the bags this reader must take — a recording that never closed (`index_pos` 0) or
+//! a file cut short (`index_pos` past its end) — and it gives no way to resume after the last complete chunk.
+
+use std::collections::{HashMap, VecDeque};
+use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use super::msg::Serialization;
+use crate::PointCloudError;
+
+/// Bytes of a message kept by a header-only stream: enough for `std_msgs/Header`'s stamp.
+pub(crate) const HEADER_BYTES: usize = 64;
+
+/// The ROS 1 type name of point clouds.
+pub const ROS1_POINT_CLOUD2: &str = "sensor_msgs/PointCloud2";
+/// The ROS 2 type name of point clouds.
+pub const POINT_CLOUD2: &str = "sensor_msgs/msg/PointCloud2";
+
+/// One message as a bag stores it.
+pub(crate) struct RawMessage {
+    /// Its topic.
+    pub topic: Arc<str>,
+    /// How it is serialized, when it is a `sensor_msgs/PointCloud2`; `None` for any other type.
+    pub cloud: Option<Serialization>,
+    /// The time the bag logged it, in ns since the epoch.
+    pub log_time_ns: u64,
+    /// The serialized message (only its first [`HEADER_BYTES`] in a header-only stream).
+    pub data: Vec<u8>,
+}
+
+/// Where a stream stopped on bad bytes: the error, and how far the file was read.
+pub(crate) struct Fault {
+    pub error: PointCloudError,
+    /// The byte offset of the record that did not read, where the format has one.
+    pub at_byte: Option<u64>,
+}
+
+/// Messages in file order.
+pub(crate) trait MessageStream: Send {
+    /// The next message, `Ok(None)` at the end of the file.
+    fn next_message(&mut self) -> Result<Option<RawMessage>, Fault>;
+}
+
+/// Something to read a bag file from.
+pub(crate) trait ReadSeek: Read + Seek + Send {}
+impl<T: Read + Seek + Send> ReadSeek for T {}
+
+/// The bytes of one bag file: on disk, or in memory ([`super::Bag::from_bytes`]).
+#[derive(Debug, Clone)]
+pub(crate) enum Bytes {
+    File(PathBuf),
+    Memory(Arc<[u8]>),
+}
+
+impl Bytes {
+    /// A reader from the start, and the length in bytes.
+    pub(crate) fn open(&self, name: &Path) -> Result<(Box<dyn ReadSeek>, u64), PointCloudError> {
+        match self {
+            Self::File(path) => {
+                let file = std::fs::File::open(path).map_err(|e| PointCloudError::io(name, e))?;
+                let len = file.metadata().map_err(|e| PointCloudError::io(name, e))?.len();
+                Ok((Box::new(BufReader::with_capacity(1 << 20, file)), len))
+            }
+            Self::Memory(bytes) => {
+                Ok((Box::new(std::io::Cursor::new(Arc::clone(bytes))), bytes.len() as u64))
+            }
+        }
+    }
+}
+
+/// Read exactly `n` bytes, or `None` when the file ends first (`Err` for an I/O failure).
+fn read_exact_or_eof(r: &mut dyn ReadSeek, buf: &mut [u8]) -> std::io::Result<bool> {
+    match r.read_exact(buf) {
+        Ok(()) => Ok(true),
+        Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => Ok(false),
+        Err(e) => Err(e),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// ROS 1
+
+const ROS1_MAGIC: &[u8] = b"#ROSBAG V2.0\n";
+const OP_MSG_DATA: u8 = 0x02;
+const OP_CHUNK: u8 = 0x05;
+const OP_CONNECTION: u8 = 0x07;
+/// A record header larger than this is corrupt (ROS 1 record headers hold a few short fields).
+const ROS1_HEADER_LIMIT: u32 = 1 << 20;
+/// A decompressed chunk larger than this is corrupt (rosbag's chunks are 768 KiB by default; one message can
+/// make one larger, but a point cloud of 1 GiB is not a LiDAR scan).
+const ROS1_CHUNK_LIMIT: u32 = 1 << 30;
+
+/// The fields of a ROS 1 record header: `name=value` pairs, each prefixed by its length.
+fn ros1_fields(mut b: &[u8]) -> Result<Vec<(&str, &[u8])>, String> {
+    let mut fields = Vec::new();
+    while !b.is_empty() {
+        let len = b.get(..4).map(|l| u32::from_le_bytes([l[0], l[1], l[2], l[3]]) as usize);
+        let field = len.and_then(|n| b.get(4..4 + n)).ok_or("a header field runs past its record")?;
+        let eq = field.iter().position(|&c| c == b'=').ok_or("a header field without `=`")?;
+        let name = std::str::from_utf8(&field[..eq]).map_err(|_| "a header field name is not UTF-8")?;
+        fields.push((name, &field[eq + 1..]));
+        b = &b[4 + field.len()..];
+    }
+    Ok(fields)
+}
+
+fn field<'a>(fields: &[(&str, &'a [u8])], name: &str) -> Option<&'a [u8]> {
+    fields.iter().find(|(n, _)| *n == name).map(|(_, v)| *v)
+}
+
+fn field_u32(fields: &[(&str, &[u8])], name: &str) -> Result<u32, String> {
+    let v = field(fields, name).ok_or_else(|| format!("a record without `{name}`"))?;
+    let b: [u8; 4] = v.try_into().map_err(|_| format!("`{name}` is not 4 bytes"))?;
+    Ok(u32::from_le_bytes(b))
+}
+
+/// A ROS 1 bag (format 2.0), record by record.
+pub(crate) struct Ros1Stream {
+    path: PathBuf,
+    reader: Box<dyn ReadSeek>,
+    len: u64,
+    pos: u64,
+    header_only: bool,
+    /// Connection id → (topic, point-cloud serialization if it is one).
+    connections: HashMap<u32, (Arc<str>, Option<Serialization>)>,
+    pending: VecDeque<RawMessage>,
+    /// The fault to report once the messages of a chunk cut short are out.
+    cut: Option<Fault>,
+}
+
+impl Ros1Stream {
+    pub(crate) fn open(path: &Path, bytes: &Bytes, header_only: bool) -> Result<Self, Fault> {
+        let (mut reader, len) = bytes.open(path).map_err(|error| Fault { error, at_byte: None })?;
+        let mut magic = [0u8; ROS1_MAGIC.len()];
+        let ok = read_exact_or_eof(reader.as_mut(), &mut magic)
+            .map_err(|e| Fault { error: PointCloudError::io(path, e), at_byte: Some(0) })?;
+        if !ok || magic != ROS1_MAGIC {
+            return Err(Fault {
+                error: PointCloudError::Ros1 {
+                    path: path.to_path_buf(),
+                    message: "not a ROS 1 bag (no `#ROSBAG V2.0` line at the start)".into(),
+                },
+                at_byte: Some(0),
+            });
+        }
+        Ok(Self {
+            path: path.to_path_buf(),
+            reader,
+            len,
+            pos: ROS1_MAGIC.len() as u64,
+            header_only,
+            connections: HashMap::new(),
+            pending: VecDeque::new(),
+            cut: None,
+        })
+    }
+
+    fn fault(&self, at: u64, message: String) -> Fault {
+        Fault { error: PointCloudError::Ros1 { path: self.path.clone(), message }, at_byte: Some(at) }
+    }
+
+    /// Read `n` bytes at the current position of a record that started at `at`.
+    fn take(&mut self, n: u64, at: u64, what: &str) -> Result<Vec<u8>, Fault> {
+        if n > self.len.saturating_sub(self.pos) {
+            return Err(self.fault(
+                at,
+                format!("the file ends in the middle of a record ({what} of {n} bytes at byte {})", self.pos),
+            ));
+        }
+        let mut buf = vec![0u8; n as usize];
+        self.reader
+            .read_exact(&mut buf)
+            .map_err(|e| Fault { error: PointCloudError::io(&self.path, e), at_byte: Some(at) })?;
+        self.pos += n;
+        Ok(buf)
+    }
+
+    fn length(&mut self, at: u64, what: &str) -> Result<u32, Fault> {
+        let b = self.take(4, at, what)?;
+        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    }
+
+    /// Handle one record (header fields and data) of the file or of a chunk.
+    fn record(
+        &mut self,
+        header: &[u8],
+        data: &[u8],
+        at: u64,
+        log: &mut VecDeque<RawMessage>,
+    ) -> Result<(), Fault> {
+        let fields = ros1_fields(header).map_err(|m| self.fault(at, m))?;
+        let op = field(&fields, "op")
+            .and_then(|o| o.first().copied())
+            .ok_or_else(|| self.fault(at, "a record without `op`".into()))?;
+        match op {
+            OP_CONNECTION => {
+                let conn = field_u32(&fields, "conn").map_err(|m| self.fault(at, m))?;
+                let topic = field(&fields, "topic")
+                    .ok_or_else(|| self.fault(at, "a connection without `topic`".into()))?;
+                let described = ros1_fields(data).map_err(|m| self.fault(at, m))?;
+                let is_cloud = field(&described, "type") == Some(ROS1_POINT_CLOUD2.as_bytes());
+                let topic: Arc<str> = String::from_utf8_lossy(topic).into();
+                self.connections.insert(conn, (topic, is_cloud.then_some(Serialization::Ros1)));
+            }
+            OP_MSG_DATA => {
+                let conn = field_u32(&fields, "conn").map_err(|m| self.fault(at, m))?;
+                let time = field(&fields, "time")
+                    .filter(|t| t.len() == 8)
+                    .ok_or_else(|| self.fault(at, "a message without an 8-byte `time`".into()))?;
+                let sec = u32::from_le_bytes([time[0], time[1], time[2], time[3]]);
+                let nsec = u32::from_le_bytes([time[4], time[5], time[6], time[7]]);
+                let (topic, cloud) = self.connections.get(&conn).cloned().ok_or_else(|| {
+                    self.fault(at, format!("a message on connection {conn}, which no record defined"))
+                })?;
+                let keep = if self.header_only { data.len().min(HEADER_BYTES) } else { data.len() };
+                log.push_back(RawMessage {
+                    topic,
+                    cloud,
+                    log_time_ns: u64::from(sec) * 1_000_000_000 + u64::from(nsec),
+                    data: data[..keep].to_vec(),
+                });
+            }
+            // Bag header, index data, chunk info: nothing a reader of messages needs.
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// The records inside a decompressed chunk.
+    fn chunk(&mut self, body: &[u8], at: u64) -> Result<(), Fault> {
+        let mut log = VecDeque::new();
+        let mut b = body;
+        while !b.is_empty() {
+            let (header, data, rest) = split_record(b)
+                .ok_or_else(|| self.fault(at, "a record inside a chunk runs past the chunk's end".into()))?;
+            self.record(header, data, at, &mut log)?;
+            b = rest;
+        }
+        self.pending.extend(log);
+        Ok(())
+    }
+
+    /// The whole records at the start of a chunk cut short (what follows the last of them is lost).
+    fn chunk_prefix(&mut self, body: &[u8], at: u64) {
+        let mut log = VecDeque::new();
+        let mut b = body;
+        while let Some((header, data, rest)) = split_record(b) {
+            if self.record(header, data, at, &mut log).is_err() {
+                break;
+            }
+            b = rest;
+        }
+        self.pending.extend(log);
+    }
+}
+
+impl MessageStream for Ros1Stream {
+    fn next_message(&mut self) -> Result<Option<RawMessage>, Fault> {
+        loop {
+            if let Some(m) = self.pending.pop_front() {
+                return Ok(Some(m));
+            }
+            if let Some(fault) = self.cut.take() {
+                return Err(fault);
+            }
+            if self.pos >= self.len {
+                return Ok(None);
+            }
+            let at = self.pos;
+            let header_len = self.length(at, "the header length")?;
+            if header_len > ROS1_HEADER_LIMIT {
+                return Err(self.fault(at, format!("a record header of {header_len} bytes (corrupt)")));
+            }
+            let header = self.take(u64::from(header_len), at, "the header")?;
+            let data_len = self.length(at, "the data length")?;
+            let fields = ros1_fields(&header).map_err(|m| self.fault(at, m))?;
+            let op = field(&fields, "op").and_then(|o| o.first().copied());
+            if op == Some(OP_CHUNK) {
+                let compression = field(&fields, "compression").unwrap_or(b"none").to_vec();
+                let size = field_u32(&fields, "size").map_err(|m| self.fault(at, m))?;
+                if size > ROS1_CHUNK_LIMIT {
+                    return Err(self.fault(at, format!("a chunk of {size} bytes (corrupt)")));
+                }
+                let available = self.len - self.pos;
+                if u64::from(data_len) > available {
+                    // Cut short inside this chunk: keep the messages whose records are whole in what is there,
+                    // then stop.
+                    let cut = format!(
+                        "the file ends in the middle of a chunk ({data_len} bytes at byte {}, {available} there)",
+                        self.pos
+                    );
+                    let packed = self.take(available, at, "a chunk")?;
+                    let body = decompress_prefix(&compression, &packed);
+                    self.chunk_prefix(&body, at);
+                    self.pos = self.len;
+                    self.cut = Some(self.fault(at, cut));
+                    continue;
+                }
+                let packed = self.take(u64::from(data_len), at, "a chunk")?;
+                let body = decompress(&compression, packed, size).map_err(|m| self.fault(at, m))?;
+                self.chunk(&body, at)?;
+            } else if op == Some(OP_MSG_DATA) || op == Some(OP_CONNECTION) {
+                let data = self.take(u64::from(data_len), at, "the data")?;
+                let mut log = VecDeque::new();
+                self.record(&header, &data, at, &mut log)?;
+                self.pending.extend(log);
+            } else {
+                // Skip what is not needed (the bag header's padding, the index section) without reading it.
+                if u64::from(data_len) > self.len - self.pos {
+                    return Err(
+                        self.fault(at, format!("the file ends in the middle of a record at byte {at}"))
+                    );
+                }
+                self.reader
+                    .seek(SeekFrom::Current(i64::from(data_len)))
+                    .map_err(|e| Fault { error: PointCloudError::io(&self.path, e), at_byte: Some(at) })?;
+                self.pos += u64::from(data_len);
+            }
+        }
+    }
+}
+
+/// The header, data and rest of the ROS 1 records in `b`; `None` when the first record is not whole.
+fn split_record(b: &[u8]) -> Option<(&[u8], &[u8], &[u8])> {
+    let u32_at = |b: &[u8]| b.get(..4).map(|l| u32::from_le_bytes([l[0], l[1], l[2], l[3]]) as usize);
+    let h = u32_at(b)?;
+    let header = b.get(4..4usize.checked_add(h)?)?;
+    let d = u32_at(&b[4 + h..])?;
+    let end = (8 + h).checked_add(d)?;
+    Some((header, b.get(8 + h..end)?, &b[end..]))
+}
+
+/// As much of a chunk cut short as decompresses (the blocks before the cut).
+fn decompress_prefix(compression: &[u8], packed: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    let mut buf = vec![0u8; 1 << 16];
+    let mut drain = |r: &mut dyn Read| {
+        while let Ok(n) = r.read(&mut buf) {
+            if n == 0 {
+                break;
+            }
+            out.extend_from_slice(&buf[..n]);
+        }
+    };
+    match compression {
+        b"none" => return packed.to_vec(),
+        b"bz2" => drain(&mut bzip2::read::BzDecoder::new(packed)),
+        b"lz4" => {
+            if let Ok(mut d) = lz4::Decoder::new(packed) {
+                drain(&mut d);
+            }
+        }
+        _ => {}
+    }
+    out
+}
+
+/// A ROS 1 chunk's records: `none`, `bz2` or `lz4` (the LZ4 frame format of `roslz4`), `size` bytes.
+fn decompress(compression: &[u8], packed: Vec<u8>, size: u32) -> Result<Vec<u8>, String> {
+    let size = size as usize;
+    let unpack = |r: &mut dyn Read| -> Result<Vec<u8>, String> {
+        let mut out = Vec::with_capacity(size);
+        r.take(size as u64 + 1)
+            .read_to_end(&mut out)
+            .map_err(|e| format!("a chunk does not decompress: {e}"))?;
+        if out.len() != size {
+            return Err(format!("a chunk decompresses to {} bytes, its header says {size}", out.len()));
+        }
+        Ok(out)
+    };
+    match compression {
+        b"none" => {
+            if packed.len() != size {
+                return Err(format!(
+                    "an uncompressed chunk of {} bytes, its header says {size}",
+                    packed.len()
+                ));
+            }
+            Ok(packed)
+        }
+        b"bz2" => unpack(&mut bzip2::read::BzDecoder::new(packed.as_slice())),
+        b"lz4" => {
+            let mut d = lz4::Decoder::new(packed.as_slice()).map_err(|e| format!("an lz4 chunk: {e}"))?;
+            unpack(&mut d)
+        }
+        other => Err(format!(
+            "chunk compression `{}` (lodo reads none, bz2 and lz4)",
+            String::from_utf8_lossy(other)
+        )),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// MCAP
+
+/// An MCAP file through the `mcap` crate's sans-io message reader, fed from the file 1 MiB at a time at most.
+pub(crate) struct McapStream {
+    path: PathBuf,
+    reader: Box<dyn ReadSeek>,
+    mcap: mcap::sans_io::MessageReader,
+    fed: u64,
+    header_only: bool,
+    topics: HashMap<u16, (Arc<str>, Option<Serialization>)>,
+}
+
+impl McapStream {
+    pub(crate) fn open(path: &Path, bytes: &Bytes, header_only: bool) -> Result<Self, Fault> {
+        let (reader, len) = bytes.open(path).map_err(|error| Fault { error, at_byte: None })?;
+        // A corrupt record or chunk length must not become an allocation of that size: cap records at 64× the
+        // file (compressed chunks of point clouds shrink 2–4×), within [1 MiB, 1 GiB], and check chunk CRCs
+        // before decompressing.
+        let limit = usize::try_from(len.saturating_mul(64)).unwrap_or(usize::MAX).clamp(1 << 20, 1 << 30);
+        let options = mcap::sans_io::LinearReaderOptions::default()
+            .with_record_length_limit(limit)
+            .with_prevalidate_chunk_crcs(true);
+        Ok(Self {
+            path: path.to_path_buf(),
+            reader,
+            mcap: mcap::sans_io::MessageReader::new_with_options(options),
+            fed: 0,
+            header_only,
+            topics: HashMap::new(),
+        })
+    }
+}
+
+impl MessageStream for McapStream {
+    fn next_message(&mut self) -> Result<Option<RawMessage>, Fault> {
+        use mcap::sans_io::message_reader::MessageReadEvent;
+        loop {
+            let event = match self.mcap.next_event() {
+                None => return Ok(None),
+                Some(Err(e)) => {
+                    let error = PointCloudError::Mcap { path: self.path.clone(), message: e.to_string() };
+                    return Err(Fault { error, at_byte: Some(self.fed) });
+                }
+                Some(Ok(event)) => event,
+            };
+            match event {
+                MessageReadEvent::ReadRequest(need) => {
+                    let buf = self.mcap.insert(need.clamp(1, 1 << 20));
+                    let n = self.reader.read(buf).map_err(|e| Fault {
+                        error: PointCloudError::io(&self.path, e),
+                        at_byte: Some(self.fed),
+                    })?;
+                    self.mcap.notify_read(n);
+                    self.fed += n as u64;
+                }
+                MessageReadEvent::Message(message) => {
+                    let channel = &message.channel;
+                    let (topic, cloud) = self
+                        .topics
+                        .entry(channel.id)
+                        .or_insert_with(|| {
+                            let schema = channel.schema.as_ref().map(|s| s.name.as_str());
+                            let cloud = match (schema, channel.message_encoding.as_str()) {
+                                (Some(POINT_CLOUD2), "cdr") => Some(Serialization::Cdr),
+                                (Some(ROS1_POINT_CLOUD2), "ros1") => Some(Serialization::Ros1),
+                                _ => None,
+                            };
+                            (channel.topic.as_str().into(), cloud)
+                        })
+                        .clone();
+                    let mut data = message.data.into_owned();
+                    if self.header_only {
+                        data.truncate(HEADER_BYTES);
+                    }
+                    return Ok(Some(RawMessage { topic, cloud, log_time_ns: message.log_time, data }));
+                }
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// ROS 2 SQLite
+
+/// Rows read per query.
+const SQLITE_BATCH: usize = 8;
+
+/// A rosbag2 SQLite file (`.db3`): its `messages` table in insertion order, a few rows per query.
+pub(crate) struct SqliteStream {
+    path: PathBuf,
+    db: rusqlite::Connection,
+    header_only: bool,
+    topics: HashMap<i64, (Arc<str>, Option<Serialization>)>,
+    last_id: i64,
+    pending: VecDeque<RawMessage>,
+    done: bool,
+}
+
+impl SqliteStream {
+    pub(crate) fn open(path: &Path, header_only: bool) -> Result<Self, Fault> {
+        let fault = |e: rusqlite::Error| Fault {
+            error: PointCloudError::Sqlite { path: path.to_path_buf(), message: e.to_string() },
+            at_byte: None,
+        };
+        if !path.is_file() {
+            let e = std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+            return Err(Fault { error: PointCloudError::io(path, e), at_byte: None });
+        }
+        let flags = rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX;
+        let db = rusqlite::Connection::open_with_flags(path, flags).map_err(fault)?;
+        let mut topics = HashMap::new();
+        {
+            let mut q =
+                db.prepare("SELECT id, name, type, serialization_format FROM topics").map_err(fault)?;
+            let rows = q
+                .query_map([], |r| {
+                    Ok((
+                        r.get::<_, i64>(0)?,
+                        r.get::<_, String>(1)?,
+                        r.get::<_, String>(2)?,
+                        r.get::<_, String>(3)?,
+                    ))
+                })
+                .map_err(fault)?;
+            for row in rows {
+                let (id, name, ty, format) = row.map_err(fault)?;
+                let cloud = (ty == POINT_CLOUD2 && format == "cdr").then_some(Serialization::Cdr);
+                topics.insert(id, (Arc::<str>::from(name.as_str()), cloud));
+            }
+        }
+        Ok(Self {
+            path: path.to_path_buf(),
+            db,
+            header_only,
+            topics,
+            last_id: i64::MIN,
+            pending: VecDeque::new(),
+            done: false,
+        })
+    }
+
+    fn batch(&mut self) -> Result<(), rusqlite::Error> {
+        let sql = if self.header_only {
+            "SELECT id, topic_id, timestamp, substr(data, 1, 64) FROM messages WHERE id > ?1 ORDER BY id LIMIT ?2"
+        } else {
+            "SELECT id, topic_id, timestamp, data FROM messages WHERE id > ?1 ORDER BY id LIMIT ?2"
+        };
+        let mut q = self.db.prepare_cached(sql)?;
+        let mut rows = q.query(rusqlite::params![self.last_id, SQLITE_BATCH as i64])?;
+        let mut got = 0;
+        while let Some(row) = rows.next()? {
+            got += 1;
+            let id: i64 = row.get(0)?;
+            let topic_id: i64 = row.get(1)?;
+            let stamp: i64 = row.get(2)?;
+            let data: Vec<u8> = row.get(3)?;
+            self.last_id = id;
+            let (topic, cloud) = self
+                .topics
+                .get(&topic_id)
+                .cloned()
+                .unwrap_or_else(|| (format!("topic #{topic_id}").into(), None));
+            self.pending.push_back(RawMessage { topic, cloud, log_time_ns: stamp.max(0) as u64, data });
+        }
+        self.done = got < SQLITE_BATCH;
+        Ok(())
+    }
+}
+
+impl MessageStream for SqliteStream {
+    fn next_message(&mut self) -> Result<Option<RawMessage>, Fault> {
+        if self.pending.is_empty() && !self.done {
+            let after = self.last_id;
+            self.batch().map_err(|e| Fault {
+                error: PointCloudError::Sqlite {
+                    path: self.path.clone(),
+                    message: if after == i64::MIN {
+                        e.to_string()
+                    } else {
+                        format!("{e} (reading the messages after row {after})")
+                    },
+                },
+                at_byte: None,
+            })?;
+        }
+        Ok(self.pending.pop_front())
+    }
+}

@@ -8,6 +8,8 @@
 //!   clone. Only the CPU libraries and the two small CUDA runtime libraries `libtorch_cpu` links against are
 //!   installed (1.3 GB instead of 5 GB). A user who already has a libtorch points `LIBTORCH` at it and nothing is
 //!   downloaded.
+//! * For the interop tests, `plyfile` and numpy (pip `--target`, 40 MB, into the same cache), whose folder
+//!   `cargo xtask env` exports as `LODO_INTEROP_PYTHONPATH`: the tests read lodo's maps with the tool users do.
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
@@ -25,6 +27,11 @@ const TORCH_VERSION: &str = "2.15.0";
 const PIP_PACKAGES: [&str; 3] =
     ["torch==2.15.0", "nvidia-cuda-runtime==13.2.86", "nvidia-cuda-cupti==13.2.86"];
 const COMPLETE_MARKER: &str = ".lodo-complete";
+/// Python packages the interop tests read lodo's output with (`plyfile` reads the maps `lodo odometry
+/// --map-out` writes), installed with `pip --target` into the cache once per machine; its dependency numpy too.
+const INTEROP_PIP_PACKAGES: [&str; 2] = ["plyfile==1.1.5", "numpy==2.4.6"];
+/// Where the tests find them: exported by `cargo xtask env`, set by every command xtask runs.
+pub const INTEROP_PYTHONPATH_VAR: &str = "LODO_INTEROP_PYTHONPATH";
 
 /// The environment every cargo and lodo command needs once setup has run.
 pub struct Env {
@@ -32,6 +39,8 @@ pub struct Env {
     pub libtorch: PathBuf,
     /// Folders with shared libraries needed at run time (libtorch's `lib/`, the CUDA runtime stubs).
     pub library_path: Vec<PathBuf>,
+    /// The folder of the interop tests' Python packages ([`INTEROP_PIP_PACKAGES`]), for `PYTHONPATH`.
+    pub interop_pythonpath: Option<PathBuf>,
 }
 
 impl Env {
@@ -53,11 +62,15 @@ impl Env {
 
     /// `export` lines for `eval "$(cargo xtask env)"`.
     pub fn shell_exports(&self) -> String {
-        format!(
+        let mut exports = format!(
             "export LIBTORCH='{}'\nexport LIBTORCH_BYPASS_VERSION_CHECK=1\nexport LD_LIBRARY_PATH='{}'\n",
             self.libtorch.display(),
             self.ld_library_path().to_string_lossy()
-        )
+        );
+        if let Some(p) = &self.interop_pythonpath {
+            exports += &format!("export {INTEROP_PYTHONPATH_VAR}='{}'\n", p.display());
+        }
+        exports
     }
 
     /// A command with this environment applied.
@@ -68,6 +81,9 @@ impl Env {
             .env_remove("LIBTORCH_USE_PYTORCH")
             .env("LD_LIBRARY_PATH", self.ld_library_path())
             .current_dir(crate::workspace_root());
+        if let Some(p) = &self.interop_pythonpath {
+            cmd.env(INTEROP_PYTHONPATH_VAR, p);
+        }
         cmd
     }
 
@@ -99,7 +115,8 @@ pub fn setup_quiet() -> Result<Env> {
 
 fn setup_with(verbose: bool) -> Result<Env> {
     ensure_debian_packages(verbose)?;
-    let env = ensure_libtorch(verbose)?;
+    let mut env = ensure_libtorch(verbose)?;
+    env.interop_pythonpath = Some(ensure_interop_python(verbose)?);
     if verbose {
         eprintln!("xtask: setup complete (libtorch at {})", env.libtorch.display());
     }
@@ -194,7 +211,7 @@ fn ensure_libtorch(verbose: bool) -> Result<Env> {
         if verbose {
             eprintln!("xtask: using LIBTORCH={}", user.display());
         }
-        return Ok(Env { library_path: vec![user.join("lib")], libtorch: user });
+        return Ok(Env { library_path: vec![user.join("lib")], libtorch: user, interop_pythonpath: None });
     }
     let cache = cache_dir()?;
     let install = cache.join(format!("torch-{TORCH_VERSION}"));
@@ -251,7 +268,49 @@ fn env_for_install(install: &Path) -> Env {
         dirs.sort();
         library_path.extend(dirs);
     }
-    Env { libtorch, library_path }
+    Env { libtorch, library_path, interop_pythonpath: None }
+}
+
+/// The interop tests' Python packages in the cache (installed once: a temporary folder, renamed when complete).
+fn ensure_interop_python(verbose: bool) -> Result<PathBuf> {
+    let cache = cache_dir()?;
+    let tag = INTEROP_PIP_PACKAGES.join("-").replace("==", "-");
+    let install = cache.join(format!("py-interop-{tag}"));
+    if install.join(COMPLETE_MARKER).is_file() {
+        return Ok(install);
+    }
+    let partial = cache.join(format!("py-interop-{tag}.partial"));
+    if partial.exists() {
+        std::fs::remove_dir_all(&partial).with_context(|| format!("removing {}", partial.display()))?;
+    }
+    std::fs::create_dir_all(&cache).with_context(|| format!("creating cache folder {}", cache.display()))?;
+    if verbose {
+        eprintln!(
+            "xtask: installing {} (pip) into {} for the interop tests",
+            INTEROP_PIP_PACKAGES.join(" "),
+            install.display()
+        );
+    }
+    let python = find_python()?;
+    run_checked(
+        Command::new(&python)
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "--quiet",
+                "--disable-pip-version-check",
+                "--root-user-action=ignore",
+                "--target",
+            ])
+            .arg(&partial)
+            .args(INTEROP_PIP_PACKAGES),
+    )
+    .context("installing the interop tests' Python packages with pip")?;
+    std::fs::write(partial.join(COMPLETE_MARKER), INTEROP_PIP_PACKAGES.join("\n") + "\n")?;
+    std::fs::rename(&partial, &install)
+        .with_context(|| format!("renaming {} to {}", partial.display(), install.display()))?;
+    Ok(install)
 }
 
 pub(crate) fn find_python() -> Result<PathBuf> {

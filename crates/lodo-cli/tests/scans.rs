@@ -158,3 +158,51 @@ fn scans_argument_mistakes_are_refused() {
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(!run.status.success() && stderr.contains("needs a KITTI dataset"), "{stderr}");
 }
+
+/// `--map-out`: the map of the two fixture scans as PLY and PCD, read back by lodo and by the `plyfile` package
+/// (installed by `cargo xtask setup` into the cache; `LODO_INTEROP_PYTHONPATH`, exported by `cargo xtask env`).
+#[test]
+fn the_map_reads_back_in_lodo_and_in_plyfile() {
+    let dir = tempfile::tempdir().unwrap();
+    let scans = fixtures().join("bin");
+    let mut counts = Vec::new();
+    for name in ["map.ply", "map.pcd"] {
+        let map = dir.path().join(name);
+        let stdout = odometry(
+            &scans,
+            &dir.path().join("t.txt"),
+            &["--map-out", map.to_str().unwrap(), "--map-voxel-m", "0.5"],
+        );
+        assert!(stdout.contains("map: ") && stdout.contains("LiDAR frame of scan 0"), "{stdout}");
+        let cloud = lodo_pointcloud::read_file(&map).unwrap();
+        // Two scans of every 16th point, one point per 0.5 m voxel: fewer than the scans', more than a few.
+        let first = lodo_pointcloud::read_file(&scans.join("000000.bin")).unwrap();
+        assert!(cloud.len() > 1000 && cloud.len() < 2 * first.len(), "{} map points", cloud.len());
+        // In the frame of scan 0: its points' extent.
+        let mean_x = |c: &[[f32; 4]]| c.iter().map(|p| f64::from(p[0])).sum::<f64>() / c.len() as f64;
+        assert!((mean_x(&cloud.points) - mean_x(&first.points)).abs() < 2.0);
+        counts.push(cloud.len());
+    }
+    assert_eq!(counts[0], counts[1], "the same map in both formats");
+    let pythonpath = std::env::var("LODO_INTEROP_PYTHONPATH")
+        .expect("LODO_INTEROP_PYTHONPATH is not set: run the tests with `cargo xtask test`, or eval \"$(cargo xtask env)\" first");
+    let script = "import sys, plyfile\nv = plyfile.PlyData.read(sys.argv[1])['vertex']\n\
+                  print(len(v), ' '.join(p.name for p in v.properties))";
+    let run = Command::new("python3")
+        .args(["-c", script])
+        .arg(dir.path().join("map.ply"))
+        .env("PYTHONPATH", pythonpath)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "plyfile: {}", String::from_utf8_lossy(&run.stderr));
+    assert_eq!(String::from_utf8_lossy(&run.stdout).trim(), format!("{} x y z intensity", counts[0]));
+    let run = Command::new(env!("CARGO_BIN_EXE_lodo"))
+        .args(["odometry", "--method", "icp-po2pl", "--scans"])
+        .arg(&scans)
+        .arg("--out")
+        .arg(dir.path().join("t.txt"))
+        .args(["--map-out", dir.path().join("map.xyz").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!run.status.success() && String::from_utf8_lossy(&run.stderr).contains(".ply or .pcd"));
+}

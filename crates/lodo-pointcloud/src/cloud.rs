@@ -63,7 +63,9 @@ impl Builder {
         Self { cloud: Cloud { points: Vec::with_capacity(n), ..Cloud::default() } }
     }
     pub(crate) fn push(&mut self, p: [f64; 4]) {
-        let p = p.map(|v| v as f32);
+        self.push_f32(p.map(|v| v as f32));
+    }
+    pub(crate) fn push_f32(&mut self, p: [f32; 4]) {
         if p.iter().all(|v| v.is_finite()) {
             self.cloud.points.push(p);
         } else {

@@ -165,6 +165,14 @@ pub enum PointCloudError {
         /// The path.
         path: PathBuf,
     },
+    /// A cloud that cannot be written to this path (its extension names no format lodo writes).
+    #[error("{path}: {message}")]
+    Unwritable {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
     /// A frame index past the end of the source.
     #[error("{path}: frame {index} requested, but it has {len} clouds")]
     OutOfRange {

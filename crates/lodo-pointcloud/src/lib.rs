@@ -40,14 +40,17 @@
 //! # Ok(()) }
 //! ```
 //!
+//! [`write_cloud`] writes a cloud (a map) as binary PLY or PCD, atomically.
+//!
 //! Architecture invariant: depends on `lodo-kitti` only among lodo crates (its `.bin` reader), on neither OpenCV
-//! nor libtorch; it reads point clouds and nothing else (no poses, no calibration, no trajectories).
+//! nor libtorch; it reads and writes point clouds and nothing else (no poses, no calibration, no trajectories).
 
 pub mod bag;
 mod cloud;
 mod error;
 mod pcd;
 mod ply;
+mod write;
 
 use std::path::{Path, PathBuf};
 
@@ -56,6 +59,7 @@ pub use cloud::{Cloud, INTENSITY_NAMES};
 pub use error::PointCloudError;
 pub use pcd::{parse_pcd, read_pcd};
 pub use ply::{parse_ply, read_ply};
+pub use write::write_cloud;
 
 /// Result alias for this crate.
 pub type Result<T, E = PointCloudError> = std::result::Result<T, E>;

@@ -5,6 +5,7 @@ pub mod dataset;
 pub mod eval;
 pub mod floor;
 pub mod inspect;
+pub mod map;
 pub mod odometry;
 pub mod preprocess;
 pub mod scans;

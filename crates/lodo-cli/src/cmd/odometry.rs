@@ -57,6 +57,14 @@ pub struct Args {
     /// Output trajectory (`--format`; camera frame of frame 0 for a KITTI sequence, else LiDAR frame of frame 0).
     #[arg(long)]
     out: PathBuf,
+    /// Also write the map: every scan at its estimated pose, in the LiDAR frame of the first scan,
+    /// voxel-downsampled (`--map-voxel-m`), as binary `.ply` or `.pcd` (x y z intensity, float32; Open3D,
+    /// CloudCompare, PCL and plyfile read both). Points beyond 80 m are left out.
+    #[arg(long)]
+    map_out: Option<PathBuf>,
+    /// Voxel edge of `--map-out`, metres (one point per voxel: the centroid of the points in it).
+    #[arg(long, default_value_t = 0.2, requires = "map_out")]
+    map_voxel_m: f64,
     /// A trained model run folder (network methods only; a `lodo train` output). Default: the model shipped in
     /// `models/lodonet-sim`, trained on simulated data only (its MODEL_CARD.md has its figures).
     #[arg(long)]
@@ -458,12 +466,27 @@ pub fn run(args: Args) -> Result<()> {
     // Each scan is read on a thread of its own while the one before is estimated.
     let mut recovered = 0usize;
     let mut warned: Vec<&str> = Vec::new();
+    if !(args.map_voxel_m.is_finite() && args.map_voxel_m > 0.0) {
+        anyhow::bail!("--map-voxel-m must be a positive number of metres, not {}", args.map_voxel_m);
+    }
+    if let Some(path) = &args.map_out
+        && !matches!(
+            lodo_pointcloud::FileFormat::from_path(path),
+            Some(lodo_pointcloud::FileFormat::Ply | lodo_pointcloud::FileFormat::Pcd)
+        )
+    {
+        anyhow::bail!("--map-out {}: write the map as .ply or .pcd", path.display());
+    }
+    let mut map = args.map_out.as_ref().map(|_| super::map::MapBuilder::new(args.map_voxel_m));
     let read_s = seq.for_each_read_ahead(&kept, |i, scan| {
         let t1 = Instant::now();
         let stamp_s = stamps_s.map_or(kept[i] as f64 * DEFAULT_PERIOD_S, |s| s[i]);
         let step = odometry.push(&scan.points, stamp_s).with_context(|| format!("frame {i}"))?;
         estimate_s += t1.elapsed().as_secs_f64();
         bar.inc(1);
+        if let Some(map) = &mut map {
+            map.add(&scan.points, &step.world_from_lidar);
+        }
         let Some(motion) = step.next_from_prev else { return Ok(()) };
         degenerate += usize::from(step.degenerate);
         recovered += usize::from(step.recovered);
@@ -505,6 +528,17 @@ pub fn run(args: Args) -> Result<()> {
     let wall_s = started.elapsed().as_secs_f64();
     let (out_poses, frame) = seq.output_poses(&world_from_lidar);
     let note = write_trajectory(&args.out, args.format, &out_poses, kept_stamps_s.as_deref())?;
+    let map_summary = match (&map, &args.map_out) {
+        (Some(map), Some(path)) => {
+            let n = map.write(path).with_context(|| format!("writing the map {}", path.display()))?;
+            Some(format!(
+                "  map: {} ({n} points, one per {} m voxel, LiDAR frame of scan 0)",
+                path.display(),
+                args.map_voxel_m
+            ))
+        }
+        _ => None,
+    };
 
     let pairs = frames.saturating_sub(1);
     println!(
@@ -560,6 +594,9 @@ pub fn run(args: Args) -> Result<()> {
         println!("  warning: {warning}");
     }
     println!("  trajectory: {} ({:?} format, {frame})", args.out.display(), args.format);
+    if let Some(line) = map_summary {
+        println!("{line}");
+    }
     if let Some(note) = note {
         println!("  note: {note}");
     }

@@ -191,6 +191,23 @@ pub fn decode_point_cloud2_as(
         }
     };
     let mut out = Builder::with_capacity(points);
+    // The common layout — little-endian float32 coordinates and intensity — read without conversions.
+    let is_f32 = |k: usize| fields[k].datatype == 7;
+    if !big_endian && xyz.iter().all(|&k| is_f32(k)) && intensity.is_none_or(is_f32) {
+        let [ox, oy, oz] = xyz.map(|k| fields[k].offset);
+        let oi = intensity.map(|k| fields[k].offset);
+        let f32_at =
+            |point: &[u8], o: usize| f32::from_le_bytes(point[o..o + 4].try_into().unwrap_or([0; 4]));
+        for row in 0..height {
+            for col in 0..width {
+                let start = row * row_step + col * point_step;
+                let point = &payload[start..start + point_step];
+                let i = oi.map_or(0.0, |o| f32_at(point, o));
+                out.push_f32([f32_at(point, ox), f32_at(point, oy), f32_at(point, oz), i]);
+            }
+        }
+        return out.finish(path, &at);
+    }
     for row in 0..height {
         for col in 0..width {
             let start = row * row_step + col * point_step;

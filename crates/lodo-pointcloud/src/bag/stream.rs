@@ -65,7 +65,7 @@ impl Bytes {
             Self::File(path) => {
                 let file = std::fs::File::open(path).map_err(|e| PointCloudError::io(name, e))?;
                 let len = file.metadata().map_err(|e| PointCloudError::io(name, e))?.len();
-                Ok((Box::new(BufReader::with_capacity(1 << 20, file)), len))
+                Ok((Box::new(BufReader::with_capacity(64 << 10, file)), len))
             }
             Self::Memory(bytes) => {
                 Ok((Box::new(std::io::Cursor::new(Arc::clone(bytes))), bytes.len() as u64))
@@ -132,6 +132,9 @@ pub(crate) struct Ros1Stream {
     pending: VecDeque<RawMessage>,
     /// The fault to report once the messages of a chunk cut short are out.
     cut: Option<Fault>,
+    /// Buffers of the last chunk read, compressed and not (reused: a chunk is often one 2 MB scan).
+    packed: Vec<u8>,
+    body: Vec<u8>,
 }
 
 impl Ros1Stream {
@@ -158,6 +161,8 @@ impl Ros1Stream {
             connections: HashMap::new(),
             pending: VecDeque::new(),
             cut: None,
+            packed: Vec::new(),
+            body: Vec::new(),
         })
     }
 
@@ -167,18 +172,64 @@ impl Ros1Stream {
 
     /// Read `n` bytes at the current position of a record that started at `at`.
     fn take(&mut self, n: u64, at: u64, what: &str) -> Result<Vec<u8>, Fault> {
+        let mut buf = Vec::new();
+        self.take_into(n, at, what, &mut buf)?;
+        Ok(buf)
+    }
+
+    /// [`Self::take`] into `buf` (its allocation reused).
+    fn take_into(&mut self, n: u64, at: u64, what: &str, buf: &mut Vec<u8>) -> Result<(), Fault> {
         if n > self.len.saturating_sub(self.pos) {
             return Err(self.fault(
                 at,
                 format!("the file ends in the middle of a record ({what} of {n} bytes at byte {})", self.pos),
             ));
         }
-        let mut buf = vec![0u8; n as usize];
+        buf.resize(n as usize, 0);
         self.reader
-            .read_exact(&mut buf)
+            .read_exact(buf)
             .map_err(|e| Fault { error: PointCloudError::io(&self.path, e), at_byte: Some(at) })?;
         self.pos += n;
-        Ok(buf)
+        Ok(())
+    }
+
+    /// Skip `n` bytes of a record that started at `at`.
+    fn skip(&mut self, n: u64, at: u64) -> Result<(), Fault> {
+        let step = i64::try_from(n).map_err(|_| self.fault(at, format!("a record of {n} bytes")))?;
+        self.reader
+            .seek_relative(step)
+            .map_err(|e| Fault { error: PointCloudError::io(&self.path, e), at_byte: Some(at) })?;
+        self.pos += n;
+        Ok(())
+    }
+
+    /// The records of an uncompressed chunk of `len` bytes, whole within the file, reading only the start of
+    /// each message (a header-only stream needs no more).
+    fn chunk_headers(&mut self, at: u64, len: u64) -> Result<(), Fault> {
+        let end = self.pos + len;
+        let mut log = VecDeque::new();
+        while self.pos < end {
+            let short = |s: &Self| s.fault(at, "a record inside a chunk runs past the chunk's end".into());
+            if end - self.pos < 4 {
+                return Err(short(self));
+            }
+            let h = u64::from(self.length(at, "a record header length")?);
+            if h + 4 > end - self.pos {
+                return Err(short(self));
+            }
+            let header = self.take(h, at, "a record header")?;
+            let d = u64::from(self.length(at, "a record data length")?);
+            if d > end - self.pos {
+                return Err(short(self));
+            }
+            let op = ros1_fields(&header).ok().and_then(|f| field(&f, "op").and_then(|o| o.first().copied()));
+            let keep = if op == Some(OP_CONNECTION) { d } else { d.min(HEADER_BYTES as u64) };
+            let data = self.take(keep, at, "a record")?;
+            self.skip(d - keep, at)?;
+            self.record(&header, &data, at, &mut log)?;
+        }
+        self.pending.extend(log);
+        Ok(())
     }
 
     fn length(&mut self, at: u64, what: &str) -> Result<u32, Fault> {
@@ -302,9 +353,29 @@ impl MessageStream for Ros1Stream {
                     self.cut = Some(self.fault(at, cut));
                     continue;
                 }
-                let packed = self.take(u64::from(data_len), at, "a chunk")?;
-                let body = decompress(&compression, packed, size).map_err(|m| self.fault(at, m))?;
-                self.chunk(&body, at)?;
+                if self.header_only && compression == b"none" {
+                    self.chunk_headers(at, u64::from(data_len))?;
+                    continue;
+                }
+                let mut packed = std::mem::take(&mut self.packed);
+                let mut body = std::mem::take(&mut self.body);
+                self.take_into(u64::from(data_len), at, "a chunk", &mut packed)?;
+                let read = if compression == b"none" {
+                    // The records as they are in the file: no copy.
+                    if packed.len() != size as usize {
+                        let m = format!(
+                            "an uncompressed chunk of {} bytes, its header says {size}",
+                            packed.len()
+                        );
+                        return Err(self.fault(at, m));
+                    }
+                    self.chunk(&packed, at)
+                } else {
+                    decompress(&compression, &packed, size, &mut body).map_err(|m| self.fault(at, m))?;
+                    self.chunk(&body, at)
+                };
+                (self.packed, self.body) = (packed, body);
+                read?;
             } else if op == Some(OP_MSG_DATA) || op == Some(OP_CONNECTION) {
                 let data = self.take(u64::from(data_len), at, "the data")?;
                 let mut log = VecDeque::new();
@@ -361,18 +432,18 @@ fn decompress_prefix(compression: &[u8], packed: &[u8]) -> Vec<u8> {
     out
 }
 
-/// A ROS 1 chunk's records: `none`, `bz2` or `lz4` (the LZ4 frame format of `roslz4`), `size` bytes.
-fn decompress(compression: &[u8], packed: Vec<u8>, size: u32) -> Result<Vec<u8>, String> {
+/// A ROS 1 chunk's records, `size` bytes, into `out`: `none`, `bz2` or `lz4` (the LZ4 frame format of
+/// `roslz4`).
+fn decompress(compression: &[u8], packed: &[u8], size: u32, out: &mut Vec<u8>) -> Result<(), String> {
     let size = size as usize;
-    let unpack = |r: &mut dyn Read| -> Result<Vec<u8>, String> {
-        let mut out = Vec::with_capacity(size);
-        r.take(size as u64 + 1)
-            .read_to_end(&mut out)
-            .map_err(|e| format!("a chunk does not decompress: {e}"))?;
+    out.clear();
+    let mut unpack = |r: &mut dyn Read| -> Result<(), String> {
+        out.reserve(size);
+        r.take(size as u64 + 1).read_to_end(out).map_err(|e| format!("a chunk does not decompress: {e}"))?;
         if out.len() != size {
             return Err(format!("a chunk decompresses to {} bytes, its header says {size}", out.len()));
         }
-        Ok(out)
+        Ok(())
     };
     match compression {
         b"none" => {
@@ -382,11 +453,12 @@ fn decompress(compression: &[u8], packed: Vec<u8>, size: u32) -> Result<Vec<u8>,
                     packed.len()
                 ));
             }
-            Ok(packed)
+            out.extend_from_slice(packed);
+            Ok(())
         }
-        b"bz2" => unpack(&mut bzip2::read::BzDecoder::new(packed.as_slice())),
+        b"bz2" => unpack(&mut bzip2::read::BzDecoder::new(packed)),
         b"lz4" => {
-            let mut d = lz4::Decoder::new(packed.as_slice()).map_err(|e| format!("an lz4 chunk: {e}"))?;
+            let mut d = lz4::Decoder::new(packed).map_err(|e| format!("an lz4 chunk: {e}"))?;
             unpack(&mut d)
         }
         other => Err(format!(
@@ -399,7 +471,7 @@ fn decompress(compression: &[u8], packed: Vec<u8>, size: u32) -> Result<Vec<u8>,
 // ---------------------------------------------------------------------------------------------------------
 // MCAP
 
-/// An MCAP file through the `mcap` crate's sans-io message reader, fed from the file 1 MiB at a time at most.
+/// An MCAP file through the `mcap` crate's sans-io message reader, fed from the file as much as it asks for (up to 16 MiB).
 pub(crate) struct McapStream {
     path: PathBuf,
     reader: Box<dyn ReadSeek>,
@@ -444,7 +516,7 @@ impl MessageStream for McapStream {
             };
             match event {
                 MessageReadEvent::ReadRequest(need) => {
-                    let buf = self.mcap.insert(need.clamp(1, 1 << 20));
+                    let buf = self.mcap.insert(need.clamp(1, 16 << 20));
                     let n = self.reader.read(buf).map_err(|e| Fault {
                         error: PointCloudError::io(&self.path, e),
                         at_byte: Some(self.fed),
@@ -539,29 +611,36 @@ impl SqliteStream {
     }
 
     fn batch(&mut self) -> Result<(), rusqlite::Error> {
-        let sql = if self.header_only {
-            "SELECT id, topic_id, timestamp, substr(data, 1, 64) FROM messages WHERE id > ?1 ORDER BY id LIMIT ?2"
-        } else {
-            "SELECT id, topic_id, timestamp, data FROM messages WHERE id > ?1 ORDER BY id LIMIT ?2"
-        };
-        let mut q = self.db.prepare_cached(sql)?;
-        let mut rows = q.query(rusqlite::params![self.last_id, SQLITE_BATCH as i64])?;
-        let mut got = 0;
-        while let Some(row) = rows.next()? {
-            got += 1;
-            let id: i64 = row.get(0)?;
-            let topic_id: i64 = row.get(1)?;
-            let stamp: i64 = row.get(2)?;
-            let data: Vec<u8> = row.get(3)?;
+        // A header-only stream reads the start of each point cloud through SQLite's incremental blob I/O: a
+        // query's `substr(data, …)` would load the whole blob.
+        // Point clouds are read through SQLite's incremental blob I/O, straight into the message's buffer (a
+        // header-only stream: only their start); other messages' data is not needed.
+        let sql = "SELECT id, topic_id, timestamp FROM messages WHERE id > ?1 ORDER BY id LIMIT ?2";
+        let mut rows_read = Vec::with_capacity(SQLITE_BATCH);
+        {
+            let mut q = self.db.prepare_cached(sql)?;
+            let mut rows = q.query(rusqlite::params![self.last_id, SQLITE_BATCH as i64])?;
+            while let Some(row) = rows.next()? {
+                rows_read.push((row.get::<_, i64>(0)?, row.get::<_, i64>(1)?, row.get::<_, i64>(2)?));
+            }
+        }
+        self.done = rows_read.len() < SQLITE_BATCH;
+        for (id, topic_id, stamp) in rows_read {
             self.last_id = id;
             let (topic, cloud) = self
                 .topics
                 .get(&topic_id)
                 .cloned()
                 .unwrap_or_else(|| (format!("topic #{topic_id}").into(), None));
+            let mut data = Vec::new();
+            if cloud.is_some() {
+                let blob = self.db.blob_open(rusqlite::MAIN_DB, "messages", "data", id, true)?;
+                let want = if self.header_only { HEADER_BYTES.min(blob.len()) } else { blob.len() };
+                data.resize(want, 0);
+                blob.read_at_exact(&mut data, 0)?;
+            }
             self.pending.push_back(RawMessage { topic, cloud, log_time_ns: stamp.max(0) as u64, data });
         }
-        self.done = got < SQLITE_BATCH;
         Ok(())
     }
 }

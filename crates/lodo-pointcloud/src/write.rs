@@ -1,0 +1,119 @@
+//! Writing a cloud: binary PLY (`ply-rs-bw`) or binary PCD (`pcd-rs`), by the file's extension, with float32
+//! `x y z intensity` per point, the format Open3D, CloudCompare, PCL and plyfile read. The file is written under
+//! a temporary name beside the target and renamed when complete, so a failed write never leaves a file that
+//! looks whole.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use crate::{FileFormat, PointCloudError, Result};
+
+/// Write `points` (`[x, y, z, intensity]`) to `path`, as PLY (`.ply`) or PCD (`.pcd`), atomically.
+pub fn write_cloud(path: &Path, points: &[[f32; 4]]) -> Result<()> {
+    let format = match FileFormat::from_path(path) {
+        Some(f @ (FileFormat::Ply | FileFormat::Pcd)) => f,
+        _ => {
+            return Err(PointCloudError::Unwritable {
+                path: path.to_path_buf(),
+                message: "write a map as .ply or .pcd".into(),
+            });
+        }
+    };
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.partial"));
+    let written = match format {
+        FileFormat::Pcd => write_pcd(&tmp, points),
+        _ => write_ply(&tmp, points),
+    };
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e.renamed(&tmp, path));
+    }
+    std::fs::rename(&tmp, path).map_err(|e| PointCloudError::io(path, e))
+}
+
+fn write_ply(path: &Path, points: &[[f32; 4]]) -> Result<()> {
+    use ply_rs_bw::ply::{
+        Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyDef, PropertyType, ScalarType,
+    };
+    let bad = |message: String| PointCloudError::Ply { path: path.to_path_buf(), message };
+    let mut ply = Ply::<DefaultElement>::new();
+    ply.header.encoding = Encoding::BinaryLittleEndian;
+    ply.header.comments.push("written by lodo".into());
+    let mut vertex = ElementDef::new("vertex".into());
+    for name in ["x", "y", "z", "intensity"] {
+        vertex.properties.add(PropertyDef::new(name.into(), PropertyType::Scalar(ScalarType::Float)));
+    }
+    vertex.count = points.len();
+    ply.header.elements.add(vertex);
+    let rows = points
+        .iter()
+        .map(|p| {
+            let mut e = DefaultElement::new();
+            for (name, v) in ["x", "y", "z", "intensity"].iter().zip(p) {
+                e.insert((*name).into(), Property::Float(*v));
+            }
+            e
+        })
+        .collect();
+    ply.payload.insert("vertex".into(), rows);
+    let file = std::fs::File::create(path).map_err(|e| PointCloudError::io(path, e))?;
+    let mut out = std::io::BufWriter::new(file);
+    ply_rs_bw::writer::Writer::new().write_ply(&mut out, &mut ply).map_err(|e| bad(e.to_string()))?;
+    out.flush().map_err(|e| PointCloudError::io(path, e))
+}
+
+fn write_pcd(path: &Path, points: &[[f32; 4]]) -> Result<()> {
+    use pcd_rs::{DataKind, DynRecord, Field, Schema, ValueKind, WriterInit};
+    let bad = |e: pcd_rs::Error| PointCloudError::Pcd { path: path.to_path_buf(), message: e.to_string() };
+    let schema: Schema = ["x", "y", "z", "intensity"].into_iter().map(|n| (n, ValueKind::F32, 1)).collect();
+    let mut writer = WriterInit {
+        width: points.len() as u64,
+        height: 1,
+        viewpoint: Default::default(),
+        data_kind: DataKind::Binary,
+        schema: Some(schema),
+        version: None,
+    }
+    .create::<DynRecord, _>(path)
+    .map_err(bad)?;
+    for p in points {
+        writer.push(&DynRecord(p.iter().map(|&v| Field::F32(vec![v])).collect())).map_err(bad)?;
+    }
+    writer.finish().map_err(bad)
+}
+
+impl PointCloudError {
+    /// The same error naming `to` where it named the temporary file `from`.
+    fn renamed(self, from: &Path, to: &Path) -> Self {
+        let fix = |p: PathBuf| if p == from { to.to_path_buf() } else { p };
+        match self {
+            Self::Io { path, source } => Self::Io { path: fix(path), source },
+            Self::Ply { path, message } => Self::Ply { path: fix(path), message },
+            Self::Pcd { path, message } => Self::Pcd { path: fix(path), message },
+            other => other,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_map_written_as_ply_or_pcd_reads_back_the_same() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let points: Vec<[f32; 4]> =
+            (0..50).map(|i| [i as f32 * 0.5, -1.25, 3.0 + i as f32, 0.1 * i as f32]).collect();
+        for name in ["map.ply", "map.pcd"] {
+            let path = dir.path().join(name);
+            write_cloud(&path, &points).expect(name);
+            assert_eq!(crate::read_file(&path).expect(name).points, points, "{name}");
+            assert!(!dir.path().join(format!(".{name}.partial")).exists());
+        }
+        let err = write_cloud(&dir.path().join("map.bin"), &points).expect_err("not a map format");
+        assert!(err.to_string().contains("map.bin") && err.to_string().contains(".ply or .pcd"), "{err}");
+        let err = write_cloud(&dir.path().join("no/such/dir/map.ply"), &points).expect_err("no folder");
+        assert!(err.to_string().contains("map.ply"), "{err}");
+    }
+}

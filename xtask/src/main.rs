@@ -31,7 +31,7 @@ commands:
   setup                 install what lodo needs (Debian packages, libtorch in a per-machine cache); idempotent
   env                   print the shell exports a plain cargo user needs: eval \"$(cargo xtask env)\"
   test                  setup, then cargo fmt --check, cargo clippy -D warnings, cargo test --workspace,
-                        cargo doc with warnings denied, and readme --check
+                        cargo doc with warnings denied, readme --check and cargo publish --dry-run (packaging)
   readme [--check | --from FILE]
                         put the last demo's results table (out/demo/report/readme-results.md, or FILE) into
                         docs/results.md and README.md; --check: fail unless README.md's table is docs/results.md
@@ -136,6 +136,12 @@ fn test(rest: &[String]) -> Result<()> {
     eprintln!("xtask: RUSTDOCFLAGS=\"-D warnings\" cargo doc --workspace --no-deps");
     let mut cmd = env.cargo();
     cmd.args(["doc", "--workspace", "--no-deps"]).env("RUSTDOCFLAGS", "-D warnings");
+    setup::run_checked(&mut cmd)?;
+    // Every crate packages for crates.io: versions on the path dependencies, metadata, the shipped model inside
+    // the `lodo` package (no build of the packages: the workspace build above is the same code).
+    eprintln!("xtask: cargo publish --workspace --dry-run --no-verify --allow-dirty");
+    let mut cmd = env.cargo();
+    cmd.args(["publish", "--workspace", "--dry-run", "--no-verify", "--allow-dirty", "--quiet"]);
     setup::run_checked(&mut cmd)?;
     eprintln!("xtask: all checks passed");
     Ok(())

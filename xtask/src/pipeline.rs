@@ -169,7 +169,7 @@ impl DemoPlan {
 
 /// The methods the demo compares on the test sequence, as (report label, `lodo odometry --method`): every
 /// method, LodoNet twice — the model the demo trains in its own budget (`lodonet`, `lodonet-kabsch`) and the
-/// model shipped in `models/lodonet-sim` (`lodonet-shipped`, `lodonet-kabsch-shipped`: no `--model`) — and the
+/// model shipped in `crates/lodo/models/lodonet-sim` (`lodonet-shipped`, `lodonet-kabsch-shipped`: no `--model`) — and the
 /// sensorless constant-velocity baseline (`cv-prior`, the mean training motion) last.
 pub const DEMO_METHODS: [(&str, &str); 11] = [
     ("lodonet", "lodonet"),

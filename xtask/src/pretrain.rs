@@ -3,7 +3,7 @@
 //!
 //! Two stages, each resumable: `lodo corpus` (simulated worlds → MKP datasets in one streaming pass) and
 //! `lodo train` with the per-network stopping rule on validation worlds of their own seed. `--install` copies
-//! the run's `config.json`, `best.safetensors`, `best.json` and `losses.csv` into `models/lodonet-sim/`, the
+//! the run's `config.json`, `best.safetensors`, `best.json` and `losses.csv` into `crates/lodo/models/lodonet-sim/`, the
 //! model `lodo odometry --method lodonet` uses when no `--model` is given (the model card there says how it
 //! was made and what it measures). The defaults are the shipped model's recipe.
 
@@ -15,7 +15,7 @@ use crate::pipeline::build_lodo;
 use crate::setup;
 use crate::stages::StageRunner;
 
-/// The shipped model's recipe (docs/model.md, models/lodonet-sim/MODEL_CARD.md).
+/// The shipped model's recipe (docs/model.md, crates/lodo/models/lodonet-sim/MODEL_CARD.md).
 struct Recipe {
     worlds: u32,
     val_worlds: u32,
@@ -116,7 +116,7 @@ pub fn run(args: &[String]) -> Result<()> {
     stages.run("train", cmd)?;
 
     if install {
-        let dest = crate::workspace_root().join("models").join("lodonet-sim");
+        let dest = crate::workspace_root().join("crates/lodo/models/lodonet-sim");
         std::fs::create_dir_all(&dest).with_context(|| format!("creating {}", dest.display()))?;
         for name in MODEL_FILES {
             let (from, to) = (run_dir.join(name), dest.join(name));

@@ -110,7 +110,7 @@ pub fn snippet(
         md,
         "`cargo xtask demo{flags}` on {date}, commit {commit} ({}). Test drive: simulated, {frames} frames, \
          {drive}, in a world style no training sequence uses. `lodonet`: the model the demo trains on three \
-         simulated worlds; `-shipped`: the model in `models/lodonet-sim` (30 worlds); the peer ran in the same run.\n",
+         simulated worlds; `-shipped`: the model in `crates/lodo/models/lodonet-sim` (30 worlds); the peer ran in the same run.\n",
         crate::report::machine_description()
     )?;
     writeln!(

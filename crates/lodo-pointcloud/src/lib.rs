@@ -1,8 +1,8 @@
 //! Point clouds from anywhere, for lodo: one [`ScanSource`] over
 //!
-//! - a folder of scan files of one format, read in file-name order: KITTI `.bin` (float32 x, y, z, reflectance),
-//!   PCD (`.pcd`: `DATA ascii`, `binary` and `binary_compressed`, with the `pcd-rs` crate), or PLY (`.ply`: ASCII
-//!   and binary, with `ply-rs-bw`);
+//! - a folder of scan files of one format, read in natural order of their names ([`sort_scan_files`]): KITTI `.bin`
+//!   (float32 x, y, z, reflectance), PCD (`.pcd`: `DATA ascii`, `binary` and `binary_compressed`, with the `pcd-rs`
+//!   crate), or PLY (`.ply`: ASCII and binary, with `ply-rs-bw`);
 //! - a bag with `sensor_msgs/PointCloud2` messages, one topic (the one asked for, or the bag's only point-cloud
 //!   topic), streamed ([`bag`]): a ROS 1 `.bag`, a ROS 2 `.db3` (SQLite) or `.mcap` file, or a ROS 2 bag folder
 //!   (`metadata.yaml` and its split files). A bag cut short is read up to its last complete message.

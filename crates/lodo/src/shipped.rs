@@ -1,18 +1,18 @@
-//! The LodoNet model shipped in the repository (`models/lodonet-sim`, made by `cargo xtask pretrain --install`),
-//! embedded in this crate so that [`crate::Method::Lodonet`] and [`crate::Method::LodonetKabsch`] work without
-//! training and without knowing where the repository is ([`crate::ModelSource::Shipped`], the default). Its model
-//! card (`models/lodonet-sim/MODEL_CARD.md`) says how it was trained and what it measures: simulated HDL-64E data
-//! only.
+//! The LodoNet model shipped with this crate (`models/lodonet-sim` in its package, `crates/lodo/models/lodonet-sim`
+//! in the repository; made by `cargo xtask pretrain --install`), embedded so that [`crate::Method::Lodonet`] and
+//! [`crate::Method::LodonetKabsch`] work without training and without knowing where the repository is
+//! ([`crate::ModelSource::Shipped`], the default). Its model card (`models/lodonet-sim/MODEL_CARD.md`) says how it
+//! was trained and what it measures: simulated HDL-64E data only.
 
 use std::path::Path;
 
 /// Where the shipped model lives in the repository.
-pub const DIR: &str = "models/lodonet-sim";
-const CONFIG: &str = include_str!("../../../models/lodonet-sim/config.json");
-const WEIGHTS: &[u8] = include_bytes!("../../../models/lodonet-sim/best.safetensors");
+pub const DIR: &str = "crates/lodo/models/lodonet-sim";
+const CONFIG: &str = include_str!("../models/lodonet-sim/config.json");
+const WEIGHTS: &[u8] = include_bytes!("../models/lodonet-sim/best.safetensors");
 
 /// How the embedded files are named in errors.
-const ORIGIN: &str = "models/lodonet-sim (embedded in lodo)";
+const ORIGIN: &str = "crates/lodo/models/lodonet-sim (embedded in lodo)";
 
 /// The shipped model.
 pub fn load() -> lodo_model::Result<lodo_model::LodoNet> {

@@ -66,7 +66,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0.2, requires = "map_out")]
     map_voxel_m: f64,
     /// A trained model run folder (network methods only; a `lodo train` output). Default: the model shipped in
-    /// `models/lodonet-sim`, trained on simulated data only (its MODEL_CARD.md has its figures).
+    /// `crates/lodo/models/lodonet-sim`, trained on simulated data only (its MODEL_CARD.md has its figures).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Network methods only: take each pair's MKPs from this `lodo preprocess` cache (`DIR/XX.safetensors`, made with

@@ -14,6 +14,9 @@ pub struct Cloud {
     pub dropped_non_finite: usize,
     /// Acquisition time in seconds, where the format has one (bag messages); `None` for files.
     pub stamp_s: Option<f64>,
+    /// Per-point time, one per point of [`Self::points`], in seconds after the cloud's earliest point, where the
+    /// cloud has a time field ([`TIME_FIELDS`]); `None` otherwise. What `--deskew` undoes the motion with.
+    pub point_times_s: Option<Vec<f32>>,
 }
 
 impl Cloud {
@@ -30,6 +33,23 @@ impl Cloud {
 /// Names accepted for the intensity channel, in order of preference (PCL and ROS drivers say `intensity`, KITTI
 /// `reflectance`, some exporters `i`).
 pub const INTENSITY_NAMES: [&str; 3] = ["intensity", "reflectance", "i"];
+
+/// Names of per-point time fields, in order of preference, as LiDAR drivers write them: `time` (Velodyne's
+/// `velodyne_pointcloud`, float32 seconds from the scan's stamp), `t` (Ouster, uint32 nanoseconds from the scan's
+/// start), `timestamp` (Hesai, float64 seconds since the epoch), `offset_time` (Livox, uint32 nanoseconds from the
+/// frame's start). Units follow the type: an integer field is nanoseconds, a floating-point one seconds. Only
+/// differences between points matter: times are kept relative to the cloud's earliest point.
+pub const TIME_FIELDS: [&str; 4] = ["time", "t", "timestamp", "offset_time"];
+
+/// The per-point time field among `names` (usable ones only), by [`TIME_FIELDS`]'s preference.
+pub(crate) fn find_time_field<'a>(names: impl Iterator<Item = (&'a str, bool)> + Clone) -> Option<usize> {
+    TIME_FIELDS.iter().find_map(|want| names.clone().position(|(n, usable)| usable && n == *want))
+}
+
+/// Seconds per unit of a time field: nanoseconds for an integer type, seconds for a floating-point one.
+pub(crate) fn time_unit_s(is_integer: bool) -> f64 {
+    if is_integer { 1e-9 } else { 1.0 }
+}
 
 /// Position of `x`, `y`, `z` and (optionally) the intensity among field names; `usable` says whether a field
 /// can be read as a number (scalar of a numeric type).
@@ -56,14 +76,27 @@ pub(crate) fn find_fields<'a>(
 #[derive(Default)]
 pub(crate) struct Builder {
     cloud: Cloud,
+    /// Per-point times in seconds (absolute, before the earliest is subtracted), when the cloud has them.
+    times_s: Vec<f64>,
 }
 
 impl Builder {
     pub(crate) fn with_capacity(n: usize) -> Self {
-        Self { cloud: Cloud { points: Vec::with_capacity(n), ..Cloud::default() } }
+        Self { cloud: Cloud { points: Vec::with_capacity(n), ..Cloud::default() }, times_s: Vec::new() }
     }
     pub(crate) fn push(&mut self, p: [f64; 4]) {
         self.push_f32(p.map(|v| v as f32));
+    }
+    /// [`Self::push`] with the point's time in seconds: kept with the point (a point with a non-finite time is
+    /// dropped as a non-finite coordinate is).
+    pub(crate) fn push_timed(&mut self, p: [f64; 4], time_s: f64) {
+        let q = p.map(|v| v as f32);
+        if q.iter().all(|v| v.is_finite()) && time_s.is_finite() {
+            self.cloud.points.push(q);
+            self.times_s.push(time_s);
+        } else {
+            self.cloud.dropped_non_finite += 1;
+        }
     }
     pub(crate) fn push_f32(&mut self, p: [f32; 4]) {
         if p.iter().all(|v| v.is_finite()) {
@@ -73,7 +106,11 @@ impl Builder {
         }
     }
     /// The cloud, or [`PointCloudError::EmptyCloud`] when no finite point is left.
-    pub(crate) fn finish(self, path: &Path, at: &str) -> Result<Cloud> {
+    pub(crate) fn finish(mut self, path: &Path, at: &str) -> Result<Cloud> {
+        if !self.times_s.is_empty() && self.times_s.len() == self.cloud.points.len() {
+            let first = self.times_s.iter().copied().fold(f64::INFINITY, f64::min);
+            self.cloud.point_times_s = Some(self.times_s.iter().map(|t| (t - first) as f32).collect());
+        }
         if self.cloud.points.is_empty() {
             return Err(PointCloudError::EmptyCloud {
                 path: path.to_path_buf(),

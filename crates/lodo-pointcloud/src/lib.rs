@@ -9,7 +9,9 @@
 //!
 //! Every cloud comes out as [`Cloud`]: points `[x, y, z, intensity]` as `f32` in the sensor frame (intensity 0
 //! when the file has none; fields named `intensity`, `reflectance` or `i` are taken, unscaled), and the
-//! acquisition time in seconds where the format has one (bag messages: `header.stamp`; files: none).
+//! acquisition time in seconds where the format has one (bag messages: `header.stamp`; files: none), and each
+//! point's time where the cloud has a time field ([`TIME_FIELDS`]: Velodyne `time`, Ouster `t`, Hesai
+//! `timestamp`, Livox `offset_time`; PointCloud2, PCD and PLY).
 //!
 //! Bad input is a [`PointCloudError`] naming the file (and, in a bag, the topic and message; in a text file the
 //! line where the parser names it), never a panic: truncated or corrupt PCD / PLY, a corrupt bag, a bag without
@@ -55,11 +57,11 @@ mod write;
 use std::path::{Path, PathBuf};
 
 pub use bag::{Bag, BagFormat, Truncation, decode_point_cloud2};
-pub use cloud::{Cloud, INTENSITY_NAMES};
+pub use cloud::{Cloud, INTENSITY_NAMES, TIME_FIELDS};
 pub use error::PointCloudError;
 pub use pcd::{parse_pcd, read_pcd};
 pub use ply::{parse_ply, read_ply};
-pub use write::write_cloud;
+pub use write::{write_cloud, write_cloud_with_times};
 
 /// Result alias for this crate.
 pub type Result<T, E = PointCloudError> = std::result::Result<T, E>;
@@ -108,7 +110,7 @@ pub fn read_file(path: &Path) -> Result<Cloud> {
                     dropped_non_finite: scan.dropped_non_finite,
                 });
             }
-            Ok(Cloud { points: scan.points, dropped_non_finite: scan.dropped_non_finite, stamp_s: None })
+            Ok(Cloud { points: scan.points, dropped_non_finite: scan.dropped_non_finite, ..Cloud::default() })
         }
         Some(FileFormat::Pcd) => read_pcd(path),
         Some(FileFormat::Ply) => read_ply(path),

@@ -10,7 +10,7 @@ use std::path::Path;
 
 use pcd_rs::{DataKind, DynReader, Field, PcdMeta};
 
-use crate::cloud::{Builder, Cloud, find_fields};
+use crate::cloud::{Builder, Cloud, find_fields, find_time_field, time_unit_s};
 use crate::{PointCloudError, Result};
 
 /// Largest accepted size of one point record, bytes (PCL's richest point types are under 100 bytes).
@@ -34,7 +34,11 @@ pub fn parse_pcd(bytes: &[u8], path: &Path) -> Result<Cloud> {
 
     let usable: Vec<bool> = meta.field_defs.iter().map(|f| f.count == 1).collect();
     let names = meta.field_defs.iter().zip(&usable).map(|(f, &u)| (f.name.as_str(), u));
-    let (xyz, intensity) = find_fields(names, path, "")?;
+    let (xyz, intensity) = find_fields(names.clone(), path, "")?;
+    let time = find_time_field(names).map(|k| {
+        let integer = !matches!(meta.field_defs[k].kind, pcd_rs::ValueKind::F32 | pcd_rs::ValueKind::F64);
+        (k, time_unit_s(integer))
+    });
 
     let reader = DynReader::from_bytes(bytes).map_err(|e| err(e.to_string()))?;
     let n = usize::try_from(meta.num_points).unwrap_or(usize::MAX);
@@ -45,7 +49,11 @@ pub fn parse_pcd(bytes: &[u8], path: &Path) -> Result<Cloud> {
         let (Some(x), Some(y), Some(z)) = (value(xyz[0]), value(xyz[1]), value(xyz[2])) else {
             return Err(err(format!("point {i}: fewer fields than the header declares")));
         };
-        out.push([x, y, z, intensity.and_then(value).unwrap_or(0.0)]);
+        let p = [x, y, z, intensity.and_then(value).unwrap_or(0.0)];
+        match time {
+            Some((k, unit_s)) => out.push_timed(p, value(k).map_or(f64::NAN, |t| t * unit_s)),
+            None => out.push(p),
+        }
     }
     out.finish(path, "")
 }

@@ -6,7 +6,7 @@ use std::path::Path;
 use ply_rs_bw::parser::Parser;
 use ply_rs_bw::ply::{DefaultElement, Property};
 
-use crate::cloud::{Builder, Cloud, find_fields};
+use crate::cloud::{Builder, Cloud, find_fields, find_time_field, time_unit_s};
 use crate::{PointCloudError, Result};
 
 /// Read a `.ply` file.
@@ -26,6 +26,15 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<Cloud> {
         .map(|(name, p)| (name.as_str(), matches!(p.data_type, ply_rs_bw::ply::PropertyType::Scalar(_))))
         .collect();
     let (xyz, intensity) = find_fields(names.iter().copied(), path, "")?;
+    let time = find_time_field(names.iter().copied()).map(|k| {
+        let float = matches!(
+            def.properties.get(names[k].0).map(|p| &p.data_type),
+            Some(ply_rs_bw::ply::PropertyType::Scalar(
+                ply_rs_bw::ply::ScalarType::Float | ply_rs_bw::ply::ScalarType::Double
+            ))
+        );
+        (k, time_unit_s(!float))
+    });
     let key = |k: usize| names[k].0;
     let vertices = ply.payload.get("vertex").map_or(&[][..], |v| &v[..]);
     let mut out = Builder::with_capacity(vertices.len());
@@ -34,7 +43,11 @@ pub fn parse_ply(bytes: &[u8], path: &Path) -> Result<Cloud> {
         let (Some(x), Some(y), Some(z)) = (value(xyz[0]), value(xyz[1]), value(xyz[2])) else {
             return Err(err(format!("vertex {i}: x, y or z missing")));
         };
-        out.push([x, y, z, intensity.and_then(value).unwrap_or(0.0)]);
+        let p = [x, y, z, intensity.and_then(value).unwrap_or(0.0)];
+        match time {
+            Some((k, unit_s)) => out.push_timed(p, value(k).map_or(f64::NAN, |t| t * unit_s)),
+            None => out.push(p),
+        }
     }
     out.finish(path, "")
 }

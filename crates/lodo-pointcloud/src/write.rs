@@ -10,6 +10,20 @@ use crate::{FileFormat, PointCloudError, Result};
 
 /// Write `points` (`[x, y, z, intensity]`) to `path`, as PLY (`.ply`) or PCD (`.pcd`), atomically.
 pub fn write_cloud(path: &Path, points: &[[f32; 4]]) -> Result<()> {
+    write_cloud_with_times(path, points, None)
+}
+
+/// [`write_cloud`] with a per-point `time` field (float32 seconds, Velodyne's convention, one per point), when
+/// `times_s` is given; lodo's readers take it back ([`crate::TIME_FIELDS`]).
+pub fn write_cloud_with_times(path: &Path, points: &[[f32; 4]], times_s: Option<&[f32]>) -> Result<()> {
+    if let Some(t) = times_s
+        && t.len() != points.len()
+    {
+        return Err(PointCloudError::Unwritable {
+            path: path.to_path_buf(),
+            message: format!("{} points but {} point times", points.len(), t.len()),
+        });
+    }
     let format = match FileFormat::from_path(path) {
         Some(f @ (FileFormat::Ply | FileFormat::Pcd)) => f,
         _ => {
@@ -22,8 +36,8 @@ pub fn write_cloud(path: &Path, points: &[[f32; 4]]) -> Result<()> {
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let tmp = path.with_file_name(format!(".{name}.partial"));
     let written = match format {
-        FileFormat::Pcd => write_pcd(&tmp, points),
-        _ => write_ply(&tmp, points),
+        FileFormat::Pcd => write_pcd(&tmp, points, times_s),
+        _ => write_ply(&tmp, points, times_s),
     };
     if let Err(e) = written {
         let _ = std::fs::remove_file(&tmp);
@@ -32,7 +46,7 @@ pub fn write_cloud(path: &Path, points: &[[f32; 4]]) -> Result<()> {
     std::fs::rename(&tmp, path).map_err(|e| PointCloudError::io(path, e))
 }
 
-fn write_ply(path: &Path, points: &[[f32; 4]]) -> Result<()> {
+fn write_ply(path: &Path, points: &[[f32; 4]], times_s: Option<&[f32]>) -> Result<()> {
     use ply_rs_bw::ply::{
         Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyDef, PropertyType, ScalarType,
     };
@@ -41,17 +55,23 @@ fn write_ply(path: &Path, points: &[[f32; 4]]) -> Result<()> {
     ply.header.encoding = Encoding::BinaryLittleEndian;
     ply.header.comments.push("written by lodo".into());
     let mut vertex = ElementDef::new("vertex".into());
-    for name in ["x", "y", "z", "intensity"] {
-        vertex.properties.add(PropertyDef::new(name.into(), PropertyType::Scalar(ScalarType::Float)));
+    let names: &[&str] =
+        if times_s.is_some() { &["x", "y", "z", "intensity", "time"] } else { &["x", "y", "z", "intensity"] };
+    for name in names {
+        vertex.properties.add(PropertyDef::new((*name).into(), PropertyType::Scalar(ScalarType::Float)));
     }
     vertex.count = points.len();
     ply.header.elements.add(vertex);
     let rows = points
         .iter()
-        .map(|p| {
+        .enumerate()
+        .map(|(i, p)| {
             let mut e = DefaultElement::new();
             for (name, v) in ["x", "y", "z", "intensity"].iter().zip(p) {
                 e.insert((*name).into(), Property::Float(*v));
+            }
+            if let Some(t) = times_s {
+                e.insert("time".into(), Property::Float(t[i]));
             }
             e
         })
@@ -63,10 +83,12 @@ fn write_ply(path: &Path, points: &[[f32; 4]]) -> Result<()> {
     out.flush().map_err(|e| PointCloudError::io(path, e))
 }
 
-fn write_pcd(path: &Path, points: &[[f32; 4]]) -> Result<()> {
+fn write_pcd(path: &Path, points: &[[f32; 4]], times_s: Option<&[f32]>) -> Result<()> {
     use pcd_rs::{DataKind, DynRecord, Field, Schema, ValueKind, WriterInit};
     let bad = |e: pcd_rs::Error| PointCloudError::Pcd { path: path.to_path_buf(), message: e.to_string() };
-    let schema: Schema = ["x", "y", "z", "intensity"].into_iter().map(|n| (n, ValueKind::F32, 1)).collect();
+    let names: &[&str] =
+        if times_s.is_some() { &["x", "y", "z", "intensity", "time"] } else { &["x", "y", "z", "intensity"] };
+    let schema: Schema = names.iter().map(|n| (*n, ValueKind::F32, 1)).collect();
     let mut writer = WriterInit {
         width: points.len() as u64,
         height: 1,
@@ -77,8 +99,12 @@ fn write_pcd(path: &Path, points: &[[f32; 4]]) -> Result<()> {
     }
     .create::<DynRecord, _>(path)
     .map_err(bad)?;
-    for p in points {
-        writer.push(&DynRecord(p.iter().map(|&v| Field::F32(vec![v])).collect())).map_err(bad)?;
+    for (i, p) in points.iter().enumerate() {
+        let mut fields: Vec<Field> = p.iter().map(|&v| Field::F32(vec![v])).collect();
+        if let Some(t) = times_s {
+            fields.push(Field::F32(vec![t[i]]));
+        }
+        writer.push(&DynRecord(fields)).map_err(bad)?;
     }
     writer.finish().map_err(bad)
 }
@@ -110,6 +136,16 @@ mod tests {
             write_cloud(&path, &points).expect(name);
             assert_eq!(crate::read_file(&path).expect(name).points, points, "{name}");
             assert!(!dir.path().join(format!(".{name}.partial")).exists());
+        }
+        // With per-point times (written relative to any origin; read back relative to the earliest point).
+        let times: Vec<f32> = (0..50).map(|i| 0.05 + 0.001 * i as f32).collect();
+        for name in ["timed.ply", "timed.pcd"] {
+            let path = dir.path().join(name);
+            write_cloud_with_times(&path, &points, Some(&times)).expect(name);
+            let cloud = crate::read_file(&path).expect(name);
+            assert_eq!(cloud.points, points, "{name}");
+            let got = cloud.point_times_s.expect("a time field");
+            assert!(got.iter().zip(&times).all(|(g, t)| (g - (t - 0.05)).abs() < 1e-6), "{name}: {got:?}");
         }
         let err = write_cloud(&dir.path().join("map.bin"), &points).expect_err("not a map format");
         assert!(err.to_string().contains("map.bin") && err.to_string().contains(".ply or .pcd"), "{err}");

@@ -170,3 +170,38 @@ fn folders_empty_mixed_and_not_a_source() {
     let err = source.read(0).expect_err("20 bytes");
     assert!(err.to_string().contains("000000.bin"), "{err}");
 }
+
+#[test]
+fn point_cloud2_per_point_time_fields_by_driver() {
+    // Ouster's `t` (uint32 ns) and Velodyne's `time` (float32 s): the same times in seconds after the first point.
+    let ouster: [common::Field; 4] = [("x", 0, 7), ("y", 4, 7), ("z", 8, 7), ("t", 12, 6)];
+    let velodyne: [common::Field; 4] = [("x", 0, 7), ("y", 4, 7), ("z", 8, 7), ("time", 12, 7)];
+    let point =
+        |x: f32, tail: [u8; 4]| [x.to_le_bytes(), 1f32.to_le_bytes(), 0f32.to_le_bytes(), tail].concat();
+    let clouds = [
+        point_cloud2_cdr(
+            (1, 0),
+            &ouster,
+            16,
+            &[point(1.0, 7_000_000u32.to_le_bytes()), point(2.0, 57_000_000u32.to_le_bytes())],
+        ),
+        point_cloud2_cdr(
+            (2, 0),
+            &velodyne,
+            16,
+            &[point(1.0, (-0.05f32).to_le_bytes()), point(2.0, 0f32.to_le_bytes())],
+        ),
+    ];
+    for (k, msg) in clouds.into_iter().enumerate() {
+        let bag = mcap_bytes(&[("/p", CLOUD, 1, msg)]);
+        let cloud = Bag::from_bytes(&bag, Path::new("t.mcap"), None).expect("bag").read(0).expect("cloud");
+        let times = cloud.point_times_s.expect("a time field");
+        assert!((times[0] - 0.0).abs() < 1e-7 && (times[1] - 0.05).abs() < 1e-7, "cloud {k}: {times:?}");
+    }
+    // Without a time field: none.
+    let msg = point_cloud2_cdr((1, 0), &XYZI, 16, &[xyzi([1.0, 2.0, 3.0, 4.0])]);
+    let bag = mcap_bytes(&[("/p", CLOUD, 1, msg)]);
+    assert!(
+        Bag::from_bytes(&bag, Path::new("t.mcap"), None).unwrap().read(0).unwrap().point_times_s.is_none()
+    );
+}

@@ -83,6 +83,13 @@ pub struct IcpOdometryConfig {
     /// Undo the motion during a sweep of a spinning LiDAR with constant velocity, taking each point's time from
     /// its azimuth (the sweep starting and ending behind the sensor, as on KITTI's HDL-64E); off by default.
     pub deskew: bool,
+    /// Undo the motion during a sweep with each point's own time where the scan has one
+    /// ([`IcpOdometry::point_times_next`]): every point moves to the mid-sweep frame along the last pair's motion
+    /// per second. It takes precedence over [`Self::deskew`]'s azimuth guess. Off by default: on a simulated
+    /// rolling-sweep drive it lowers the median pair error (0.45 → 0.39 cm) and removes the skew's bias, but where
+    /// the motion changes abruptly (the onset of a turn) the last pair's motion deskews wrongly and the mean rises
+    /// (0.82 → 0.95 cm; 0.30 cm on the same drive's compensated scans; docs/data.md).
+    pub deskew_point_times: bool,
     /// Register each scan against a persistent voxel map of everything seen within its pruning distance, updated
     /// with every registered scan (the default); `None`: against the window of the last
     /// [`Self::local_map_scans`] scans (and then only those two settings below apply). On the demo's simulated
@@ -127,6 +134,7 @@ impl Default for IcpOdometryConfig {
             min_correspondence_m: 0.5,
             max_correspondence_m: 1.0,
             deskew: false,
+            deskew_point_times: false,
             voxel_map: Some(VoxelMapConfig::default()),
             local_map_scans: 20,
             local_map_voxel_m: 0.3,
@@ -202,6 +210,8 @@ pub struct IcpOdometry {
     prev_stamp_s: Option<f64>,
     /// The length of the interval [`Self::last_motion`] took, seconds, when both its scans had times.
     last_dt_s: Option<f64>,
+    /// Per-point times of the next scan, seconds ([`Self::point_times_next`]).
+    next_point_times_s: Option<Vec<f32>>,
 }
 
 impl IcpOdometry {
@@ -223,6 +233,7 @@ impl IcpOdometry {
             next_stamp_s: None,
             prev_stamp_s: None,
             last_dt_s: None,
+            next_point_times_s: None,
         })
     }
 
@@ -262,6 +273,13 @@ impl IcpOdometry {
         self.next_stamp_s = Some(stamp_s).filter(|t| t.is_finite());
     }
 
+    /// Per-point times of the next scan pushed, seconds (any origin: the sweep's middle is taken as the scan's
+    /// instant), one per point in the order they are pushed: with [`IcpOdometryConfig::deskew_point_times`] the
+    /// scan is deskewed with them. Times of another length than the scan are ignored. Call it before the push.
+    pub fn point_times_next(&mut self, times_s: Option<&[f32]>) {
+        self.next_point_times_s = times_s.map(<[f32]>::to_vec);
+    }
+
     /// Current σ of the adaptive threshold, metres.
     pub fn sigma_m(&self) -> f64 {
         self.threshold.sigma_m()
@@ -297,17 +315,28 @@ impl IcpOdometry {
     /// a voxel). It borrows the tracker immutably, so a caller can run it while it computes a guess, then hand it
     /// to [`Self::push_prepared`].
     pub fn prepare(&self, points: impl IntoIterator<Item = [f32; 3]>) -> Result<PreparedInput> {
-        let deskew = if self.config.deskew && self.prev.is_some() {
-            // Time s ∈ [0, 1] from azimuth; the point moves to the mid-sweep frame: exp((s − ½)·log(prev_from_next)).
+        let times = self.next_point_times_s.as_deref().filter(|_| self.config.deskew_point_times);
+        let deskew = if (self.config.deskew || times.is_some()) && self.prev.is_some() {
+            // The point moves to the mid-sweep frame: exp(f·log(prev_from_next)), f its time from the sweep's
+            // middle in units of the last pair's interval: (t − t_mid) / Δt with per-point times, else s − ½ with
+            // s ∈ [0, 1] from the azimuth.
             let prev_from_next = self.last_motion.inverse();
             Some((prev_from_next.rotation.scaled_axis(), prev_from_next.translation.vector))
         } else {
             None
         };
-        let points = points.into_iter().map(move |p| {
+        // Per-point times: the sweep's middle and the last interval (KITTI's 0.1 s when the scans have no times).
+        let timing = times.map(|t| {
+            let (lo, hi) =
+                t.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+            (t, 0.5 * (f64::from(lo) + f64::from(hi)), self.last_dt_s.unwrap_or(0.1))
+        });
+        let points = points.into_iter().enumerate().map(move |(i, p)| {
             let Some((omega, t)) = deskew else { return p };
-            let s = 0.5 * (-(f64::from(p[1])).atan2(f64::from(p[0])) / std::f64::consts::PI + 1.0);
-            let f = s - 0.5;
+            let f = match timing {
+                Some((times, mid_s, dt_s)) => times.get(i).map_or(0.0, |&ti| (f64::from(ti) - mid_s) / dt_s),
+                None => 0.5 * (-(f64::from(p[1])).atan2(f64::from(p[0])) / std::f64::consts::PI + 1.0) - 0.5,
+            };
             let pose = Isometry3::from_parts(
                 nalgebra::Translation3::from(t * f),
                 nalgebra::UnitQuaternion::from_scaled_axis(omega * f),
@@ -390,6 +419,7 @@ impl IcpOdometry {
         self.flush_map();
         let predicted = self.predicted();
         let stamp_s = self.next_stamp_s.take();
+        self.next_point_times_s = None;
         let dt_s = stamp_s.zip(self.prev_stamp_s).map(|(next, prev)| next - prev).filter(|dt| *dt > 0.0);
         self.prev_stamp_s = stamp_s;
         let Some(prev_scan) = self.prev.replace(scan) else {

@@ -535,3 +535,77 @@ fn the_prediction_follows_the_time_between_scans() {
     let (t, r) = err(&s.next_from_prev, &(step * step).inverse());
     assert!(t < 0.03 && r < 0.1f64.to_radians(), "t {t} r {}", r.to_degrees());
 }
+
+/// Rolling-sweep scans along the synthetic street at constant velocity (1 m and 0.8° per 0.1 s scan, each point
+/// seen from the pose at its own time in the sweep). Per-point times deskew as the azimuth guess does when they are
+/// the azimuth's times; once the map holds deskewed scans (from the fourth pair on: the first scans went in
+/// skewed) the pairs are as good as on compensated scans; times of zero change nothing. (At constant velocity
+/// every scan is skewed alike, so registering skewed scans without deskewing is as good here: the skew harms
+/// where the motion changes, docs/data.md.)
+#[test]
+fn per_point_times_undo_a_rolling_sweep() {
+    use lodo_register::{IcpOdometry, IcpOdometryConfig};
+    let world = street(21, false);
+    let step = motion(0.8, 0.0, [1.0, 0.02, 0.0]); // prev_from_next over 0.1 s
+    let (omega, tv) = (step.rotation.scaled_axis(), step.translation.vector);
+    let poses: Vec<Isometry3<f64>> = (0..8)
+        .scan(Isometry3::translation(-4.0, 0.0, 0.0), |p, _| Some(std::mem::replace(p, *p * step)))
+        .collect();
+    // A point at sweep fraction f ∈ [−½, ½] (from its azimuth, the sweep starting behind the sensor) is seen
+    // from the pose f of a scan's interval after the scan's mid-sweep pose.
+    let skewed = |mid: &[[f32; 3]]| -> (Vec<[f32; 3]>, Vec<f32>) {
+        mid.iter()
+            .map(|p| {
+                let f = 0.5 * (-(f64::from(p[1])).atan2(f64::from(p[0])) / std::f64::consts::PI + 1.0) - 0.5;
+                let mid_from_f = Isometry3::from_parts(
+                    nalgebra::Translation3::from(tv * f),
+                    nalgebra::UnitQuaternion::from_scaled_axis(omega * f),
+                );
+                let q = mid_from_f.inverse()
+                    * nalgebra::Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+                ([q.x as f32, q.y as f32, q.z as f32], (0.1 * f) as f32)
+            })
+            .unzip()
+    };
+    // Per-pair errors (m) of a run: skewed scans or not, with which times, azimuth deskew or not.
+    type Times = fn(&[f32]) -> Vec<f32>;
+    let run = |skew: bool, times: Option<Times>, azimuth: bool| -> Vec<f64> {
+        let cfg =
+            IcpOdometryConfig { deskew: azimuth, deskew_point_times: true, ..IcpOdometryConfig::default() };
+        let mut odo = IcpOdometry::new(cfg).unwrap();
+        let mut errors = Vec::new();
+        for (i, p) in poses.iter().enumerate() {
+            let mid = view(&world, p, 0.005, 300 + i as u64);
+            let (points, t) = if skew { skewed(&mid) } else { (mid, Vec::new()) };
+            odo.stamp_next(0.1 * i as f64);
+            let t = times.map(|f| f(&t));
+            odo.point_times_next(t.as_deref());
+            if let Some(s) = odo.push(points).unwrap() {
+                assert!(s.estimate.is_ok(), "scan {i}: {:?}", s.estimate);
+                errors.push(err(&s.next_from_prev, &step.inverse()).0);
+            }
+        }
+        errors
+    };
+    let as_given: Times = |t| t.to_vec();
+    let zeros: Times = |t| vec![0.0; t.len()];
+    let compensated = run(false, None, false);
+    let with_times = run(true, Some(as_given), false);
+    let with_azimuth = run(true, None, true);
+    let plain = run(true, None, false);
+    let zero_times = run(true, Some(zeros), false);
+    eprintln!(
+        "per pair: compensated {compensated:?}\nwith times {with_times:?}\nazimuth {with_azimuth:?}\nnone {plain:?}"
+    );
+    for (a, b) in with_times.iter().zip(&with_azimuth).skip(4) {
+        assert!((a - b).abs() < 0.01, "times {a} m vs azimuth {b} m");
+    }
+    assert_eq!(zero_times, plain, "times of zero deskew nothing");
+    let mean = |e: &[f64]| e[3..].iter().sum::<f64>() / (e.len() - 3) as f64;
+    assert!(
+        mean(&with_times) < mean(&compensated) + 0.005,
+        "{} vs {} m",
+        mean(&with_times),
+        mean(&compensated)
+    );
+}

@@ -14,6 +14,9 @@ pub enum SimError {
     /// Writing KITTI files failed.
     #[error(transparent)]
     Kitti(#[from] lodo_kitti::KittiError),
+    /// Writing a scan with per-point time (`SimConfig::point_time_pcd`) failed.
+    #[error(transparent)]
+    PointCloud(#[from] lodo_pointcloud::PointCloudError),
     /// A sensor name that is neither built in nor a `.json` file.
     #[error("unknown sensor `{name}` (built in: {known}; or give a path to a sensor .json file)")]
     UnknownSensor {

@@ -25,7 +25,8 @@
 //! Same seed and settings give byte-identical files: all randomness comes from this crate's own hash-based
 //! generator ([`rng`]), keyed by seed, sequence, frame, beam and column, never by thread scheduling.
 //!
-//! Architecture invariant: depends on `lodo-kitti` only among lodo crates, and on neither OpenCV nor libtorch.
+//! Architecture invariant: depends on `lodo-kitti`, `lodo-range` (sensor tables) and `lodo-pointcloud` (the PCD
+//! scans with per-point time) only among lodo crates, and on neither OpenCV nor libtorch.
 //!
 //! One scan of a suburban world, as the HDL-64E sees it:
 //!
@@ -150,6 +151,10 @@ pub struct SimConfig {
     /// been eliminated from this postprocessed data by compensating for the egomotion", KITTI devkit); KISS-ICP
     /// does not deskew them either, and deskewing them makes lodo's ICP worse.
     pub motion_skew: bool,
+    /// Also write each scan as `pcd/NNNNNN.pcd` beside `velodyne/` with a per-point `time` field (float32 seconds
+    /// from the scan's reference time, Velodyne's convention; with [`Self::motion_skew`] each point's firing
+    /// time), which `lodo odometry --scans DIR/pcd` deskews with. Default: off.
+    pub point_time_pcd: bool,
     /// What carries the sensor. Default: the car.
     pub platform: Platform,
     /// Time between scans, seconds (KITTI: 0.1): 1 / the scan rate, 5–20 Hz ([`SimConfig::set_scan_rate_hz`]).
@@ -237,6 +242,7 @@ impl SimConfig {
             style: StyleChoice::Mixed,
             route: Route::RandomWalk,
             motion_skew: false,
+            point_time_pcd: false,
             platform: Platform::Car,
             frame_period_s: 0.1,
             drops: FrameDrops::default(),
@@ -398,6 +404,7 @@ pub fn simulate_sequence(
         std::fs::remove_dir_all(&seq_dir).map_err(io_err(&seq_dir))?;
     }
     let velodyne = seq_dir.join("velodyne");
+    let pcd_dir = seq_dir.join("pcd");
     let labels_dir = seq_dir.join("labels");
     let poses_dir = out_root.join("poses");
     for d in [&velodyne, &poses_dir] {
@@ -405,6 +412,9 @@ pub fn simulate_sequence(
     }
     if config.write_labels {
         std::fs::create_dir_all(&labels_dir).map_err(io_err(&labels_dir))?;
+    }
+    if config.point_time_pcd {
+        std::fs::create_dir_all(&pcd_dir).map_err(io_err(&pcd_dir))?;
     }
     let style = config.style.for_sequence(seq);
     let variation =
@@ -441,6 +451,10 @@ pub fn simulate_sequence(
         render_s += t0.elapsed().as_secs_f64();
         total_points += scan.points.len();
         write_scan(&velodyne.join(format!("{frame:06}.bin")), &scan.points)?;
+        if config.point_time_pcd {
+            let pcd = pcd_dir.join(format!("{frame:06}.pcd"));
+            lodo_pointcloud::write_cloud_with_times(&pcd, &scan.points, Some(&scan.times_s))?;
+        }
         if config.write_labels {
             write_labels(&labels_dir.join(format!("{frame:06}.label")), &scan.labels)?;
         }

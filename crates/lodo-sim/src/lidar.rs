@@ -28,6 +28,9 @@ pub struct RenderedScan {
     pub points: Vec<[f32; 4]>,
     /// `class | instance << 16` per point.
     pub labels: Vec<u32>,
+    /// Each point's time relative to the scan's reference time, seconds: its column's firing time with
+    /// [`SweepOptions::motion_skew`] (from −½ to +½ sweep), 0 without.
+    pub times_s: Vec<f32>,
 }
 
 /// Reusable buffers for [`render_scan`].
@@ -191,6 +194,7 @@ pub fn render_scan(
     });
     out.points.clear();
     out.labels.clear();
+    out.times_s.clear();
     let order = (0..n / 2).rev().chain((n / 2..n).rev());
     let order: Vec<usize> = order.collect();
     for b in 0..beams {
@@ -198,6 +202,7 @@ pub fn render_scan(
             if let Some(r) = buf.slots[k * beams + b] {
                 out.points.push(r.p);
                 out.labels.push(r.label);
+                out.times_s.push((col_time(k) - opts.t_ref_s) as f32);
             }
         }
     }

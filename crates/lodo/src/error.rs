@@ -35,6 +35,16 @@ pub enum LodoError {
         /// The previous scan's timestamp, when the problem is the order (`None`: not finite).
         prev_stamp_s: Option<f64>,
     },
+    /// Per-point times ([`crate::Odometry::push_with_point_times`]) that are not one finite time per point.
+    #[error("scan {frame}: {times} point times for {points} points (or a time that is not finite)")]
+    BadPointTimes {
+        /// Index of the scan in the stream.
+        frame: usize,
+        /// Points in the scan.
+        points: usize,
+        /// Times given.
+        times: usize,
+    },
     /// A method name that is not one of [`Method::ALL`]'s.
     #[error(
         "unknown method {0:?} (one of mkp-ransac, linearized, icp-po2po, icp-po2pl, gicp, hybrid, lodonet, lodonet-kabsch, cv-prior)"

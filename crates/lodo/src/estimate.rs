@@ -61,6 +61,8 @@ impl PairEstimate {
 pub(crate) trait Estimator {
     /// Process the next scan; `None` for the first scan, then the estimate of the pair (previous, this).
     fn push(&mut self, points: &[[f32; 4]], stamp_s: f64) -> Result<Option<PairEstimate>>;
+    /// Per-point times of the next scan pushed (the ICP methods deskew with them); the others ignore them.
+    fn point_times_next(&mut self, _times_s: Option<&[f32]>) {}
     /// The hybrid: the pairs so far for which it computed its MKP guess; `None` for the other methods.
     fn mkp_guesses(&self) -> Option<usize> {
         None
@@ -244,6 +246,9 @@ pub(crate) struct IcpEstimator {
 }
 
 impl Estimator for IcpEstimator {
+    fn point_times_next(&mut self, times_s: Option<&[f32]>) {
+        self.odometry.point_times_next(times_s);
+    }
     fn push(&mut self, points: &[[f32; 4]], stamp_s: f64) -> Result<Option<PairEstimate>> {
         self.odometry.stamp_next(stamp_s);
         icp_step(self.odometry.push(xyz(points))?)
@@ -291,6 +296,9 @@ impl HybridEstimator {
 }
 
 impl Estimator for HybridEstimator {
+    fn point_times_next(&mut self, times_s: Option<&[f32]>) {
+        self.odometry.point_times_next(times_s);
+    }
     fn push(&mut self, points: &[[f32; 4]], stamp_s: f64) -> Result<Option<PairEstimate>> {
         self.odometry.stamp_next(stamp_s);
         let Self {

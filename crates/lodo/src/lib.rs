@@ -501,11 +501,30 @@ impl Odometry {
 
     /// Process the next scan (`[x, y, z, intensity]` in the LiDAR frame, metres) taken at `stamp_s` seconds.
     pub fn push(&mut self, points: &[[f32; 4]], stamp_s: f64) -> Result<Step> {
+        self.push_with_point_times(points, None, stamp_s)
+    }
+
+    /// [`Self::push`] with each point's time (seconds, any origin; `lodo_pointcloud::Cloud::point_times_s`), one
+    /// per point: the ICP methods and the hybrid undo the motion during the sweep with them
+    /// (`IcpOdometryConfig::deskew_point_times`, off by default; `lodo odometry --deskew auto`); the MKP and
+    /// network methods do not use them.
+    pub fn push_with_point_times(
+        &mut self,
+        points: &[[f32; 4]],
+        point_times_s: Option<&[f32]>,
+        stamp_s: f64,
+    ) -> Result<Step> {
         let frame = self.frames;
         if points.is_empty() && self.empty_scans == EmptyScans::Refuse {
             return Err(LodoError::EmptyScan { frame });
         }
         check_input(frame, points, stamp_s, self.last_stamp_s)?;
+        if let Some(times) = point_times_s
+            && (times.len() != points.len() || !times.iter().all(|t| t.is_finite()))
+        {
+            return Err(LodoError::BadPointTimes { frame, points: points.len(), times: times.len() });
+        }
+        self.estimator.point_times_next(point_times_s);
         let estimate = self.estimator.push(points, stamp_s)?;
         self.frames += 1;
         let dt_s = self.last_stamp_s.map(|prev| stamp_s - prev);

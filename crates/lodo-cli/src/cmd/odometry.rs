@@ -21,6 +21,17 @@ use lodo_register::geometry::relative_error;
 use lodo_register::{IcpOdometryConfig, RansacConfig};
 use nalgebra::Isometry3;
 
+/// How the ICP methods undo the motion during a sweep (`--deskew`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Deskew {
+    /// With per-point times where the scans have them, else not.
+    Auto,
+    /// With times from each point's azimuth (per-point times, where there are, still take precedence).
+    Azimuth,
+    /// Not at all.
+    Off,
+}
+
 /// The target of the ICP methods.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum MapKind {
@@ -94,6 +105,13 @@ pub struct Args {
     /// prediction, the first pair) from guess-free hypotheses (`IcpOdometryConfig::recovery`). Default: on.
     #[arg(long)]
     recovery: Option<bool>,
+    /// ICP methods and the hybrid: undo the motion during each sweep along the last pair's motion. `off` (the
+    /// default: see docs/data.md for what deskewing does on simulated raw scans); `auto`: with each point's time
+    /// where the scans have one (a `time`, `t`, `timestamp` or `offset_time` field of PointCloud2, PCD or PLY),
+    /// else not; `azimuth`: with times guessed from each point's azimuth (a sweep that starts and ends behind the
+    /// sensor), per-point times taking precedence.
+    #[arg(long, value_enum)]
+    deskew: Option<Deskew>,
     /// Methods with the MKP front end: match a pair with few MKPs again with a wider window centred on the yaw
     /// between the scans (`FrontEndConfig::search`). Default: on.
     #[arg(long)]
@@ -213,6 +231,11 @@ fn icp_config(args: &Args) -> Option<IcpOdometryConfig> {
     if args.recovery == Some(false) {
         cfg.recovery = None;
     }
+    (cfg.deskew, cfg.deskew_point_times) = match args.deskew.unwrap_or(Deskew::Off) {
+        Deskew::Auto => (false, true),
+        Deskew::Azimuth => (true, true),
+        Deskew::Off => (false, false),
+    };
     if let Some(v) = args.voxel_m {
         cfg.prepare.target_voxel_m = v;
         cfg.prepare.source_voxel_m = 2.0 * v;
@@ -235,6 +258,7 @@ fn check_options(args: &Args) -> Result<()> {
     given("--voxel-m", args.voxel_m.is_some(), m.uses_icp())?;
     given("--map", args.map.is_some(), m.uses_icp())?;
     given("--recovery", args.recovery.is_some(), m.uses_icp())?;
+    given("--deskew", args.deskew.is_some(), m.uses_icp())?;
     given("--network-check", args.network_check.is_some(), m.uses_model())?;
     given("--match-search", args.match_search.is_some(), m.uses_front_end())?;
     given("--guided-matching", args.guided_matching.is_some(), m.uses_front_end())?;
@@ -407,7 +431,7 @@ fn make_odometry(args: &Args, sensor: &lodo_mkp::Sensor) -> Result<lodo::Odometr
 
 /// The points of scan `i`.
 fn read_points(seq: &Scans, i: usize) -> Result<Vec<[f32; 4]>> {
-    let mut scan = lodo_kitti::Scan::default();
+    let mut scan = super::scans::ReadScan::default();
     seq.read_into(i, &mut scan)?;
     Ok(scan.points)
 }
@@ -478,10 +502,14 @@ pub fn run(args: Args) -> Result<()> {
         anyhow::bail!("--map-out {}: write the map as .ply or .pcd", path.display());
     }
     let mut map = args.map_out.as_ref().map(|_| super::map::MapBuilder::new(args.map_voxel_m));
+    let mut timed_scans = 0usize;
     let read_s = seq.for_each_read_ahead(&kept, |i, scan| {
         let t1 = Instant::now();
         let stamp_s = stamps_s.map_or(kept[i] as f64 * DEFAULT_PERIOD_S, |s| s[i]);
-        let step = odometry.push(&scan.points, stamp_s).with_context(|| format!("frame {i}"))?;
+        let step = odometry
+            .push_with_point_times(&scan.points, scan.point_times_s.as_deref(), stamp_s)
+            .with_context(|| format!("frame {i}"))?;
+        timed_scans += usize::from(scan.point_times_s.is_some());
         estimate_s += t1.elapsed().as_secs_f64();
         bar.inc(1);
         if let Some(map) = &mut map {
@@ -589,6 +617,18 @@ pub fn run(args: Args) -> Result<()> {
             t[t.len() / 2] * 100.0,
             errors.iter().map(|e| e.1.to_degrees()).sum::<f64>() / n
         );
+    }
+    if args.method.uses_icp() {
+        let deskew = match (args.deskew.unwrap_or(Deskew::Off), timed_scans) {
+            (Deskew::Off, 0) => "off".to_string(),
+            (Deskew::Off, n) => {
+                format!("off ({n} of {frames} scans had per-point time: --deskew auto uses it)")
+            }
+            (_, n) if n > 0 => format!("with per-point time ({n} of {frames} scans had it)"),
+            (Deskew::Azimuth, _) => "with times from the azimuth (no scan had per-point time)".to_string(),
+            (Deskew::Auto, _) => "none (no scan had per-point time)".to_string(),
+        };
+        println!("  deskew: {deskew}");
     }
     for warning in seq.warnings() {
         println!("  warning: {warning}");

@@ -11,6 +11,18 @@ use nalgebra::Isometry3;
 /// The frame period assumed when a source has no timestamps (KITTI's 10 Hz).
 pub const DEFAULT_PERIOD_S: f64 = 0.1;
 
+/// One scan as read: its finite points, how many were dropped, and each point's time where the source has one
+/// (seconds after the scan's earliest point; `lodo_pointcloud::Cloud::point_times_s`).
+#[derive(Debug, Default)]
+pub struct ReadScan {
+    /// `[x, y, z, intensity]`, the LiDAR frame.
+    pub points: Vec<[f32; 4]>,
+    /// Non-finite points dropped.
+    pub dropped_non_finite: usize,
+    /// Per-point times, one per point.
+    pub point_times_s: Option<Vec<f32>>,
+}
+
 /// The scans of one run.
 pub enum Scans {
     /// A KITTI-layout sequence (`--kitti DIR --sequence XX`): calibration, times and maybe ground truth.
@@ -78,13 +90,20 @@ impl Scans {
     }
 
     /// Read scan `index` into `scan`.
-    pub fn read_into(&self, index: usize, scan: &mut Scan) -> Result<()> {
+    pub fn read_into(&self, index: usize, scan: &mut ReadScan) -> Result<()> {
         match self {
-            Self::Kitti(seq) => Ok(seq.scan_into(index, scan)?),
+            Self::Kitti(seq) => {
+                let mut kitti = Scan { points: std::mem::take(&mut scan.points), dropped_non_finite: 0 };
+                seq.scan_into(index, &mut kitti)?;
+                (scan.points, scan.dropped_non_finite, scan.point_times_s) =
+                    (kitti.points, kitti.dropped_non_finite, None);
+                Ok(())
+            }
             Self::Source(src) => {
                 let cloud = src.read(index)?;
                 scan.points = cloud.points;
                 scan.dropped_non_finite = cloud.dropped_non_finite;
+                scan.point_times_s = cloud.point_times_s;
                 Ok(())
             }
         }
@@ -97,13 +116,13 @@ impl Scans {
     pub fn for_each_read_ahead(
         &self,
         indices: &[usize],
-        mut f: impl FnMut(usize, &Scan) -> Result<()>,
+        mut f: impl FnMut(usize, &ReadScan) -> Result<()>,
     ) -> Result<f64> {
         let frames = indices.len();
         use std::sync::mpsc;
         std::thread::scope(|s| {
-            let (full_tx, full_rx) = mpsc::sync_channel::<Result<(Scan, f64)>>(1);
-            let (empty_tx, empty_rx) = mpsc::channel::<Scan>();
+            let (full_tx, full_rx) = mpsc::sync_channel::<Result<(ReadScan, f64)>>(1);
+            let (empty_tx, empty_rx) = mpsc::channel::<ReadScan>();
             s.spawn(move || {
                 for &index in indices {
                     let mut scan = empty_rx.try_recv().unwrap_or_default();

@@ -58,6 +58,11 @@ pub struct Args {
     /// motion-compensated ones (the default, as in KITTI's odometry benchmark).
     #[arg(long)]
     motion_skew: bool,
+    /// Also write each scan as `sequences/XX/pcd/NNNNNN.pcd` with a per-point `time` field (float32 seconds from
+    /// the scan's reference time; with --motion-skew each point's firing time): `lodo odometry --scans
+    /// .../pcd` deskews with it.
+    #[arg(long)]
+    point_time_pcd: bool,
     /// Do not write SemanticKITTI labels.
     #[arg(long)]
     no_labels: bool,
@@ -90,6 +95,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     config.sensor = SensorModel::load(&args.sensor)?;
     config.motion_skew = args.motion_skew;
+    config.point_time_pcd = args.point_time_pcd;
     config.write_labels = !args.no_labels;
     config.overwrite = args.force;
     config.validate()?;

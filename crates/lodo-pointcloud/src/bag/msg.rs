@@ -8,7 +8,7 @@
 
 use std::path::Path;
 
-use crate::cloud::{Builder, Cloud, find_fields};
+use crate::cloud::{Builder, Cloud, find_fields, find_time_field, time_unit_s};
 use crate::{PointCloudError, Result};
 
 /// How a bag serializes its messages.
@@ -158,6 +158,8 @@ pub fn decode_point_cloud2_as(
                 .is_some_and(|s| f.offset.checked_add(s).is_some_and(|e| e <= point_step))
     };
     let (xyz, intensity) = find_fields(fields.iter().map(|f| (f.name.as_str(), usable(f))), path, &at)?;
+    let time = find_time_field(fields.iter().map(|f| (f.name.as_str(), usable(f))))
+        .map(|k| (k, time_unit_s(!matches!(fields[k].datatype, 7 | 8))));
     let points =
         height.checked_mul(width).ok_or_else(|| bad(format!("{height} × {width} points overflow")))?;
     if width > 0 && height > 0 {
@@ -193,7 +195,7 @@ pub fn decode_point_cloud2_as(
     let mut out = Builder::with_capacity(points);
     // The common layout — little-endian float32 coordinates and intensity — read without conversions.
     let is_f32 = |k: usize| fields[k].datatype == 7;
-    if !big_endian && xyz.iter().all(|&k| is_f32(k)) && intensity.is_none_or(is_f32) {
+    if !big_endian && time.is_none() && xyz.iter().all(|&k| is_f32(k)) && intensity.is_none_or(is_f32) {
         let [ox, oy, oz] = xyz.map(|k| fields[k].offset);
         let oi = intensity.map(|k| fields[k].offset);
         let f32_at =
@@ -213,12 +215,12 @@ pub fn decode_point_cloud2_as(
             let start = row * row_step + col * point_step;
             let point = &payload[start..start + point_step];
             let i = intensity.map_or(0.0, |k| read(point, &fields[k]));
-            out.push([
-                read(point, &fields[xyz[0]]),
-                read(point, &fields[xyz[1]]),
-                read(point, &fields[xyz[2]]),
-                i,
-            ]);
+            let p =
+                [read(point, &fields[xyz[0]]), read(point, &fields[xyz[1]]), read(point, &fields[xyz[2]]), i];
+            match time {
+                Some((k, unit_s)) => out.push_timed(p, read(point, &fields[k]) * unit_s),
+                None => out.push(p),
+            }
         }
     }
     out.finish(path, &at)

@@ -212,6 +212,9 @@ pub struct IcpOdometry {
     last_dt_s: Option<f64>,
     /// Per-point times of the next scan, seconds ([`Self::point_times_next`]).
     next_point_times_s: Option<Vec<f32>>,
+    /// The pair's own motion (`next_from_prev`) to deskew the next scan along, instead of the last pair's, while
+    /// [`Self::push`] registers a scan a second time.
+    deskew_motion: Option<Isometry3<f64>>,
 }
 
 impl IcpOdometry {
@@ -234,6 +237,7 @@ impl IcpOdometry {
             prev_stamp_s: None,
             last_dt_s: None,
             next_point_times_s: None,
+            deskew_motion: None,
         })
     }
 
@@ -320,16 +324,23 @@ impl IcpOdometry {
             // The point moves to the mid-sweep frame: exp(f·log(prev_from_next)), f its time from the sweep's
             // middle in units of the last pair's interval: (t − t_mid) / Δt with per-point times, else s − ½ with
             // s ∈ [0, 1] from the azimuth.
-            let prev_from_next = self.last_motion.inverse();
+            let prev_from_next = self.deskew_motion.unwrap_or(self.last_motion).inverse();
             Some((prev_from_next.rotation.scaled_axis(), prev_from_next.translation.vector))
         } else {
             None
         };
-        // Per-point times: the sweep's middle and the last interval (KITTI's 0.1 s when the scans have no times).
+        // Per-point times: the sweep's middle and the interval of the motion deskewed along (this pair's with
+        // `deskew_motion`, else the last pair's; KITTI's 0.1 s when the scans have no times).
+        let dt_s = match self.deskew_motion {
+            Some(_) => self.next_stamp_s.zip(self.prev_stamp_s).map(|(next, prev)| next - prev),
+            None => self.last_dt_s,
+        }
+        .filter(|dt| *dt > 0.0)
+        .unwrap_or(0.1);
         let timing = times.map(|t| {
             let (lo, hi) =
                 t.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
-            (t, 0.5 * (f64::from(lo) + f64::from(hi)), self.last_dt_s.unwrap_or(0.1))
+            (t, 0.5 * (f64::from(lo) + f64::from(hi)), dt_s)
         });
         let points = points.into_iter().enumerate().map(move |(i, p)| {
             let Some((omega, t)) = deskew else { return p };
@@ -627,9 +638,48 @@ impl IcpOdometry {
         &mut self,
         points: impl IntoIterator<Item = [f32; 3]> + Send,
     ) -> Result<Option<OdometryStep>> {
-        self.push_with_guess(points, None)
+        // Not on the first pair: its target, the first scan, could not be deskewed (no motion yet), and this scan
+        // deskewed along the pair's motion would no longer match it.
+        let redeskew =
+            self.config.deskew_point_times && self.next_point_times_s.is_some() && self.scans_seen >= 2;
+        if !redeskew {
+            return self.push_with_guess(points, None);
+        }
+        // Deskewed along the last pair's motion, a sweep is still skewed where the motion changes (the onset of
+        // a turn). Register once, and where the pair's motion differs from the one the sweep was deskewed with,
+        // deskew the scan along the pair's own motion and register it again, from the state before the first.
+        let points: Vec<[f32; 3]> = points.into_iter().collect();
+        let before = self.clone();
+        let mut deskewed_along = before.last_motion;
+        let mut step = self.push_with_guess(points.iter().copied(), None)?;
+        for _ in 0..REDESKEW_PASSES {
+            let Some(found) = step.as_ref().filter(|s| s.estimate.is_ok()).map(|s| s.next_from_prev) else {
+                break;
+            };
+            let change = found.inverse() * deskewed_along;
+            if change.translation.vector.norm() < REDESKEW_MIN_M && change.rotation.angle() < REDESKEW_MIN_RAD
+            {
+                break;
+            }
+            *self = before.clone();
+            self.deskew_motion = Some(found);
+            deskewed_along = found;
+            step = self.push_with_guess(points.iter().copied(), None)?;
+            self.deskew_motion = None;
+        }
+        Ok(step)
     }
 }
+
+/// With per-point times, a pair whose motion differs from the one its sweep was deskewed with by this much is
+/// deskewed again along its own motion and registered once more ([`IcpOdometry::push`]), up to
+/// [`REDESKEW_PASSES`] times.
+const REDESKEW_MIN_M: f64 = 0.01;
+/// Passes of deskewing again at most (more did not help on the simulated rolling-sweep drive: 0.72 cm per pair
+/// with three, 0.66 with one; docs/notes/data.md).
+const REDESKEW_PASSES: usize = 1;
+/// The rotation counterpart of [`REDESKEW_MIN_M`] (0.05°).
+const REDESKEW_MIN_RAD: f64 = 0.05 * std::f64::consts::PI / 180.0;
 
 /// Insert a registered scan's points into the voxel map at its pose and prune the map around that position.
 fn update_map(map: Option<&mut VoxelMap>, pending: Option<(Vec<[f32; 3]>, Isometry3<f64>)>) {

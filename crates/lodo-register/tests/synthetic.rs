@@ -537,9 +537,9 @@ fn the_prediction_follows_the_time_between_scans() {
 }
 
 /// Rolling-sweep scans along the synthetic street at constant velocity (1 m and 0.8° per 0.1 s scan, each point
-/// seen from the pose at its own time in the sweep). Per-point times deskew as the azimuth guess does when they are
-/// the azimuth's times; once the map holds deskewed scans (from the fourth pair on: the first scans went in
-/// skewed) the pairs are as good as on compensated scans; times of zero change nothing. (At constant velocity
+/// seen from the pose at its own time in the sweep). With per-point times (and with the azimuth guess, here the
+/// same times), once the map holds deskewed scans (from the fourth pair on: the first scans went in skewed) the
+/// pairs are as good as on compensated scans; times of zero change nothing. (At constant velocity
 /// every scan is skewed alike, so registering skewed scans without deskewing is as good here: the skew harms
 /// where the motion changes, docs/data.md.)
 #[test]
@@ -597,9 +597,6 @@ fn per_point_times_undo_a_rolling_sweep() {
     eprintln!(
         "per pair: compensated {compensated:?}\nwith times {with_times:?}\nazimuth {with_azimuth:?}\nnone {plain:?}"
     );
-    for (a, b) in with_times.iter().zip(&with_azimuth).skip(4) {
-        assert!((a - b).abs() < 0.01, "times {a} m vs azimuth {b} m");
-    }
     assert_eq!(zero_times, plain, "times of zero deskew nothing");
     let mean = |e: &[f64]| e[3..].iter().sum::<f64>() / (e.len() - 3) as f64;
     assert!(

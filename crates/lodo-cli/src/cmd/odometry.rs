@@ -105,11 +105,12 @@ pub struct Args {
     /// prediction, the first pair) from guess-free hypotheses (`IcpOdometryConfig::recovery`). Default: on.
     #[arg(long)]
     recovery: Option<bool>,
-    /// ICP methods and the hybrid: undo the motion during each sweep along the last pair's motion. `off` (the
-    /// default: see docs/data.md for what deskewing does on simulated raw scans); `auto`: with each point's time
-    /// where the scans have one (a `time`, `t`, `timestamp` or `offset_time` field of PointCloud2, PCD or PLY),
-    /// else not; `azimuth`: with times guessed from each point's azimuth (a sweep that starts and ends behind the
-    /// sensor), per-point times taking precedence.
+    /// ICP methods and the hybrid: undo the motion during each sweep along the last pair's motion (and, for icp-*
+    /// and gicp, again along the pair's own where it changed). `off` (the default: it needs the scans' true
+    /// interval, docs/data.md); `auto`: with each point's time where the scans have one (a `time`, `t`,
+    /// `timestamp` or `offset_time` field of PointCloud2, PCD or PLY), else not; `azimuth`: with times guessed
+    /// from each point's azimuth (a sweep that starts and ends behind the sensor), per-point times taking
+    /// precedence.
     #[arg(long, value_enum)]
     deskew: Option<Deskew>,
     /// Methods with the MKP front end: match a pair with few MKPs again with a wider window centred on the yaw

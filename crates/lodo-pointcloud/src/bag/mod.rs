@@ -152,7 +152,7 @@ struct Cursor {
     next: usize,
 }
 
-/// Per point-cloud topic while a bag is indexed: its name, serialization and stamps.
+/// Per point-cloud topic while a bag is indexed: its name and stamps.
 struct TopicIndex {
     topic: Arc<str>,
     stamps_s: Vec<f64>,

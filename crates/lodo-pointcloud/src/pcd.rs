@@ -1,4 +1,5 @@
-//! PCD files (PCL's format): `DATA ascii`, `binary` and `binary_compressed`, read with the `pcd-rs` crate.
+//! PCD files (PCL's format): `DATA ascii`, `binary` and `binary_compressed`, read with the `pcd-rs` crate (its
+//! header parser for all three; `binary` records are then read here directly, for speed).
 //!
 //! Before `pcd-rs` reads the data, the header is checked against the bytes that follow it (a binary body as
 //! long as `POINTS × record size`, a compressed body whose sizes fit the file and the points), so a truncated or
@@ -40,6 +41,9 @@ pub fn parse_pcd(bytes: &[u8], path: &Path) -> Result<Cloud> {
         (k, time_unit_s(integer))
     });
 
+    if meta.data == DataKind::Binary {
+        return parse_binary(&meta, body, xyz, intensity, time).finish(path, "");
+    }
     let reader = DynReader::from_bytes(bytes).map_err(|e| err(e.to_string()))?;
     let n = usize::try_from(meta.num_points).unwrap_or(usize::MAX);
     let mut out = Builder::with_capacity(n.min(body.len()));
@@ -56,6 +60,62 @@ pub fn parse_pcd(bytes: &[u8], path: &Path) -> Result<Cloud> {
         }
     }
     out.finish(path, "")
+}
+
+/// `DATA binary`, read straight from the records: 4–9× faster than pcd-rs's dynamic records (6–13 against
+/// 50–55 ms per 114,000-point scan with a time field, `read_speed` example, 2026-12-23, beside a build). The
+/// body is known to hold `POINTS` records ([`check_body`]); fields are little-endian, as PCL writes them.
+fn parse_binary(
+    meta: &PcdMeta,
+    body: &[u8],
+    xyz: [usize; 3],
+    intensity: Option<usize>,
+    time: Option<(usize, f64)>,
+) -> Builder {
+    let mut offsets = Vec::with_capacity(meta.field_defs.len());
+    let mut record = 0usize;
+    for f in meta.field_defs.iter() {
+        offsets.push(record);
+        record += f.count as usize * f.kind.byte_size();
+    }
+    let field = |k: usize| (offsets[k], meta.field_defs[k].kind);
+    let [fx, fy, fz] = xyz.map(field);
+    let fi = intensity.map(field);
+    let ft = time.map(|(k, unit_s)| (field(k), unit_s));
+    let n = usize::try_from(meta.num_points).unwrap_or(usize::MAX);
+    let mut out = Builder::with_capacity(n);
+    for rec in body.chunks_exact(record.max(1)).take(n) {
+        let p = [value(rec, fx), value(rec, fy), value(rec, fz), fi.map_or(0.0, |f| value(rec, f))];
+        match ft {
+            Some((f, unit_s)) => out.push_timed(p, value(rec, f) * unit_s),
+            None => out.push(p),
+        }
+    }
+    out
+}
+
+/// The little-endian value of kind `kind` at byte `offset` of a record.
+fn value(rec: &[u8], (offset, kind): (usize, pcd_rs::ValueKind)) -> f64 {
+    use pcd_rs::ValueKind as K;
+    let b = &rec[offset..];
+    macro_rules! num {
+        ($t:ty, $n:expr) => {{
+            let a: [u8; $n] = b[..$n].try_into().unwrap_or([0; $n]);
+            <$t>::from_le_bytes(a) as f64
+        }};
+    }
+    match kind {
+        K::U8 => f64::from(b[0]),
+        K::I8 => f64::from(b[0] as i8),
+        K::U16 => num!(u16, 2),
+        K::I16 => num!(i16, 2),
+        K::U32 => num!(u32, 4),
+        K::I32 => num!(i32, 4),
+        K::U64 => num!(u64, 8),
+        K::I64 => num!(i64, 8),
+        K::F32 => num!(f32, 4),
+        K::F64 => num!(f64, 8),
+    }
 }
 
 /// The body fits the header (see the module docs).

@@ -121,13 +121,13 @@ fn ros1_ros2_sqlite_and_split_mcap_bags_match_the_bin() {
 /// A bag cut short (a crash, a full disk): read up to its last complete message, with a warning naming the
 /// file, where it stopped and how many clouds were read; cut before the first message, it is an error.
 ///
-/// Both fixture scans are in one chunk of each bag file. An uncompressed or lz4 chunk gives up the messages
-/// before the cut; a bz2 chunk (one 900 kB block) or an MCAP chunk (zstd) decompresses whole or not at all.
+/// Both fixture scans are in one chunk of each bag file. An uncompressed, lz4 or zstd (MCAP) chunk gives up the
+/// messages before the cut, as far as its blocks decompress; a bz2 chunk (one 900 kB block) gives nothing.
 #[test]
 fn bags_cut_short_read_up_to_their_last_complete_message() {
     let dir = tempfile::tempdir().expect("tempdir");
     for (bag, whole_chunk) in
-        [("points.bag", false), ("points-lz4.bag", false), ("points-bz2.bag", true), ("points.mcap", true)]
+        [("points.bag", false), ("points-lz4.bag", false), ("points-bz2.bag", true), ("points.mcap", false)]
     {
         let bytes = std::fs::read(fixtures().join("bag").join(bag)).expect("fixture");
         let cut = dir.path().join(format!("cut-{bag}"));

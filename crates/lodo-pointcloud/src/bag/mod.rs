@@ -14,9 +14,10 @@
 //! bag. Going back restarts the read from the start.
 //!
 //! **Bags cut short** — by a crash, a full disk or a copy that stopped — have no index or summary, and their
-//! last record is incomplete. They are read up to the last complete message (MCAP and ROS 1: the last complete
-//! chunk); [`Bag::truncation`] says how many point clouds were read and where the file stopped. A bag with no
-//! complete point-cloud message is an error.
+//! last record is incomplete. They are read up to the last complete message: in the chunk the file ends in, as
+//! far as its compression decompresses block by block (none, lz4 and zstd do; a bz2 chunk is one 900 kB block);
+//! [`Bag::truncation`] says how many point clouds were read and where the file stopped. A bag with no complete
+//! point-cloud message is an error.
 //!
 //! **Time.** A message's time is its `header.stamp` (the sensor's acquisition time), or the time the bag logged
 //! it when the stamp is zero. Stamps must strictly increase on the topic read ([`PointCloudError::Timestamps`]).

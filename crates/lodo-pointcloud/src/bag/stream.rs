@@ -479,7 +479,18 @@ pub(crate) struct McapStream {
     fed: u64,
     header_only: bool,
     topics: HashMap<u16, (Arc<str>, Option<Serialization>)>,
+    bytes: Bytes,
+    len: u64,
+    /// Messages salvaged from a chunk cut short, then the fault that ended the file.
+    pending: VecDeque<RawMessage>,
+    cut: Option<Fault>,
 }
+
+/// MCAP's record opcodes read when a file is cut short inside a chunk.
+const MCAP_OP_SCHEMA: u8 = 0x03;
+const MCAP_OP_CHANNEL: u8 = 0x04;
+const MCAP_OP_MESSAGE: u8 = 0x05;
+const MCAP_OP_CHUNK: u8 = 0x06;
 
 impl McapStream {
     pub(crate) fn open(path: &Path, bytes: &Bytes, header_only: bool) -> Result<Self, Fault> {
@@ -498,7 +509,143 @@ impl McapStream {
             fed: 0,
             header_only,
             topics: HashMap::new(),
+            bytes: bytes.clone(),
+            len,
+            pending: VecDeque::new(),
+            cut: None,
         })
+    }
+
+    /// Topic and point-cloud serialization of a channel.
+    fn classify(&mut self, channel: &mcap::Channel<'_>) -> (Arc<str>, Option<Serialization>) {
+        self.topics
+            .entry(channel.id)
+            .or_insert_with(|| {
+                let schema = channel.schema.as_ref().map(|s| s.name.as_str());
+                let cloud = match (schema, channel.message_encoding.as_str()) {
+                    (Some(POINT_CLOUD2), "cdr") => Some(Serialization::Cdr),
+                    (Some(ROS1_POINT_CLOUD2), "ros1") => Some(Serialization::Ros1),
+                    _ => None,
+                };
+                (channel.topic.as_str().into(), cloud)
+            })
+            .clone()
+    }
+
+    /// A file cut short inside a chunk: the messages whole in what is there of it. The records are walked from
+    /// the start by their lengths to the one the file ends in; its chunk is decompressed as far as it goes
+    /// (none, or lz4 / zstd block by block) and its whole message records taken, on the channels the reader
+    /// has seen. The mcap crate reads chunks whole, so this is done here.
+    fn salvage_cut_chunk(&mut self) -> std::io::Result<()> {
+        let (mut r, len) = self.bytes.open(&self.path).map_err(|e| std::io::Error::other(e.to_string()))?;
+        let mut pos = 8u64; // the magic
+        r.seek(SeekFrom::Start(pos))?;
+        let mut head = [0u8; 9];
+        while pos + 9 <= len {
+            r.read_exact(&mut head)?;
+            let record = u64::from_le_bytes(head[1..9].try_into().unwrap_or([0; 8]));
+            if record <= len - pos - 9 {
+                pos += 9 + record;
+                r.seek(SeekFrom::Start(pos))?;
+                continue;
+            }
+            if head[0] != MCAP_OP_CHUNK {
+                return Ok(());
+            }
+            let mut body = Vec::new();
+            r.read_to_end(&mut body)?;
+            self.salvage_chunk(&body);
+            return Ok(());
+        }
+        Ok(())
+    }
+
+    /// The whole messages of the start of a chunk record's body.
+    fn salvage_chunk(&mut self, body: &[u8]) {
+        let u64_at = |b: &[u8], at: usize| {
+            b.get(at..at + 8).map(|v| u64::from_le_bytes(v.try_into().unwrap_or([0; 8])))
+        };
+        let u32_at = |b: &[u8], at: usize| {
+            b.get(at..at + 4).map(|v| u32::from_le_bytes(v.try_into().unwrap_or([0; 4])))
+        };
+        // message_start_time, message_end_time, uncompressed_size (u64 each), uncompressed_crc (u32),
+        // compression (string), records (u64 length, then the bytes).
+        let Some(n) = u32_at(body, 28).map(|n| n as usize) else { return };
+        let Some(compression) = body.get(32..32 + n) else { return };
+        let Some(records) = body.get(32 + n + 8..) else { return };
+        let mut plain = Vec::new();
+        let mut buf = vec![0u8; 1 << 16];
+        let mut drain = |r: &mut dyn Read| {
+            while let Ok(k) = r.read(&mut buf) {
+                if k == 0 {
+                    break;
+                }
+                plain.extend_from_slice(&buf[..k]);
+            }
+        };
+        match compression {
+            b"" => drain(&mut &records[..]),
+            b"lz4" => {
+                if let Ok(mut d) = lz4::Decoder::new(records) {
+                    drain(&mut d);
+                }
+            }
+            b"zstd" => {
+                if let Ok(mut d) = zstd::stream::read::Decoder::new(records) {
+                    drain(&mut d);
+                }
+            }
+            _ => return,
+        }
+        // Schemas and channels may be defined inside the chunk itself: id → name, and id → (topic, encoding,
+        // schema id).
+        let string_at = |b: &[u8], at: usize| -> Option<(String, usize)> {
+            let n = u32_at(b, at)? as usize;
+            Some((String::from_utf8_lossy(b.get(at + 4..at + 4 + n)?).into_owned(), at + 4 + n))
+        };
+        let mut schemas: HashMap<u16, String> = HashMap::new();
+        let mut at = 0usize;
+        while let (Some(&op), Some(len)) = (plain.get(at), u64_at(&plain, at + 1)) {
+            let Some(content) = usize::try_from(len).ok().and_then(|l| plain.get(at + 9..at + 9 + l)) else {
+                break;
+            };
+            at += 9 + content.len();
+            let id = content.get(0..2).map(|b| u16::from_le_bytes([b[0], b[1]]));
+            match (op, id) {
+                (MCAP_OP_SCHEMA, Some(id)) => {
+                    if let Some((name, _)) = string_at(content, 2) {
+                        schemas.insert(id, name);
+                    }
+                    continue;
+                }
+                (MCAP_OP_CHANNEL, Some(id)) => {
+                    let schema_id = content.get(2..4).map(|b| u16::from_le_bytes([b[0], b[1]]));
+                    let Some((topic, next)) = string_at(content, 4) else { continue };
+                    let Some((encoding, _)) = string_at(content, next) else { continue };
+                    let schema = schema_id.and_then(|s| schemas.get(&s)).map(String::as_str);
+                    let cloud = match (schema, encoding.as_str()) {
+                        (Some(POINT_CLOUD2), "cdr") => Some(Serialization::Cdr),
+                        (Some(ROS1_POINT_CLOUD2), "ros1") => Some(Serialization::Ros1),
+                        _ => None,
+                    };
+                    self.topics.entry(id).or_insert((topic.as_str().into(), cloud));
+                    continue;
+                }
+                (MCAP_OP_MESSAGE, Some(_)) if content.len() >= 22 => {}
+                _ => continue,
+            }
+            let id = u16::from_le_bytes([content[0], content[1]]);
+            let (topic, cloud) = match (self.topics.get(&id).cloned(), self.mcap.get_channel(id)) {
+                (Some(known), _) => known,
+                (None, Some(channel)) => self.classify(&channel),
+                (None, None) => continue,
+            };
+            let log_time_ns = u64_at(content, 6).unwrap_or(0);
+            let keep =
+                if self.header_only { (content.len() - 22).min(HEADER_BYTES) } else { content.len() - 22 };
+            let data = content[22..22 + keep].to_vec();
+            self.pending.push_back(RawMessage { topic, cloud, log_time_ns, data });
+        }
     }
 }
 
@@ -506,11 +653,23 @@ impl MessageStream for McapStream {
     fn next_message(&mut self) -> Result<Option<RawMessage>, Fault> {
         use mcap::sans_io::message_reader::MessageReadEvent;
         loop {
+            if let Some(m) = self.pending.pop_front() {
+                return Ok(Some(m));
+            }
+            if let Some(fault) = self.cut.take() {
+                return Err(fault);
+            }
             let event = match self.mcap.next_event() {
                 None => return Ok(None),
                 Some(Err(e)) => {
                     let error = PointCloudError::Mcap { path: self.path.clone(), message: e.to_string() };
-                    return Err(Fault { error, at_byte: Some(self.fed) });
+                    let fault = Fault { error, at_byte: Some(self.fed) };
+                    // Read to the end of the file: cut short, maybe inside a chunk whose start holds messages.
+                    if self.fed >= self.len && self.salvage_cut_chunk().is_ok() && !self.pending.is_empty() {
+                        self.cut = Some(fault);
+                        continue;
+                    }
+                    return Err(fault);
                 }
                 Some(Ok(event)) => event,
             };
@@ -525,20 +684,7 @@ impl MessageStream for McapStream {
                     self.fed += n as u64;
                 }
                 MessageReadEvent::Message(message) => {
-                    let channel = &message.channel;
-                    let (topic, cloud) = self
-                        .topics
-                        .entry(channel.id)
-                        .or_insert_with(|| {
-                            let schema = channel.schema.as_ref().map(|s| s.name.as_str());
-                            let cloud = match (schema, channel.message_encoding.as_str()) {
-                                (Some(POINT_CLOUD2), "cdr") => Some(Serialization::Cdr),
-                                (Some(ROS1_POINT_CLOUD2), "ros1") => Some(Serialization::Ros1),
-                                _ => None,
-                            };
-                            (channel.topic.as_str().into(), cloud)
-                        })
-                        .clone();
+                    let (topic, cloud) = self.classify(&message.channel);
                     let mut data = message.data.into_owned();
                     if self.header_only {
                         data.truncate(HEADER_BYTES);

@@ -74,6 +74,11 @@ impl Bytes {
     }
 }
 
+/// An I/O failure reading the record at `at` of `path`.
+fn io_fault(path: &Path, at: u64, e: std::io::Error) -> Fault {
+    Fault { error: PointCloudError::io(path, e), at_byte: Some(at) }
+}
+
 /// Read exactly `n` bytes, or `None` when the file ends first (`Err` for an I/O failure).
 fn read_exact_or_eof(r: &mut dyn ReadSeek, buf: &mut [u8]) -> std::io::Result<bool> {
     match r.read_exact(buf) {
@@ -186,9 +191,7 @@ impl Ros1Stream {
             ));
         }
         buf.resize(n as usize, 0);
-        self.reader
-            .read_exact(buf)
-            .map_err(|e| Fault { error: PointCloudError::io(&self.path, e), at_byte: Some(at) })?;
+        self.reader.read_exact(buf).map_err(|e| io_fault(&self.path, at, e))?;
         self.pos += n;
         Ok(())
     }
@@ -196,9 +199,7 @@ impl Ros1Stream {
     /// Skip `n` bytes of a record that started at `at`.
     fn skip(&mut self, n: u64, at: u64) -> Result<(), Fault> {
         let step = i64::try_from(n).map_err(|_| self.fault(at, format!("a record of {n} bytes")))?;
-        self.reader
-            .seek_relative(step)
-            .map_err(|e| Fault { error: PointCloudError::io(&self.path, e), at_byte: Some(at) })?;
+        self.reader.seek_relative(step).map_err(|e| io_fault(&self.path, at, e))?;
         self.pos += n;
         Ok(())
     }
@@ -390,7 +391,7 @@ impl MessageStream for Ros1Stream {
                 }
                 self.reader
                     .seek(SeekFrom::Current(i64::from(data_len)))
-                    .map_err(|e| Fault { error: PointCloudError::io(&self.path, e), at_byte: Some(at) })?;
+                    .map_err(|e| io_fault(&self.path, at, e))?;
                 self.pos += u64::from(data_len);
             }
         }
@@ -407,7 +408,8 @@ fn split_record(b: &[u8]) -> Option<(&[u8], &[u8], &[u8])> {
     Some((header, b.get(8 + h..end)?, &b[end..]))
 }
 
-/// As much of a chunk cut short as decompresses (the blocks before the cut).
+/// As much of a chunk cut short as decompresses (the blocks before the cut): ROS 1's `none`, `bz2` and `lz4`,
+/// MCAP's `` (none), `lz4` and `zstd`; nothing for another compression.
 fn decompress_prefix(compression: &[u8], packed: &[u8]) -> Vec<u8> {
     let mut out = Vec::new();
     let mut buf = vec![0u8; 1 << 16];
@@ -420,10 +422,15 @@ fn decompress_prefix(compression: &[u8], packed: &[u8]) -> Vec<u8> {
         }
     };
     match compression {
-        b"none" => return packed.to_vec(),
+        b"none" | b"" => return packed.to_vec(),
         b"bz2" => drain(&mut bzip2::read::BzDecoder::new(packed)),
         b"lz4" => {
             if let Ok(mut d) = lz4::Decoder::new(packed) {
+                drain(&mut d);
+            }
+        }
+        b"zstd" => {
+            if let Ok(mut d) = zstd::stream::read::Decoder::new(packed) {
                 drain(&mut d);
             }
         }
@@ -573,30 +580,7 @@ impl McapStream {
         let Some(n) = u32_at(body, 28).map(|n| n as usize) else { return };
         let Some(compression) = body.get(32..32 + n) else { return };
         let Some(records) = body.get(32 + n + 8..) else { return };
-        let mut plain = Vec::new();
-        let mut buf = vec![0u8; 1 << 16];
-        let mut drain = |r: &mut dyn Read| {
-            while let Ok(k) = r.read(&mut buf) {
-                if k == 0 {
-                    break;
-                }
-                plain.extend_from_slice(&buf[..k]);
-            }
-        };
-        match compression {
-            b"" => drain(&mut &records[..]),
-            b"lz4" => {
-                if let Ok(mut d) = lz4::Decoder::new(records) {
-                    drain(&mut d);
-                }
-            }
-            b"zstd" => {
-                if let Ok(mut d) = zstd::stream::read::Decoder::new(records) {
-                    drain(&mut d);
-                }
-            }
-            _ => return,
-        }
+        let plain = decompress_prefix(compression, records);
         // Schemas and channels may be defined inside the chunk itself: id → name, and id → (topic, encoding,
         // schema id).
         let string_at = |b: &[u8], at: usize| -> Option<(String, usize)> {
@@ -676,10 +660,7 @@ impl MessageStream for McapStream {
             match event {
                 MessageReadEvent::ReadRequest(need) => {
                     let buf = self.mcap.insert(need.clamp(1, 16 << 20));
-                    let n = self.reader.read(buf).map_err(|e| Fault {
-                        error: PointCloudError::io(&self.path, e),
-                        at_byte: Some(self.fed),
-                    })?;
+                    let n = self.reader.read(buf).map_err(|e| io_fault(&self.path, self.fed, e))?;
                     self.mcap.notify_read(n);
                     self.fed += n as u64;
                 }

@@ -47,6 +47,23 @@ pub(crate) trait MessageStream: Send {
     fn next_message(&mut self) -> Result<Option<RawMessage>, Fault>;
 }
 
+/// Messages a stream has read ahead (a chunk's), then the fault that ended the file after them.
+#[derive(Default)]
+struct Backlog {
+    pending: VecDeque<RawMessage>,
+    cut: Option<Fault>,
+}
+
+impl Backlog {
+    /// The next message read ahead, else the fault after them; `None` when there is neither.
+    fn pop(&mut self) -> Option<Result<Option<RawMessage>, Fault>> {
+        match self.pending.pop_front() {
+            Some(m) => Some(Ok(Some(m))),
+            None => self.cut.take().map(Err),
+        }
+    }
+}
+
 /// Something to read a bag file from.
 pub(crate) trait ReadSeek: Read + Seek + Send {}
 impl<T: Read + Seek + Send> ReadSeek for T {}
@@ -134,9 +151,8 @@ pub(crate) struct Ros1Stream {
     header_only: bool,
     /// Connection id → (topic, point-cloud serialization if it is one).
     connections: HashMap<u32, (Arc<str>, Option<Serialization>)>,
-    pending: VecDeque<RawMessage>,
-    /// The fault to report once the messages of a chunk cut short are out.
-    cut: Option<Fault>,
+    /// The messages of the last chunk, then the fault of a chunk cut short.
+    backlog: Backlog,
     /// Buffers of the last chunk read, compressed and not (reused: a chunk is often one 2 MB scan).
     packed: Vec<u8>,
     body: Vec<u8>,
@@ -164,8 +180,7 @@ impl Ros1Stream {
             pos: ROS1_MAGIC.len() as u64,
             header_only,
             connections: HashMap::new(),
-            pending: VecDeque::new(),
-            cut: None,
+            backlog: Backlog::default(),
             packed: Vec::new(),
             body: Vec::new(),
         })
@@ -208,7 +223,6 @@ impl Ros1Stream {
     /// each message (a header-only stream needs no more).
     fn chunk_headers(&mut self, at: u64, len: u64) -> Result<(), Fault> {
         let end = self.pos + len;
-        let mut log = VecDeque::new();
         while self.pos < end {
             let short = |s: &Self| s.fault(at, "a record inside a chunk runs past the chunk's end".into());
             if end - self.pos < 4 {
@@ -227,9 +241,8 @@ impl Ros1Stream {
             let keep = if op == Some(OP_CONNECTION) { d } else { d.min(HEADER_BYTES as u64) };
             let data = self.take(keep, at, "a record")?;
             self.skip(d - keep, at)?;
-            self.record(&header, &data, at, &mut log)?;
+            self.record(&header, &data, at)?;
         }
-        self.pending.extend(log);
         Ok(())
     }
 
@@ -238,14 +251,9 @@ impl Ros1Stream {
         Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
     }
 
-    /// Handle one record (header fields and data) of the file or of a chunk.
-    fn record(
-        &mut self,
-        header: &[u8],
-        data: &[u8],
-        at: u64,
-        log: &mut VecDeque<RawMessage>,
-    ) -> Result<(), Fault> {
+    /// Handle one record (header fields and data) of the file or of a chunk: a connection is remembered, a
+    /// message queued.
+    fn record(&mut self, header: &[u8], data: &[u8], at: u64) -> Result<(), Fault> {
         let fields = ros1_fields(header).map_err(|m| self.fault(at, m))?;
         let op = field(&fields, "op")
             .and_then(|o| o.first().copied())
@@ -271,7 +279,7 @@ impl Ros1Stream {
                     self.fault(at, format!("a message on connection {conn}, which no record defined"))
                 })?;
                 let keep = if self.header_only { data.len().min(HEADER_BYTES) } else { data.len() };
-                log.push_back(RawMessage {
+                self.backlog.pending.push_back(RawMessage {
                     topic,
                     cloud,
                     log_time_ns: u64::from(sec) * 1_000_000_000 + u64::from(nsec),
@@ -286,40 +294,33 @@ impl Ros1Stream {
 
     /// The records inside a decompressed chunk.
     fn chunk(&mut self, body: &[u8], at: u64) -> Result<(), Fault> {
-        let mut log = VecDeque::new();
         let mut b = body;
         while !b.is_empty() {
             let (header, data, rest) = split_record(b)
                 .ok_or_else(|| self.fault(at, "a record inside a chunk runs past the chunk's end".into()))?;
-            self.record(header, data, at, &mut log)?;
+            self.record(header, data, at)?;
             b = rest;
         }
-        self.pending.extend(log);
         Ok(())
     }
 
     /// The whole records at the start of a chunk cut short (what follows the last of them is lost).
     fn chunk_prefix(&mut self, body: &[u8], at: u64) {
-        let mut log = VecDeque::new();
         let mut b = body;
         while let Some((header, data, rest)) = split_record(b) {
-            if self.record(header, data, at, &mut log).is_err() {
+            if self.record(header, data, at).is_err() {
                 break;
             }
             b = rest;
         }
-        self.pending.extend(log);
     }
 }
 
 impl MessageStream for Ros1Stream {
     fn next_message(&mut self) -> Result<Option<RawMessage>, Fault> {
         loop {
-            if let Some(m) = self.pending.pop_front() {
-                return Ok(Some(m));
-            }
-            if let Some(fault) = self.cut.take() {
-                return Err(fault);
+            if let Some(next) = self.backlog.pop() {
+                return next;
             }
             if self.pos >= self.len {
                 return Ok(None);
@@ -351,7 +352,7 @@ impl MessageStream for Ros1Stream {
                     let body = decompress_prefix(&compression, &packed);
                     self.chunk_prefix(&body, at);
                     self.pos = self.len;
-                    self.cut = Some(self.fault(at, cut));
+                    self.backlog.cut = Some(self.fault(at, cut));
                     continue;
                 }
                 if self.header_only && compression == b"none" {
@@ -361,27 +362,15 @@ impl MessageStream for Ros1Stream {
                 let mut packed = std::mem::take(&mut self.packed);
                 let mut body = std::mem::take(&mut self.body);
                 self.take_into(u64::from(data_len), at, "a chunk", &mut packed)?;
-                let read = if compression == b"none" {
-                    // The records as they are in the file: no copy.
-                    if packed.len() != size as usize {
-                        let m = format!(
-                            "an uncompressed chunk of {} bytes, its header says {size}",
-                            packed.len()
-                        );
-                        return Err(self.fault(at, m));
-                    }
-                    self.chunk(&packed, at)
-                } else {
-                    decompress(&compression, &packed, size, &mut body).map_err(|m| self.fault(at, m))?;
-                    self.chunk(&body, at)
+                let read = match chunk_records(&compression, &packed, size, &mut body) {
+                    Ok(records) => self.chunk(records, at),
+                    Err(m) => Err(self.fault(at, m)),
                 };
                 (self.packed, self.body) = (packed, body);
                 read?;
             } else if op == Some(OP_MSG_DATA) || op == Some(OP_CONNECTION) {
                 let data = self.take(u64::from(data_len), at, "the data")?;
-                let mut log = VecDeque::new();
-                self.record(&header, &data, at, &mut log)?;
-                self.pending.extend(log);
+                self.record(&header, &data, at)?;
             } else {
                 // Skip what is not needed (the bag header's padding, the index section) without reading it.
                 if u64::from(data_len) > self.len - self.pos {
@@ -389,10 +378,7 @@ impl MessageStream for Ros1Stream {
                         self.fault(at, format!("the file ends in the middle of a record at byte {at}"))
                     );
                 }
-                self.reader
-                    .seek(SeekFrom::Current(i64::from(data_len)))
-                    .map_err(|e| io_fault(&self.path, at, e))?;
-                self.pos += u64::from(data_len);
+                self.skip(u64::from(data_len), at)?;
             }
         }
     }
@@ -439,9 +425,14 @@ fn decompress_prefix(compression: &[u8], packed: &[u8]) -> Vec<u8> {
     out
 }
 
-/// A ROS 1 chunk's records, `size` bytes, into `out`: `none`, `bz2` or `lz4` (the LZ4 frame format of
-/// `roslz4`).
-fn decompress(compression: &[u8], packed: &[u8], size: u32, out: &mut Vec<u8>) -> Result<(), String> {
+/// A ROS 1 chunk's records, `size` bytes: `packed` itself when uncompressed (no copy), else decompressed into
+/// `out` (`bz2`, or `lz4`: the LZ4 frame format of `roslz4`).
+fn chunk_records<'a>(
+    compression: &[u8],
+    packed: &'a [u8],
+    size: u32,
+    out: &'a mut Vec<u8>,
+) -> Result<&'a [u8], String> {
     let size = size as usize;
     out.clear();
     let mut unpack = |r: &mut dyn Read| -> Result<(), String> {
@@ -460,19 +451,21 @@ fn decompress(compression: &[u8], packed: &[u8], size: u32, out: &mut Vec<u8>) -
                     packed.len()
                 ));
             }
-            out.extend_from_slice(packed);
-            Ok(())
+            return Ok(packed);
         }
-        b"bz2" => unpack(&mut bzip2::read::BzDecoder::new(packed)),
+        b"bz2" => unpack(&mut bzip2::read::BzDecoder::new(packed))?,
         b"lz4" => {
             let mut d = lz4::Decoder::new(packed).map_err(|e| format!("an lz4 chunk: {e}"))?;
-            unpack(&mut d)
+            unpack(&mut d)?
         }
-        other => Err(format!(
-            "chunk compression `{}` (lodo reads none, bz2 and lz4)",
-            String::from_utf8_lossy(other)
-        )),
+        other => {
+            return Err(format!(
+                "chunk compression `{}` (lodo reads none, bz2 and lz4)",
+                String::from_utf8_lossy(other)
+            ));
+        }
     }
+    Ok(out)
 }
 
 // ---------------------------------------------------------------------------------------------------------
@@ -489,8 +482,7 @@ pub(crate) struct McapStream {
     bytes: Bytes,
     len: u64,
     /// Messages salvaged from a chunk cut short, then the fault that ended the file.
-    pending: VecDeque<RawMessage>,
-    cut: Option<Fault>,
+    backlog: Backlog,
 }
 
 /// MCAP's record opcodes read when a file is cut short inside a chunk.
@@ -518,8 +510,7 @@ impl McapStream {
             topics: HashMap::new(),
             bytes: bytes.clone(),
             len,
-            pending: VecDeque::new(),
-            cut: None,
+            backlog: Backlog::default(),
         })
     }
 
@@ -529,12 +520,7 @@ impl McapStream {
             .entry(channel.id)
             .or_insert_with(|| {
                 let schema = channel.schema.as_ref().map(|s| s.name.as_str());
-                let cloud = match (schema, channel.message_encoding.as_str()) {
-                    (Some(POINT_CLOUD2), "cdr") => Some(Serialization::Cdr),
-                    (Some(ROS1_POINT_CLOUD2), "ros1") => Some(Serialization::Ros1),
-                    _ => None,
-                };
-                (channel.topic.as_str().into(), cloud)
+                (channel.topic.as_str().into(), mcap_cloud(schema, &channel.message_encoding))
             })
             .clone()
     }
@@ -607,12 +593,7 @@ impl McapStream {
                     let Some((topic, next)) = string_at(content, 4) else { continue };
                     let Some((encoding, _)) = string_at(content, next) else { continue };
                     let schema = schema_id.and_then(|s| schemas.get(&s)).map(String::as_str);
-                    let cloud = match (schema, encoding.as_str()) {
-                        (Some(POINT_CLOUD2), "cdr") => Some(Serialization::Cdr),
-                        (Some(ROS1_POINT_CLOUD2), "ros1") => Some(Serialization::Ros1),
-                        _ => None,
-                    };
-                    self.topics.entry(id).or_insert((topic.as_str().into(), cloud));
+                    self.topics.entry(id).or_insert((topic.as_str().into(), mcap_cloud(schema, &encoding)));
                     continue;
                 }
                 (MCAP_OP_MESSAGE, Some(_)) if content.len() >= 22 => {}
@@ -628,8 +609,17 @@ impl McapStream {
             let keep =
                 if self.header_only { (content.len() - 22).min(HEADER_BYTES) } else { content.len() - 22 };
             let data = content[22..22 + keep].to_vec();
-            self.pending.push_back(RawMessage { topic, cloud, log_time_ns, data });
+            self.backlog.pending.push_back(RawMessage { topic, cloud, log_time_ns, data });
         }
+    }
+}
+
+/// How an MCAP channel's messages are serialized when they are point clouds (schema name and message encoding).
+fn mcap_cloud(schema: Option<&str>, encoding: &str) -> Option<Serialization> {
+    match (schema, encoding) {
+        (Some(POINT_CLOUD2), "cdr") => Some(Serialization::Cdr),
+        (Some(ROS1_POINT_CLOUD2), "ros1") => Some(Serialization::Ros1),
+        _ => None,
     }
 }
 
@@ -637,11 +627,8 @@ impl MessageStream for McapStream {
     fn next_message(&mut self) -> Result<Option<RawMessage>, Fault> {
         use mcap::sans_io::message_reader::MessageReadEvent;
         loop {
-            if let Some(m) = self.pending.pop_front() {
-                return Ok(Some(m));
-            }
-            if let Some(fault) = self.cut.take() {
-                return Err(fault);
+            if let Some(next) = self.backlog.pop() {
+                return next;
             }
             let event = match self.mcap.next_event() {
                 None => return Ok(None),
@@ -649,8 +636,11 @@ impl MessageStream for McapStream {
                     let error = PointCloudError::Mcap { path: self.path.clone(), message: e.to_string() };
                     let fault = Fault { error, at_byte: Some(self.fed) };
                     // Read to the end of the file: cut short, maybe inside a chunk whose start holds messages.
-                    if self.fed >= self.len && self.salvage_cut_chunk().is_ok() && !self.pending.is_empty() {
-                        self.cut = Some(fault);
+                    if self.fed >= self.len
+                        && self.salvage_cut_chunk().is_ok()
+                        && !self.backlog.pending.is_empty()
+                    {
+                        self.backlog.cut = Some(fault);
                         continue;
                     }
                     return Err(fault);
@@ -738,10 +728,9 @@ impl SqliteStream {
     }
 
     fn batch(&mut self) -> Result<(), rusqlite::Error> {
-        // A header-only stream reads the start of each point cloud through SQLite's incremental blob I/O: a
-        // query's `substr(data, …)` would load the whole blob.
         // Point clouds are read through SQLite's incremental blob I/O, straight into the message's buffer (a
-        // header-only stream: only their start); other messages' data is not needed.
+        // header-only stream: only their start; a query's `substr(data, …)` would load the whole blob); other
+        // messages' data is not needed.
         let sql = "SELECT id, topic_id, timestamp FROM messages WHERE id > ?1 ORDER BY id LIMIT ?2";
         let mut rows_read = Vec::with_capacity(SQLITE_BATCH);
         {

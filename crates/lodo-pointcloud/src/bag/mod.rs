@@ -193,6 +193,8 @@ impl Bag {
         topic: Option<&str>,
     ) -> Result<Self> {
         let mut all_topics: Vec<Arc<str>> = Vec::new();
+        // Every point-cloud topic seen, for the error when `topic` is none of them.
+        let mut cloud_topics: Vec<Arc<str>> = Vec::new();
         let mut clouds: Vec<TopicIndex> = Vec::new();
         let mut stop: Option<(Fault, PathBuf, Option<u64>)> = None;
         'parts: for part in &parts {
@@ -219,7 +221,13 @@ impl Bag {
                 if !all_topics.contains(&message.topic) {
                     all_topics.push(Arc::clone(&message.topic));
                 }
-                if message.cloud.is_none() || topic.is_some_and(|t| t != &*message.topic) {
+                if message.cloud.is_none() {
+                    continue;
+                }
+                if !cloud_topics.contains(&message.topic) {
+                    cloud_topics.push(Arc::clone(&message.topic));
+                }
+                if topic.is_some_and(|t| t != &*message.topic) {
                     continue;
                 }
                 let slot = match clouds.iter().position(|c| c.topic == message.topic) {
@@ -257,21 +265,14 @@ impl Bag {
                 return Err(fault.error);
             }
             return Err(match topic {
-                Some(t) => {
-                    let available = match Self::index(path, format, parts, Vec::new(), None) {
-                        Ok(b) => b.topic,
-                        Err(PointCloudError::AmbiguousTopic { topics, .. }) => topics,
-                        Err(_) => "none".to_string(),
-                    };
-                    PointCloudError::NoSuchTopic { path: path.to_path_buf(), topic: t.to_string(), available }
-                }
+                Some(t) => PointCloudError::NoSuchTopic {
+                    path: path.to_path_buf(),
+                    topic: t.to_string(),
+                    available: topic_list(&cloud_topics),
+                },
                 None if clouds.is_empty() => PointCloudError::NoPointClouds {
                     path: path.to_path_buf(),
-                    topics: if all_topics.is_empty() {
-                        "none".into()
-                    } else {
-                        all_topics.iter().map(|t| &**t).collect::<Vec<_>>().join(", ")
-                    },
+                    topics: topic_list(&all_topics),
                 },
                 None => PointCloudError::AmbiguousTopic {
                     path: path.to_path_buf(),
@@ -402,6 +403,11 @@ impl Bag {
             ),
         }
     }
+}
+
+/// Topics for a message: comma-separated, or "none".
+fn topic_list(topics: &[Arc<str>]) -> String {
+    if topics.is_empty() { "none".into() } else { topics.iter().map(|t| &**t).collect::<Vec<_>>().join(", ") }
 }
 
 /// The time of a point-cloud message: its `header.stamp`, or the bag's log time when the stamp is zero.

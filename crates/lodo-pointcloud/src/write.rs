@@ -46,6 +46,12 @@ pub fn write_cloud_with_times(path: &Path, points: &[[f32; 4]], times_s: Option<
     std::fs::rename(&tmp, path).map_err(|e| PointCloudError::io(path, e))
 }
 
+/// The fields written: `x y z intensity`, and `time` with per-point times.
+fn field_names(with_time: bool) -> &'static [&'static str] {
+    const NAMES: [&str; 5] = ["x", "y", "z", "intensity", "time"];
+    if with_time { &NAMES } else { &NAMES[..4] }
+}
+
 fn write_ply(path: &Path, points: &[[f32; 4]], times_s: Option<&[f32]>) -> Result<()> {
     use ply_rs_bw::ply::{
         Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyDef, PropertyType, ScalarType,
@@ -55,8 +61,7 @@ fn write_ply(path: &Path, points: &[[f32; 4]], times_s: Option<&[f32]>) -> Resul
     ply.header.encoding = Encoding::BinaryLittleEndian;
     ply.header.comments.push("written by lodo".into());
     let mut vertex = ElementDef::new("vertex".into());
-    let names: &[&str] =
-        if times_s.is_some() { &["x", "y", "z", "intensity", "time"] } else { &["x", "y", "z", "intensity"] };
+    let names = field_names(times_s.is_some());
     for name in names {
         vertex.properties.add(PropertyDef::new((*name).into(), PropertyType::Scalar(ScalarType::Float)));
     }
@@ -86,8 +91,7 @@ fn write_ply(path: &Path, points: &[[f32; 4]], times_s: Option<&[f32]>) -> Resul
 fn write_pcd(path: &Path, points: &[[f32; 4]], times_s: Option<&[f32]>) -> Result<()> {
     use pcd_rs::{DataKind, DynRecord, Field, Schema, ValueKind, WriterInit};
     let bad = |e: pcd_rs::Error| PointCloudError::Pcd { path: path.to_path_buf(), message: e.to_string() };
-    let names: &[&str] =
-        if times_s.is_some() { &["x", "y", "z", "intensity", "time"] } else { &["x", "y", "z", "intensity"] };
+    let names = field_names(times_s.is_some());
     let schema: Schema = names.iter().map(|n| (*n, ValueKind::F32, 1)).collect();
     let mut writer = WriterInit {
         width: points.len() as u64,

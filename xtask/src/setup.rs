@@ -222,31 +222,12 @@ fn ensure_libtorch(verbose: bool) -> Result<Env> {
         }
         return Ok(env);
     }
-    // Install into a temporary folder and rename, so an interrupted download never looks complete.
-    let partial = cache.join(format!("torch-{TORCH_VERSION}.partial"));
-    if partial.exists() {
-        std::fs::remove_dir_all(&partial).with_context(|| format!("removing {}", partial.display()))?;
-    }
-    std::fs::create_dir_all(&cache).with_context(|| format!("creating cache folder {}", cache.display()))?;
     eprintln!(
         "xtask: installing libtorch {TORCH_VERSION} (pip: {}) into {} — about 1.3 GB, once per machine",
         PIP_PACKAGES.join(" "),
         install.display()
     );
-    let python = find_python()?;
-    run_checked(
-        Command::new(&python)
-            .args(["-m", "pip", "install", "--no-deps", "--disable-pip-version-check", "--target"])
-            .arg(&partial)
-            .args(PIP_PACKAGES),
-    )
-    .context("installing libtorch with pip")?;
-    std::fs::write(partial.join(COMPLETE_MARKER), PIP_PACKAGES.join("\n") + "\n")?;
-    if install.exists() {
-        std::fs::remove_dir_all(&install).with_context(|| format!("removing stale {}", install.display()))?;
-    }
-    std::fs::rename(&partial, &install)
-        .with_context(|| format!("renaming {} to {}", partial.display(), install.display()))?;
+    pip_install_into(&install, &["--no-deps"], &PIP_PACKAGES).context("installing libtorch with pip")?;
     let env = env_for_install(&install);
     if !is_libtorch(&env.libtorch) {
         bail!(
@@ -279,11 +260,6 @@ fn ensure_interop_python(verbose: bool) -> Result<PathBuf> {
     if install.join(COMPLETE_MARKER).is_file() {
         return Ok(install);
     }
-    let partial = cache.join(format!("py-interop-{tag}.partial"));
-    if partial.exists() {
-        std::fs::remove_dir_all(&partial).with_context(|| format!("removing {}", partial.display()))?;
-    }
-    std::fs::create_dir_all(&cache).with_context(|| format!("creating cache folder {}", cache.display()))?;
     if verbose {
         eprintln!(
             "xtask: installing {} (pip) into {} for the interop tests",
@@ -291,26 +267,39 @@ fn ensure_interop_python(verbose: bool) -> Result<PathBuf> {
             install.display()
         );
     }
+    pip_install_into(&install, &["--quiet", "--root-user-action=ignore"], &INTEROP_PIP_PACKAGES)
+        .context("installing the interop tests' Python packages with pip")?;
+    Ok(install)
+}
+
+/// `pip install --target` of `packages` into the cache folder `install`: into `install.partial` first, marked
+/// complete and renamed when pip succeeds, so an interrupted download never looks complete (a stale `install`
+/// without its marker is replaced).
+fn pip_install_into(install: &Path, pip_args: &[&str], packages: &[&str]) -> Result<()> {
+    let name = install.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let partial = install.with_file_name(format!("{name}.partial"));
+    if partial.exists() {
+        std::fs::remove_dir_all(&partial).with_context(|| format!("removing {}", partial.display()))?;
+    }
+    if let Some(cache) = install.parent() {
+        std::fs::create_dir_all(cache)
+            .with_context(|| format!("creating cache folder {}", cache.display()))?;
+    }
     let python = find_python()?;
     run_checked(
         Command::new(&python)
-            .args([
-                "-m",
-                "pip",
-                "install",
-                "--quiet",
-                "--disable-pip-version-check",
-                "--root-user-action=ignore",
-                "--target",
-            ])
+            .args(["-m", "pip", "install", "--disable-pip-version-check"])
+            .args(pip_args)
+            .arg("--target")
             .arg(&partial)
-            .args(INTEROP_PIP_PACKAGES),
-    )
-    .context("installing the interop tests' Python packages with pip")?;
-    std::fs::write(partial.join(COMPLETE_MARKER), INTEROP_PIP_PACKAGES.join("\n") + "\n")?;
-    std::fs::rename(&partial, &install)
-        .with_context(|| format!("renaming {} to {}", partial.display(), install.display()))?;
-    Ok(install)
+            .args(packages),
+    )?;
+    std::fs::write(partial.join(COMPLETE_MARKER), packages.join("\n") + "\n")?;
+    if install.exists() {
+        std::fs::remove_dir_all(install).with_context(|| format!("removing stale {}", install.display()))?;
+    }
+    std::fs::rename(&partial, install)
+        .with_context(|| format!("renaming {} to {}", partial.display(), install.display()))
 }
 
 pub(crate) fn find_python() -> Result<PathBuf> {

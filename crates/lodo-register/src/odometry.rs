@@ -85,10 +85,10 @@ pub struct IcpOdometryConfig {
     pub deskew: bool,
     /// Undo the motion during a sweep with each point's own time where the scan has one
     /// ([`IcpOdometry::point_times_next`]): every point moves to the mid-sweep frame along the last pair's motion
-    /// per second. It takes precedence over [`Self::deskew`]'s azimuth guess. Off by default: on a simulated
-    /// rolling-sweep drive it lowers the median pair error (0.45 → 0.39 cm) and removes the skew's bias, but where
-    /// the motion changes abruptly (the onset of a turn) the last pair's motion deskews wrongly and the mean rises
-    /// (0.82 → 0.95 cm; 0.30 cm on the same drive's compensated scans; docs/data.md).
+    /// per second, and [`IcpOdometry::push`] deskews a scan again along its own pair's motion where that differs
+    /// (the onset of a turn) and registers it once more. It takes precedence over [`Self::deskew`]'s azimuth
+    /// guess. Off by default: it needs the scans' true interval. On a simulated rolling-sweep drive it brings the
+    /// mean pair error from 0.82 to 0.66 cm (0.30 cm on the same drive's compensated scans; docs/data.md).
     pub deskew_point_times: bool,
     /// Register each scan against a persistent voxel map of everything seen within its pruning distance, updated
     /// with every registered scan (the default); `None`: against the window of the last
@@ -279,7 +279,8 @@ impl IcpOdometry {
 
     /// Per-point times of the next scan pushed, seconds (any origin: the sweep's middle is taken as the scan's
     /// instant), one per point in the order they are pushed: with [`IcpOdometryConfig::deskew_point_times`] the
-    /// scan is deskewed with them. Times of another length than the scan are ignored. Call it before the push.
+    /// scan is deskewed with them. Give one per point (`lodo::Odometry` refuses another count); a point past the
+    /// end of the times is left where it is. Call it before the push.
     pub fn point_times_next(&mut self, times_s: Option<&[f32]>) {
         self.next_point_times_s = times_s.map(<[f32]>::to_vec);
     }

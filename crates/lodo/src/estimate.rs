@@ -72,6 +72,27 @@ pub(crate) trait Estimator {
     fn front_end_misfits(&self) -> Option<usize> {
         None
     }
+    /// The MKP rows of the last pair, for the methods that made them for it; `None` otherwise.
+    fn last_mkps(&self) -> Option<&[[f32; 6]]> {
+        None
+    }
+}
+
+/// The MKP rows an estimator keeps of its last pair ([`Estimator::last_mkps`]): empty when that pair had none.
+#[derive(Default)]
+pub(crate) struct LastMkps(Vec<[f32; 6]>);
+
+impl LastMkps {
+    fn set(&mut self, rows: &[[f32; 6]]) {
+        self.0.clear();
+        self.0.extend_from_slice(rows);
+    }
+    fn clear(&mut self) {
+        self.0.clear();
+    }
+    fn get(&self) -> Option<&[[f32; 6]]> {
+        (!self.0.is_empty()).then_some(&self.0[..])
+    }
 }
 
 /// "No estimate" for a front-end pair without MKPs, with the front end's reason.
@@ -94,12 +115,15 @@ pub(crate) struct MkpEstimator {
     pub ransac: RansacConfig,
     /// `Some`: refit the consensus set with the paper's linearized system.
     pub linearized: Option<LinearizedConfig>,
+    pub last: LastMkps,
 }
 
 impl Estimator for MkpEstimator {
     fn push(&mut self, points: &[[f32; 4]], _stamp_s: f64) -> Result<Option<PairEstimate>> {
+        self.last.clear();
         let Some(pair) = self.front_end.push(points)? else { return Ok(None) };
         let Some(mkps) = pair.mkps() else { return Ok(Some(no_mkps(&pair))) };
+        self.last.set(&mkps.rows);
         let est = match ransac(&mkps.rows, None, &self.ransac) {
             Ok(est) => est,
             Err(e) => return Ok(Some(PairEstimate::from_register(Err(e))?)),
@@ -110,6 +134,9 @@ impl Estimator for MkpEstimator {
         // The paper's system on the consensus set (weights 1 for inliers, 0 for the rest).
         let weights: Vec<f32> = est.inlier_mask.iter().map(|&m| if m { 1.0 } else { 0.0 }).collect();
         Ok(Some(PairEstimate::from_register(linearized(&mkps.rows, Some(&weights), linearized_config))?))
+    }
+    fn last_mkps(&self) -> Option<&[[f32; 6]]> {
+        self.last.get()
     }
 }
 
@@ -130,14 +157,20 @@ pub(crate) struct LodonetEstimator {
     pub solver: NetSolver,
     /// The geometric check of the network's motion ([`lodonet_estimate`]), when on.
     pub check: Option<RansacConfig>,
+    pub last: LastMkps,
 }
 
 impl Estimator for LodonetEstimator {
     fn push(&mut self, points: &[[f32; 4]], _stamp_s: f64) -> Result<Option<PairEstimate>> {
+        self.last.clear();
         let Some(pair) = self.front_end.push(points)? else { return Ok(None) };
         let Some(mkps) = pair.mkps() else { return Ok(Some(no_mkps(&pair))) };
         let rows = &mkps.rows[..mkps.rows.len().min(self.front_end.config().rows_per_pair)];
+        self.last.set(rows);
         lodonet_estimate(&self.model, rows, self.solver, self.check.as_ref()).map(Some)
+    }
+    fn last_mkps(&self) -> Option<&[[f32; 6]]> {
+        self.last.get()
     }
 }
 
@@ -215,6 +248,7 @@ pub(crate) struct CachedLodonetEstimator {
     pub check: Option<RansacConfig>,
     pub pairs_done: usize,
     pub seen_first: bool,
+    pub last: LastMkps,
 }
 
 impl Estimator for CachedLodonetEstimator {
@@ -231,7 +265,12 @@ impl Estimator for CachedLodonetEstimator {
             }
             None => return Err(LodoError::CacheExhausted { pairs: self.data.n_pairs(), asked: p }),
         }
-        lodonet_estimate(&self.model, &self.data.pair_rows(p), self.solver, self.check.as_ref()).map(Some)
+        self.last = LastMkps(self.data.pair_rows(p));
+        let rows = self.last.get().unwrap_or_default();
+        lodonet_estimate(&self.model, rows, self.solver, self.check.as_ref()).map(Some)
+    }
+    fn last_mkps(&self) -> Option<&[[f32; 6]]> {
+        self.last.get()
     }
 }
 
@@ -273,6 +312,8 @@ pub(crate) struct HybridEstimator {
     pub guesses: usize,
     /// Guesses not made because a scan did not fit the front end's range image.
     pub misfits: usize,
+    /// The MKPs of the last pair where the guess was computed for it.
+    pub last: LastMkps,
 }
 
 impl HybridEstimator {
@@ -291,6 +332,7 @@ impl HybridEstimator {
             front_end_has_prev: false,
             guesses: 0,
             misfits: 0,
+            last: LastMkps::default(),
         }
     }
 }
@@ -310,7 +352,9 @@ impl Estimator for HybridEstimator {
             front_end_has_prev,
             guesses,
             misfits,
+            last,
         } = self;
+        last.clear();
         let mut front_end_error = None;
         let mut ran = false;
         // The front end holds this scan's features afterwards (so the next pair needs no reset).
@@ -329,6 +373,7 @@ impl Estimator for HybridEstimator {
             match pair {
                 Ok(pair) => pair.and_then(|pair| {
                     pair.mkps()
+                        .inspect(|m| last.set(&m.rows))
                         .and_then(|m| ransac(&m.rows, None, ransac_config).ok())
                         .map(|est| (est.registration.next_from_prev, *guess_sigma_m))
                 }),
@@ -358,6 +403,9 @@ impl Estimator for HybridEstimator {
     }
     fn front_end_misfits(&self) -> Option<usize> {
         Some(self.misfits)
+    }
+    fn last_mkps(&self) -> Option<&[[f32; 6]]> {
+        self.last.get()
     }
 }
 

@@ -140,8 +140,8 @@ pub use lodo_register;
 pub use method::{Method, Slide};
 
 use estimate::{
-    CachedLodonetEstimator, ConstantMotion, Estimator, HybridEstimator, IcpEstimator, LodonetEstimator,
-    MkpEstimator, NetSolver, PairEstimate,
+    CachedLodonetEstimator, ConstantMotion, Estimator, HybridEstimator, IcpEstimator, LastMkps,
+    LodonetEstimator, MkpEstimator, NetSolver, PairEstimate,
 };
 
 /// Where the network methods get their model.
@@ -408,6 +408,7 @@ impl Odometry {
                 front_end: front_end(method, config, None)?,
                 ransac,
                 linearized: (method == Method::Linearized).then(|| config.linearized.clone()),
+                last: LastMkps::default(),
             }),
             Method::IcpPo2po | Method::IcpPo2pl | Method::Gicp => {
                 Box::new(IcpEstimator { odometry: icp_odometry(method, config)? })
@@ -425,6 +426,7 @@ impl Odometry {
                     model,
                     solver,
                     check: network_check(config),
+                    last: LastMkps::default(),
                 })
             }
             Method::CvPrior => {
@@ -455,6 +457,7 @@ impl Odometry {
             check: network_check(config),
             pairs_done: 0,
             seen_first: false,
+            last: LastMkps::default(),
         };
         Ok(Self::with_estimator(method, config, Box::new(estimator)))
     }
@@ -492,6 +495,15 @@ impl Odometry {
     /// not fit the range image (ICP alone decided those pairs); `None` for the other methods.
     pub fn front_end_misfits(&self) -> Option<usize> {
         self.estimator.front_end_misfits()
+    }
+
+    /// The MKP rows the last pair's estimate came from (`[x, y, z]` of a keypoint in the earlier scan's frame,
+    /// then of its match in the later scan's, metres: the rows of [`lodo_mkp::Mkps`]), for a viewer or a
+    /// diagnosis. `None` for the first scan, for methods without MKPs (the ICP methods, `cv-prior`), for a pair
+    /// without MKPs, and for the hybrid's pairs where ICP from constant velocity was not doubtful (it makes no
+    /// MKPs for those). Valid until the next push.
+    pub fn last_mkps(&self) -> Option<&[[f32; 6]]> {
+        self.estimator.last_mkps()
     }
 
     /// Pose of the last scan pushed (identity before and after the first).

@@ -12,6 +12,7 @@ pub mod scans;
 pub mod sensor;
 pub mod simulate;
 pub mod train;
+pub mod viewer;
 
 /// `--kitti DIR [--sequences 00,04]`, shared by the commands that work on several sequences of a dataset.
 #[derive(clap::Args)]

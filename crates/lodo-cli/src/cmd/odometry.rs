@@ -73,9 +73,19 @@ pub struct Args {
     /// CloudCompare, PCL and plyfile read both). Points beyond 80 m are left out.
     #[arg(long)]
     map_out: Option<PathBuf>,
-    /// Voxel edge of `--map-out`, metres (one point per voxel: the centroid of the points in it).
-    #[arg(long, default_value_t = 0.2, requires = "map_out")]
+    /// Voxel edge of the map of `--map-out` and `--rerun`, metres (one point per voxel: the centroid of the
+    /// points in it).
+    #[arg(long, default_value_t = 0.2)]
     map_voxel_m: f64,
+    /// Also record the run for the Rerun viewer (an `.rrd` file; view it with `rerun PATH`): each scan at its
+    /// pose, the map, the trajectory (and the ground truth where there is one), each pair's MKPs as segments,
+    /// the pairs that fell back or were recovered, and plots of the error and the motion per pair
+    /// (docs/viewer.md). Needs a lodo built with the `rerun` cargo feature.
+    #[arg(long)]
+    rerun: Option<PathBuf>,
+    /// At most this many points of each scan in the `--rerun` recording (every n-th point).
+    #[arg(long, default_value_t = super::viewer::DEFAULT_SCAN_POINTS, requires = "rerun")]
+    rerun_scan_points: usize,
     /// A trained model run folder (network methods only; a `lodo train` output). Default: the model shipped in
     /// `crates/lodo/models/lodonet-sim`, trained on simulated data only (its MODEL_CARD.md has its figures).
     #[arg(long)]
@@ -474,6 +484,9 @@ pub fn run(args: Args) -> Result<()> {
             .progress_chars("=> "),
     );
     bar.set_prefix(format!("{:?} {}", args.method, seq.label()));
+    // Per-pair lines and warnings on stderr, above the bar; also when there is no terminal (a hidden bar's
+    // `println` drops them).
+    let say = |line: String| bar.suspend(|| eprintln!("{line}"));
 
     let mut world_from_lidar = vec![Isometry3::identity()];
     let mut no_estimate: Vec<(&str, usize)> = Vec::new();
@@ -502,7 +515,16 @@ pub fn run(args: Args) -> Result<()> {
     {
         anyhow::bail!("--map-out {}: write the map as .ply or .pcd", path.display());
     }
-    let mut map = args.map_out.as_ref().map(|_| super::map::MapBuilder::new(args.map_voxel_m));
+    let mut map = (args.map_out.is_some() || args.rerun.is_some())
+        .then(|| super::map::MapBuilder::new(args.map_voxel_m));
+    if let Some(path) = &args.rerun {
+        super::viewer::check_path(path)?;
+    }
+    let mut recording = args
+        .rerun
+        .as_deref()
+        .map(|p| super::viewer::Recording::create(p, args.rerun_scan_points))
+        .transpose()?;
     let mut timed_scans = 0usize;
     let read_s = seq.for_each_read_ahead(&kept, |i, scan| {
         let t1 = Instant::now();
@@ -516,16 +538,19 @@ pub fn run(args: Args) -> Result<()> {
         if let Some(map) = &mut map {
             map.add(&scan.points, &step.world_from_lidar);
         }
+        if let Some(rec) = &mut recording {
+            rec.scan(i, stamp_s, &scan.points, &step.world_from_lidar)?;
+        }
         let Some(motion) = step.next_from_prev else { return Ok(()) };
         degenerate += usize::from(step.degenerate);
         recovered += usize::from(step.recovered);
         if args.verbose && step.recovered {
-            bar.println(format!("pair {}-{i}: doubtful first estimate; recovered", i - 1));
+            say(format!("pair {}-{i}: doubtful first estimate; recovered", i - 1));
         }
         if let Some(why) = &step.fell_back {
             // Each kind of fallback is reported the first time it happens (every time with --verbose).
             if args.verbose || !warned.contains(&why.label) {
-                bar.println(format!(
+                say(format!(
                     "warning: pair {}-{i} ({}): no estimate ({why}); constant velocity{}",
                     i - 1,
                     seq.frame_name(kept[i]),
@@ -539,16 +564,23 @@ pub fn run(args: Args) -> Result<()> {
             }
         }
         world_from_lidar.push(step.world_from_lidar);
-        if let Some(gt) = &gt {
-            let (t, r) = relative_error(&motion, &gt[i - 1]);
+        let error = gt.as_ref().map(|gt| relative_error(&motion, &gt[i - 1]));
+        if let Some(rec) = &mut recording {
+            let fell_back = step.fell_back.as_ref().map(ToString::to_string);
+            rec.pair(&super::viewer::PairEvent {
+                frames: (i - 1, i),
+                next_from_prev: &motion,
+                world_from_prev: &world_from_lidar[world_from_lidar.len() - 2],
+                mkps: odometry.last_mkps(),
+                fell_back: fell_back.as_deref(),
+                recovered: step.recovered,
+                error,
+            })?;
+        }
+        if let Some((t, r)) = error {
             errors.push((t, r));
             if args.verbose {
-                bar.println(format!(
-                    "pair {}-{i}: t_err {:.1} cm, r_err {:.3}°",
-                    i - 1,
-                    t * 100.0,
-                    r.to_degrees()
-                ));
+                say(format!("pair {}-{i}: t_err {:.1} cm, r_err {:.3}°", i - 1, t * 100.0, r.to_degrees()));
             }
         }
         Ok(())
@@ -567,6 +599,19 @@ pub fn run(args: Args) -> Result<()> {
             ))
         }
         _ => None,
+    };
+    let recording_summary = match recording {
+        Some(rec) => {
+            // The ground truth in the LiDAR frame of the first kept scan, like the estimate.
+            let gt_world = seq.lidar_poses().zip(kept.first()).map(|(p, &first)| {
+                let first_inv = p[first].inverse();
+                kept.iter().map(|&i| first_inv * p[i]).collect::<Vec<_>>()
+            });
+            let map_points = map.as_ref().map(|m| m.points()).unwrap_or_default();
+            let path = rec.finish(&map_points, &world_from_lidar, gt_world.as_deref())?;
+            Some(format!("  recording: {} (view it with `rerun {}`)", path.display(), path.display()))
+        }
+        None => None,
     };
 
     let pairs = frames.saturating_sub(1);
@@ -635,7 +680,7 @@ pub fn run(args: Args) -> Result<()> {
         println!("  warning: {warning}");
     }
     println!("  trajectory: {} ({:?} format, {frame})", args.out.display(), args.format);
-    if let Some(line) = map_summary {
+    for line in [map_summary, recording_summary].into_iter().flatten() {
         println!("{line}");
     }
     if let Some(note) = note {

@@ -23,15 +23,18 @@ mod reproduce;
 mod robustness;
 mod setup;
 mod stages;
+mod viewer;
 
 const USAGE: &str = "\
 usage: cargo xtask <command> [args]
 
 commands:
-  setup                 install what lodo needs (Debian packages, libtorch in a per-machine cache); idempotent
+  setup [--rerun]       install what lodo needs (Debian packages, libtorch in a per-machine cache); idempotent;
+                        --rerun: also the Rerun SDK for Python (for `viewer`)
   env                   print the shell exports a plain cargo user needs: eval \"$(cargo xtask env)\"
-  test                  setup, then cargo fmt --check, cargo clippy -D warnings, cargo test --workspace,
-                        cargo doc with warnings denied, readme --check and cargo publish --dry-run (packaging)
+  test                  setup, then cargo fmt --check, cargo clippy -D warnings (also of lodo-cli's `rerun`
+                        feature), cargo test --workspace, cargo doc with warnings denied, readme --check and
+                        cargo publish --dry-run (packaging)
   readme [--check | --from FILE]
                         put the last demo's results table (out/demo/report/readme-results.md, or FILE) into
                         docs/results.md and README.md; --check: fail unless README.md's table is docs/results.md
@@ -51,6 +54,9 @@ commands:
   load-bench [--out DIR] [--frames N] [--copies 1,2,4] [--trials N]
                         N `lodonet` runs at once against one alone, at 1 thread and at a thread per core
                         (out/load-bench/load.md)
+  viewer [--screenshot] lodo with the `rerun` feature: its recording read back with the Rerun SDK (pip, into the
+                        cache); --screenshot: also a simulated run's recording rendered by the Rerun viewer into
+                        docs/img/viewer.png
   preprocess|train|eval|odometry|simulate|inspect|corpus|mkp-floor ARGS
                         build lodo (release) and run `lodo <command> ARGS` with the right environment
   bench [ARGS]          setup, then cargo bench --workspace ARGS
@@ -73,7 +79,11 @@ fn run(args: &[String]) -> Result<()> {
         bail!("no command given");
     };
     match command.as_str() {
-        "setup" => setup::setup().map(|_| ()),
+        "setup" => match rest {
+            [] => setup::setup().map(|_| ()),
+            [flag] if flag == "--rerun" => setup::setup_rerun().map(|_| ()),
+            _ => bail!("usage: cargo xtask setup [--rerun]"),
+        },
         "env" => {
             let env = setup::setup_quiet()?;
             print!("{}", env.shell_exports());
@@ -93,6 +103,7 @@ fn run(args: &[String]) -> Result<()> {
         "compare" => compare::compare(rest),
         "robustness" => robustness::robustness(rest),
         "load-bench" => load::load_bench(rest),
+        "viewer" => viewer::run(rest),
         "preprocess" | "train" | "eval" | "odometry" | "simulate" | "inspect" | "corpus" | "mkp-floor" => {
             let env = setup::setup()?;
             let lodo = pipeline::build_lodo(&env)?;
@@ -121,9 +132,12 @@ fn test(rest: &[String]) -> Result<()> {
     // The README's results table is the committed demo snippet (cheap, so first).
     readme::run(&["--check".to_string()])?;
     let env = setup::setup()?;
-    let steps: [&[&str]; 3] = [
+    let steps: [&[&str]; 4] = [
         &["fmt", "--all", "--check"],
         &["clippy", "--workspace", "--all-targets", "--", "-D", "warnings"],
+        // The viewer's code behind lodo-cli's `rerun` feature: checked and linted (its build and readback test,
+        // 20 minutes of building the Rerun SDK on 2 cores, are `cargo xtask viewer`).
+        &["clippy", "-p", "lodo-cli", "--features", "rerun", "--all-targets", "--", "-D", "warnings"],
         &["test", "--workspace"],
     ];
     for step in steps {

@@ -10,6 +10,10 @@
 //!   downloaded.
 //! * For the interop tests, `plyfile` and numpy (pip `--target`, 40 MB, into the same cache), whose folder
 //!   `cargo xtask env` exports as `LODO_INTEROP_PYTHONPATH`: the tests read lodo's maps with the tool users do.
+//! * Only with `cargo xtask setup --rerun` (and `cargo xtask viewer`, which needs it): the Rerun SDK for Python,
+//!   `rerun-sdk` (pip `--target`, 740 MB with pyarrow, into the same cache; its viewer renders the README's
+//!   screenshot), exported as `LODO_RERUN_PYTHONPATH` once installed: the viewer test reads lodo's recordings
+//!   back with it.
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
@@ -32,6 +36,11 @@ const COMPLETE_MARKER: &str = ".lodo-complete";
 const INTEROP_PIP_PACKAGES: [&str; 2] = ["plyfile==1.1.5", "numpy==2.4.6"];
 /// Where the tests find them: exported by `cargo xtask env`, set by every command xtask runs.
 pub const INTEROP_PYTHONPATH_VAR: &str = "LODO_INTEROP_PYTHONPATH";
+/// The Rerun SDK for Python, the version of the Rust SDK behind lodo-cli's `rerun` feature (a recording reads
+/// back with the SDK of its own version).
+const RERUN_PIP_PACKAGES: [&str; 1] = ["rerun-sdk==0.36.3"];
+/// Where the viewer test finds it, once installed.
+pub const RERUN_PYTHONPATH_VAR: &str = "LODO_RERUN_PYTHONPATH";
 
 /// The environment every cargo and lodo command needs once setup has run.
 pub struct Env {
@@ -41,6 +50,8 @@ pub struct Env {
     pub library_path: Vec<PathBuf>,
     /// The folder of the interop tests' Python packages ([`INTEROP_PIP_PACKAGES`]), for `PYTHONPATH`.
     pub interop_pythonpath: Option<PathBuf>,
+    /// The folder of the Rerun SDK for Python ([`RERUN_PIP_PACKAGES`]), where installed.
+    pub rerun_pythonpath: Option<PathBuf>,
 }
 
 impl Env {
@@ -67,8 +78,8 @@ impl Env {
             self.libtorch.display(),
             self.ld_library_path().to_string_lossy()
         );
-        if let Some(p) = &self.interop_pythonpath {
-            exports += &format!("export {INTEROP_PYTHONPATH_VAR}='{}'\n", p.display());
+        for (var, path) in self.pythonpaths() {
+            exports += &format!("export {var}='{}'\n", path.to_string_lossy());
         }
         exports
     }
@@ -81,10 +92,30 @@ impl Env {
             .env_remove("LIBTORCH_USE_PYTORCH")
             .env("LD_LIBRARY_PATH", self.ld_library_path())
             .current_dir(crate::workspace_root());
-        if let Some(p) = &self.interop_pythonpath {
-            cmd.env(INTEROP_PYTHONPATH_VAR, p);
+        for (var, path) in self.pythonpaths() {
+            cmd.env(var, path);
         }
         cmd
+    }
+
+    /// The `PYTHONPATH`s of the Python packages installed, with the variables the tests read them from.
+    fn pythonpaths(&self) -> Vec<(&'static str, OsString)> {
+        let mut paths = Vec::new();
+        if let Some(p) = &self.interop_pythonpath {
+            paths.push((INTEROP_PYTHONPATH_VAR, p.clone().into_os_string()));
+        }
+        if let Some(p) = &self.rerun_pythonpath {
+            // The wheel puts its packages one folder down and adds that folder with a `.pth` file, which Python
+            // reads only in site folders, not on `PYTHONPATH`.
+            let joined = std::env::join_paths([p.clone(), p.join("rerun_sdk")]).unwrap_or_default();
+            paths.push((RERUN_PYTHONPATH_VAR, joined));
+        }
+        paths
+    }
+
+    /// The Rerun SDK for Python's `PYTHONPATH`, where installed.
+    pub fn rerun_pythonpath(&self) -> Option<OsString> {
+        self.pythonpaths().into_iter().find(|(var, _)| *var == RERUN_PYTHONPATH_VAR).map(|(_, p)| p)
     }
 
     /// `cargo` with this environment applied.
@@ -113,10 +144,21 @@ pub fn setup_quiet() -> Result<Env> {
     setup_with(false)
 }
 
+/// [`setup`], then the Rerun SDK for Python (`cargo xtask setup --rerun`).
+pub fn setup_rerun() -> Result<Env> {
+    let mut env = setup()?;
+    env.rerun_pythonpath = Some(ensure_pip_packages("rerun", "the viewer test", &RERUN_PIP_PACKAGES, true)?);
+    Ok(env)
+}
+
 fn setup_with(verbose: bool) -> Result<Env> {
-    ensure_debian_packages(verbose)?;
+    ensure_debian_packages(&DEBIAN_PACKAGES, verbose)?;
     let mut env = ensure_libtorch(verbose)?;
-    env.interop_pythonpath = Some(ensure_interop_python(verbose)?);
+    env.interop_pythonpath =
+        Some(ensure_pip_packages("interop", "the interop tests", &INTEROP_PIP_PACKAGES, verbose)?);
+    // Installed only on request (`setup --rerun`), then used wherever it is.
+    let rerun = pip_folder("rerun", &RERUN_PIP_PACKAGES)?;
+    env.rerun_pythonpath = rerun.join(COMPLETE_MARKER).is_file().then_some(rerun);
     if verbose {
         eprintln!("xtask: setup complete (libtorch at {})", env.libtorch.display());
     }
@@ -131,9 +173,9 @@ fn is_root() -> bool {
         .unwrap_or(false)
 }
 
-fn missing_debian_packages() -> Result<Vec<&'static str>> {
+fn missing_debian_packages<'a>(packages: &[&'a str]) -> Result<Vec<&'a str>> {
     let mut missing = Vec::new();
-    for pkg in DEBIAN_PACKAGES {
+    for &pkg in packages {
         let out = Command::new("dpkg-query")
             .args(["-W", "-f=${db:Status-Abbrev}", pkg])
             .stderr(Stdio::null())
@@ -142,7 +184,7 @@ fn missing_debian_packages() -> Result<Vec<&'static str>> {
             Ok(o) => o.status.success() && String::from_utf8_lossy(&o.stdout).starts_with("ii"),
             Err(err) => bail!(
                 "cannot run dpkg-query to check for {pkg} ({err}); lodo's setup supports Debian/Ubuntu: install {} yourself",
-                DEBIAN_PACKAGES.join(" ")
+                packages.join(" ")
             ),
         };
         if !installed {
@@ -152,11 +194,12 @@ fn missing_debian_packages() -> Result<Vec<&'static str>> {
     Ok(missing)
 }
 
-fn ensure_debian_packages(verbose: bool) -> Result<()> {
-    let missing = missing_debian_packages()?;
+/// Install the Debian `packages` that are missing (as root; otherwise fail with the command to run).
+pub fn ensure_debian_packages(packages: &[&str], verbose: bool) -> Result<()> {
+    let missing = missing_debian_packages(packages)?;
     if missing.is_empty() {
         if verbose {
-            eprintln!("xtask: Debian packages present: {}", DEBIAN_PACKAGES.join(" "));
+            eprintln!("xtask: Debian packages present: {}", packages.join(" "));
         }
         return Ok(());
     }
@@ -174,7 +217,7 @@ fn ensure_debian_packages(verbose: bool) -> Result<()> {
             .args(["install", "-y", "-qq", "--no-install-recommends"])
             .args(&missing),
     )?;
-    let still = missing_debian_packages()?;
+    let still = missing_debian_packages(packages)?;
     if !still.is_empty() {
         bail!("apt-get finished but {} is still not installed", still.join(" "));
     }
@@ -211,7 +254,12 @@ fn ensure_libtorch(verbose: bool) -> Result<Env> {
         if verbose {
             eprintln!("xtask: using LIBTORCH={}", user.display());
         }
-        return Ok(Env { library_path: vec![user.join("lib")], libtorch: user, interop_pythonpath: None });
+        return Ok(Env {
+            library_path: vec![user.join("lib")],
+            libtorch: user,
+            interop_pythonpath: None,
+            rerun_pythonpath: None,
+        });
     }
     let cache = cache_dir()?;
     let install = cache.join(format!("torch-{TORCH_VERSION}"));
@@ -249,26 +297,26 @@ fn env_for_install(install: &Path) -> Env {
         dirs.sort();
         library_path.extend(dirs);
     }
-    Env { libtorch, library_path, interop_pythonpath: None }
+    Env { libtorch, library_path, interop_pythonpath: None, rerun_pythonpath: None }
 }
 
-/// The interop tests' Python packages in the cache (installed once: a temporary folder, renamed when complete).
-fn ensure_interop_python(verbose: bool) -> Result<PathBuf> {
-    let cache = cache_dir()?;
-    let tag = INTEROP_PIP_PACKAGES.join("-").replace("==", "-");
-    let install = cache.join(format!("py-interop-{tag}"));
+/// The cache folder of a set of pinned Python packages: `py-KIND-NAME-VERSION-…`.
+fn pip_folder(kind: &str, packages: &[&str]) -> Result<PathBuf> {
+    let tag = packages.join("-").replace("==", "-");
+    Ok(cache_dir()?.join(format!("py-{kind}-{tag}")))
+}
+
+/// Python packages for the tests in the cache (installed once: a temporary folder, renamed when complete).
+fn ensure_pip_packages(kind: &str, purpose: &str, packages: &[&str], verbose: bool) -> Result<PathBuf> {
+    let install = pip_folder(kind, packages)?;
     if install.join(COMPLETE_MARKER).is_file() {
         return Ok(install);
     }
     if verbose {
-        eprintln!(
-            "xtask: installing {} (pip) into {} for the interop tests",
-            INTEROP_PIP_PACKAGES.join(" "),
-            install.display()
-        );
+        eprintln!("xtask: installing {} (pip) into {} for {purpose}", packages.join(" "), install.display());
     }
-    pip_install_into(&install, &["--quiet", "--root-user-action=ignore"], &INTEROP_PIP_PACKAGES)
-        .context("installing the interop tests' Python packages with pip")?;
+    pip_install_into(&install, &["--quiet", "--root-user-action=ignore"], packages)
+        .with_context(|| format!("installing the Python packages of {purpose} with pip"))?;
     Ok(install)
 }
 

@@ -38,7 +38,7 @@ pub use stream::{POINT_CLOUD2, ROS1_POINT_CLOUD2};
 
 use crate::cloud::Cloud;
 use crate::{PointCloudError, Result};
-use stream::{Bytes, Fault, McapStream, MessageStream, RawMessage, Ros1Stream, SqliteStream};
+use stream::{Bytes, Fault, McapStream, MessageStream, Next, RawMessage, Ros1Stream, SqliteStream};
 
 /// The kinds of bag lodo reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -211,8 +211,9 @@ impl Bag {
             };
             loop {
                 let message = match stream.next_message() {
-                    Ok(Some(m)) => m,
-                    Ok(None) => break,
+                    Ok(Next::Message(m)) => m,
+                    Ok(Next::Pending) => continue,
+                    Ok(Next::End) => break,
                     Err(fault) => {
                         stop = Some((fault, part.path.clone(), file_bytes));
                         break 'parts;
@@ -356,8 +357,9 @@ impl Bag {
                 }
             };
             let message = match cursor.stream.next_message() {
-                Ok(Some(m)) => m,
-                Ok(None) => {
+                Ok(Next::Message(m)) => m,
+                Ok(Next::Pending) => continue,
+                Ok(Next::End) => {
                     let part = cursor.part + 1;
                     let Some(next_part) = self.parts.get(part) else {
                         *guard = None;
@@ -379,13 +381,8 @@ impl Bag {
             let k = cursor.next;
             cursor.next += 1;
             if k == index {
-                let mut cloud = msg::decode_point_cloud2_as(
-                    &message.data,
-                    serialization,
-                    &self.path,
-                    &self.topic,
-                    index,
-                )?;
+                let mut cloud =
+                    msg::decode_point_cloud2_as(message.data, serialization, &self.path, &self.topic, index)?;
                 cloud.stamp_s = Some(self.stamps_s[index]);
                 return Ok(cloud);
             }
@@ -411,10 +408,10 @@ fn topic_list(topics: &[Arc<str>]) -> String {
 }
 
 /// The time of a point-cloud message: its `header.stamp`, or the bag's log time when the stamp is zero.
-fn message_stamp_s(message: &RawMessage, path: &Path, index: usize) -> Result<f64> {
+fn message_stamp_s(message: &RawMessage<'_>, path: &Path, index: usize) -> Result<f64> {
     let serialization = message.cloud.unwrap_or(Serialization::Cdr);
     let stamp =
-        msg::header_stamp_s(&message.data, serialization).map_err(|m| PointCloudError::BadMessage {
+        msg::header_stamp_s(message.data, serialization).map_err(|m| PointCloudError::BadMessage {
             path: path.to_path_buf(),
             topic: message.topic.to_string(),
             index,

@@ -8,6 +8,7 @@
 
 use std::collections::{HashMap, VecDeque};
 use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -22,16 +23,27 @@ pub const ROS1_POINT_CLOUD2: &str = "sensor_msgs/PointCloud2";
 /// The ROS 2 type name of point clouds.
 pub const POINT_CLOUD2: &str = "sensor_msgs/msg/PointCloud2";
 
-/// One message as a bag stores it.
-pub(crate) struct RawMessage {
+/// One message as a bag stores it, its bytes borrowed from the stream's buffer (valid until the next call).
+pub(crate) struct RawMessage<'a> {
     /// Its topic.
     pub topic: Arc<str>,
     /// How it is serialized, when it is a `sensor_msgs/PointCloud2`; `None` for any other type.
     pub cloud: Option<Serialization>,
     /// The time the bag logged it, in ns since the epoch.
     pub log_time_ns: u64,
-    /// The serialized message (only its first [`HEADER_BYTES`] in a header-only stream).
-    pub data: Vec<u8>,
+    /// The serialized message (only its first [`HEADER_BYTES`] in a header-only stream; empty for a SQLite
+    /// message that is not a point cloud).
+    pub data: &'a [u8],
+}
+
+/// What a stream's step gave.
+pub(crate) enum Next<'a> {
+    /// The next message in file order.
+    Message(RawMessage<'a>),
+    /// No message yet (the stream read more of the file): call again.
+    Pending,
+    /// The end of the file.
+    End,
 }
 
 /// Where a stream stopped on bad bytes: the error, and how far the file was read.
@@ -41,25 +53,47 @@ pub(crate) struct Fault {
     pub at_byte: Option<u64>,
 }
 
-/// Messages in file order.
+/// Messages in file order, each borrowed from the stream's buffers: a message is read into (or decompressed
+/// into) a buffer the stream reuses, and decoded from there, so the bytes are copied once, from the file.
 pub(crate) trait MessageStream: Send {
-    /// The next message, `Ok(None)` at the end of the file.
-    fn next_message(&mut self) -> Result<Option<RawMessage>, Fault>;
+    /// One step: the next message, [`Next::Pending`] when the stream only read ahead, [`Next::End`] at the
+    /// end of the file. (A step, not a loop to the next message: a message borrowed from a reader fed in a
+    /// loop cannot be returned from that loop in today's Rust.)
+    fn next_message(&mut self) -> Result<Next<'_>, Fault>;
 }
 
-/// Messages a stream has read ahead (a chunk's), then the fault that ended the file after them.
+/// A message read ahead: its bytes are `range` of the backlog's `held` buffer.
+struct Queued {
+    topic: Arc<str>,
+    cloud: Option<Serialization>,
+    log_time_ns: u64,
+    range: std::ops::Range<usize>,
+}
+
+/// Messages a stream has read ahead (a chunk's: their bytes in `held`, the chunk's records), then the fault
+/// that ended the file after them.
 #[derive(Default)]
 struct Backlog {
-    pending: VecDeque<RawMessage>,
+    pending: VecDeque<Queued>,
+    held: Vec<u8>,
     cut: Option<Fault>,
 }
 
 impl Backlog {
-    /// The next message read ahead, else the fault after them; `None` when there is neither.
-    fn pop(&mut self) -> Option<Result<Option<RawMessage>, Fault>> {
+    /// True when there is a message or a fault to give.
+    fn has_next(&self) -> bool {
+        !self.pending.is_empty() || self.cut.is_some()
+    }
+    /// The next message read ahead, else the fault after them, else the end.
+    fn pop(&mut self) -> Result<Next<'_>, Fault> {
         match self.pending.pop_front() {
-            Some(m) => Some(Ok(Some(m))),
-            None => self.cut.take().map(Err),
+            Some(q) => Ok(Next::Message(RawMessage {
+                topic: q.topic,
+                cloud: q.cloud,
+                log_time_ns: q.log_time_ns,
+                data: &self.held[q.range],
+            })),
+            None => self.cut.take().map_or(Ok(Next::End), Err),
         }
     }
 }
@@ -151,11 +185,23 @@ pub(crate) struct Ros1Stream {
     header_only: bool,
     /// Connection id → (topic, point-cloud serialization if it is one).
     connections: HashMap<u32, (Arc<str>, Option<Serialization>)>,
-    /// The messages of the last chunk, then the fault of a chunk cut short.
+    /// The messages of the last chunk (their bytes in the backlog's buffer: the chunk's records, read or
+    /// decompressed into it, reused), then the fault of a chunk cut short.
     backlog: Backlog,
-    /// Buffers of the last chunk read, compressed and not (reused: a chunk is often one 2 MB scan).
+    /// The last compressed chunk read (reused: a chunk is often one 2 MB scan).
     packed: Vec<u8>,
-    body: Vec<u8>,
+}
+
+/// The header and data of the ROS 1 record at `start` of `b`, as ranges of `b`; `None` when it is not whole.
+fn record_at(b: &[u8], start: usize) -> Option<(Range<usize>, Range<usize>)> {
+    let u32_at = |at: usize| {
+        b.get(at..at.checked_add(4)?).map(|l| u32::from_le_bytes([l[0], l[1], l[2], l[3]]) as usize)
+    };
+    let h = u32_at(start)?;
+    let header = start + 4..(start + 4).checked_add(h)?;
+    let d = u32_at(header.end)?;
+    let data = header.end + 4..(header.end + 4).checked_add(d)?;
+    (data.end <= b.len()).then_some((header, data))
 }
 
 impl Ros1Stream {
@@ -182,7 +228,6 @@ impl Ros1Stream {
             connections: HashMap::new(),
             backlog: Backlog::default(),
             packed: Vec::new(),
-            body: Vec::new(),
         })
     }
 
@@ -197,16 +242,23 @@ impl Ros1Stream {
         Ok(buf)
     }
 
-    /// [`Self::take`] into `buf` (its allocation reused).
+    /// [`Self::take`] into `buf` (cleared; its allocation reused).
     fn take_into(&mut self, n: u64, at: u64, what: &str, buf: &mut Vec<u8>) -> Result<(), Fault> {
+        buf.clear();
+        self.append_into(n, at, what, buf)
+    }
+
+    /// [`Self::take`] appended to `buf`.
+    fn append_into(&mut self, n: u64, at: u64, what: &str, buf: &mut Vec<u8>) -> Result<(), Fault> {
         if n > self.len.saturating_sub(self.pos) {
             return Err(self.fault(
                 at,
                 format!("the file ends in the middle of a record ({what} of {n} bytes at byte {})", self.pos),
             ));
         }
-        buf.resize(n as usize, 0);
-        self.reader.read_exact(buf).map_err(|e| io_fault(&self.path, at, e))?;
+        let start = buf.len();
+        buf.resize(start + n as usize, 0);
+        self.reader.read_exact(&mut buf[start..]).map_err(|e| io_fault(&self.path, at, e))?;
         self.pos += n;
         Ok(())
     }
@@ -220,8 +272,9 @@ impl Ros1Stream {
     }
 
     /// The records of an uncompressed chunk of `len` bytes, whole within the file, reading only the start of
-    /// each message (a header-only stream needs no more).
-    fn chunk_headers(&mut self, at: u64, len: u64) -> Result<(), Fault> {
+    /// each message (a header-only stream needs no more) into `held`.
+    fn chunk_headers(&mut self, at: u64, len: u64, held: &mut Vec<u8>) -> Result<(), Fault> {
+        held.clear();
         let end = self.pos + len;
         while self.pos < end {
             let short = |s: &Self| s.fault(at, "a record inside a chunk runs past the chunk's end".into());
@@ -239,21 +292,30 @@ impl Ros1Stream {
             }
             let op = ros1_fields(&header).ok().and_then(|f| field(&f, "op").and_then(|o| o.first().copied()));
             let keep = if op == Some(OP_CONNECTION) { d } else { d.min(HEADER_BYTES as u64) };
-            let data = self.take(keep, at, "a record")?;
+            let start = held.len();
+            self.append_into(keep, at, "a record", held)?;
             self.skip(d - keep, at)?;
-            self.record(&header, &data, at)?;
+            self.record(&header, &held[start..], start, at)?;
         }
         Ok(())
     }
 
     fn length(&mut self, at: u64, what: &str) -> Result<u32, Fault> {
-        let b = self.take(4, at, what)?;
-        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        let mut b = [0u8; 4];
+        if self.len.saturating_sub(self.pos) < 4 {
+            return Err(self.fault(
+                at,
+                format!("the file ends in the middle of a record ({what} of 4 bytes at byte {})", self.pos),
+            ));
+        }
+        self.reader.read_exact(&mut b).map_err(|e| io_fault(&self.path, at, e))?;
+        self.pos += 4;
+        Ok(u32::from_le_bytes(b))
     }
 
     /// Handle one record (header fields and data) of the file or of a chunk: a connection is remembered, a
-    /// message queued.
-    fn record(&mut self, header: &[u8], data: &[u8], at: u64) -> Result<(), Fault> {
+    /// message queued (`data` is at `data_at` of the backlog's buffer, where the message's bytes stay).
+    fn record(&mut self, header: &[u8], data: &[u8], data_at: usize, at: u64) -> Result<(), Fault> {
         let fields = ros1_fields(header).map_err(|m| self.fault(at, m))?;
         let op = field(&fields, "op")
             .and_then(|o| o.first().copied())
@@ -279,11 +341,11 @@ impl Ros1Stream {
                     self.fault(at, format!("a message on connection {conn}, which no record defined"))
                 })?;
                 let keep = if self.header_only { data.len().min(HEADER_BYTES) } else { data.len() };
-                self.backlog.pending.push_back(RawMessage {
+                self.backlog.pending.push_back(Queued {
                     topic,
                     cloud,
                     log_time_ns: u64::from(sec) * 1_000_000_000 + u64::from(nsec),
-                    data: data[..keep].to_vec(),
+                    range: data_at..data_at + keep,
                 });
             }
             // Bag header, index data, chunk info: nothing a reader of messages needs.
@@ -292,106 +354,119 @@ impl Ros1Stream {
         Ok(())
     }
 
-    /// The records inside a decompressed chunk.
+    /// The records inside a decompressed chunk (`body`: the backlog's buffer, taken out of it meanwhile).
     fn chunk(&mut self, body: &[u8], at: u64) -> Result<(), Fault> {
-        let mut b = body;
-        while !b.is_empty() {
-            let (header, data, rest) = split_record(b)
+        let mut k = 0;
+        while k < body.len() {
+            let (header, data) = record_at(body, k)
                 .ok_or_else(|| self.fault(at, "a record inside a chunk runs past the chunk's end".into()))?;
-            self.record(header, data, at)?;
-            b = rest;
+            k = data.end;
+            self.record(&body[header], &body[data.clone()], data.start, at)?;
         }
         Ok(())
     }
 
     /// The whole records at the start of a chunk cut short (what follows the last of them is lost).
     fn chunk_prefix(&mut self, body: &[u8], at: u64) {
-        let mut b = body;
-        while let Some((header, data, rest)) = split_record(b) {
-            if self.record(header, data, at).is_err() {
+        let mut k = 0;
+        while let Some((header, data)) = record_at(body, k) {
+            k = data.end;
+            if self.record(&body[header], &body[data.clone()], data.start, at).is_err() {
                 break;
             }
-            b = rest;
         }
+    }
+
+    /// Read the record at the current position: a chunk's or a message's messages are queued in the
+    /// backlog (empty when this is called, so its buffer is free), a connection remembered, the rest skipped.
+    fn read_record(&mut self) -> Result<(), Fault> {
+        let at = self.pos;
+        let header_len = self.length(at, "the header length")?;
+        if header_len > ROS1_HEADER_LIMIT {
+            return Err(self.fault(at, format!("a record header of {header_len} bytes (corrupt)")));
+        }
+        let header = self.take(u64::from(header_len), at, "the header")?;
+        let data_len = self.length(at, "the data length")?;
+        let fields = ros1_fields(&header).map_err(|m| self.fault(at, m))?;
+        let op = field(&fields, "op").and_then(|o| o.first().copied());
+        let mut held = std::mem::take(&mut self.backlog.held);
+        let read = if op == Some(OP_CHUNK) {
+            let compression = field(&fields, "compression").unwrap_or(b"none").to_vec();
+            field_u32(&fields, "size")
+                .map_err(|m| self.fault(at, m))
+                .and_then(|size| self.read_chunk(at, &compression, size, data_len, &mut held))
+        } else if op == Some(OP_MSG_DATA) || op == Some(OP_CONNECTION) {
+            self.take_into(u64::from(data_len), at, "the data", &mut held)
+                .and_then(|()| self.record(&header, &held, 0, at))
+        } else if u64::from(data_len) > self.len - self.pos {
+            Err(self.fault(at, format!("the file ends in the middle of a record at byte {at}")))
+        } else {
+            // Skip what is not needed (the bag header's padding, the index section) without reading it.
+            self.skip(u64::from(data_len), at)
+        };
+        self.backlog.held = held;
+        read
+    }
+
+    /// A chunk record's data (`data_len` bytes, `size` decompressed): its messages queued, their bytes in
+    /// `held` (the file's bytes read straight into it when uncompressed).
+    fn read_chunk(
+        &mut self,
+        at: u64,
+        compression: &[u8],
+        size: u32,
+        data_len: u32,
+        held: &mut Vec<u8>,
+    ) -> Result<(), Fault> {
+        if size > ROS1_CHUNK_LIMIT {
+            return Err(self.fault(at, format!("a chunk of {size} bytes (corrupt)")));
+        }
+        let available = self.len - self.pos;
+        if u64::from(data_len) > available {
+            // Cut short inside this chunk: keep the messages whose records are whole in what is there, then
+            // stop.
+            let cut = format!(
+                "the file ends in the middle of a chunk ({data_len} bytes at byte {}, {available} there)",
+                self.pos
+            );
+            let packed = self.take(available, at, "a chunk")?;
+            *held = decompress_prefix(compression, &packed);
+            self.chunk_prefix(held, at);
+            self.pos = self.len;
+            self.backlog.cut = Some(self.fault(at, cut));
+            return Ok(());
+        }
+        if self.header_only && compression == b"none" {
+            return self.chunk_headers(at, u64::from(data_len), held);
+        }
+        if compression == b"none" {
+            self.take_into(u64::from(data_len), at, "a chunk", held)?;
+            if held.len() != size as usize {
+                let m = format!("an uncompressed chunk of {} bytes, its header says {size}", held.len());
+                return Err(self.fault(at, m));
+            }
+        } else {
+            let mut packed = std::mem::take(&mut self.packed);
+            let read = self
+                .take_into(u64::from(data_len), at, "a chunk", &mut packed)
+                .and_then(|()| unpack_chunk(compression, &packed, size, held).map_err(|m| self.fault(at, m)));
+            self.packed = packed;
+            read?;
+        }
+        self.chunk(held, at)
     }
 }
 
 impl MessageStream for Ros1Stream {
-    fn next_message(&mut self) -> Result<Option<RawMessage>, Fault> {
-        loop {
-            if let Some(next) = self.backlog.pop() {
-                return next;
-            }
+    fn next_message(&mut self) -> Result<Next<'_>, Fault> {
+        while !self.backlog.has_next() {
             if self.pos >= self.len {
-                return Ok(None);
+                return Ok(Next::End);
             }
-            let at = self.pos;
-            let header_len = self.length(at, "the header length")?;
-            if header_len > ROS1_HEADER_LIMIT {
-                return Err(self.fault(at, format!("a record header of {header_len} bytes (corrupt)")));
-            }
-            let header = self.take(u64::from(header_len), at, "the header")?;
-            let data_len = self.length(at, "the data length")?;
-            let fields = ros1_fields(&header).map_err(|m| self.fault(at, m))?;
-            let op = field(&fields, "op").and_then(|o| o.first().copied());
-            if op == Some(OP_CHUNK) {
-                let compression = field(&fields, "compression").unwrap_or(b"none").to_vec();
-                let size = field_u32(&fields, "size").map_err(|m| self.fault(at, m))?;
-                if size > ROS1_CHUNK_LIMIT {
-                    return Err(self.fault(at, format!("a chunk of {size} bytes (corrupt)")));
-                }
-                let available = self.len - self.pos;
-                if u64::from(data_len) > available {
-                    // Cut short inside this chunk: keep the messages whose records are whole in what is there,
-                    // then stop.
-                    let cut = format!(
-                        "the file ends in the middle of a chunk ({data_len} bytes at byte {}, {available} there)",
-                        self.pos
-                    );
-                    let packed = self.take(available, at, "a chunk")?;
-                    let body = decompress_prefix(&compression, &packed);
-                    self.chunk_prefix(&body, at);
-                    self.pos = self.len;
-                    self.backlog.cut = Some(self.fault(at, cut));
-                    continue;
-                }
-                if self.header_only && compression == b"none" {
-                    self.chunk_headers(at, u64::from(data_len))?;
-                    continue;
-                }
-                let mut packed = std::mem::take(&mut self.packed);
-                let mut body = std::mem::take(&mut self.body);
-                self.take_into(u64::from(data_len), at, "a chunk", &mut packed)?;
-                let read = match chunk_records(&compression, &packed, size, &mut body) {
-                    Ok(records) => self.chunk(records, at),
-                    Err(m) => Err(self.fault(at, m)),
-                };
-                (self.packed, self.body) = (packed, body);
-                read?;
-            } else if op == Some(OP_MSG_DATA) || op == Some(OP_CONNECTION) {
-                let data = self.take(u64::from(data_len), at, "the data")?;
-                self.record(&header, &data, at)?;
-            } else {
-                // Skip what is not needed (the bag header's padding, the index section) without reading it.
-                if u64::from(data_len) > self.len - self.pos {
-                    return Err(
-                        self.fault(at, format!("the file ends in the middle of a record at byte {at}"))
-                    );
-                }
-                self.skip(u64::from(data_len), at)?;
-            }
+            self.read_record()?;
         }
+        self.backlog.pop()
     }
-}
-
-/// The header, data and rest of the ROS 1 records in `b`; `None` when the first record is not whole.
-fn split_record(b: &[u8]) -> Option<(&[u8], &[u8], &[u8])> {
-    let u32_at = |b: &[u8]| b.get(..4).map(|l| u32::from_le_bytes([l[0], l[1], l[2], l[3]]) as usize);
-    let h = u32_at(b)?;
-    let header = b.get(4..4usize.checked_add(h)?)?;
-    let d = u32_at(&b[4 + h..])?;
-    let end = (8 + h).checked_add(d)?;
-    Some((header, b.get(8 + h..end)?, &b[end..]))
 }
 
 /// As much of a chunk cut short as decompresses (the blocks before the cut): ROS 1's `none`, `bz2` and `lz4`,
@@ -425,14 +500,9 @@ fn decompress_prefix(compression: &[u8], packed: &[u8]) -> Vec<u8> {
     out
 }
 
-/// A ROS 1 chunk's records, `size` bytes: `packed` itself when uncompressed (no copy), else decompressed into
-/// `out` (`bz2`, or `lz4`: the LZ4 frame format of `roslz4`).
-fn chunk_records<'a>(
-    compression: &[u8],
-    packed: &'a [u8],
-    size: u32,
-    out: &'a mut Vec<u8>,
-) -> Result<&'a [u8], String> {
+/// A compressed ROS 1 chunk's records, `size` bytes, decompressed into `out` (`bz2`, or `lz4`: the LZ4 frame
+/// format of `roslz4`).
+fn unpack_chunk(compression: &[u8], packed: &[u8], size: u32, out: &mut Vec<u8>) -> Result<(), String> {
     let size = size as usize;
     out.clear();
     let mut unpack = |r: &mut dyn Read| -> Result<(), String> {
@@ -444,38 +514,38 @@ fn chunk_records<'a>(
         Ok(())
     };
     match compression {
-        b"none" => {
-            if packed.len() != size {
-                return Err(format!(
-                    "an uncompressed chunk of {} bytes, its header says {size}",
-                    packed.len()
-                ));
-            }
-            return Ok(packed);
-        }
-        b"bz2" => unpack(&mut bzip2::read::BzDecoder::new(packed))?,
+        b"bz2" => unpack(&mut bzip2::read::BzDecoder::new(packed)),
         b"lz4" => {
             let mut d = lz4::Decoder::new(packed).map_err(|e| format!("an lz4 chunk: {e}"))?;
-            unpack(&mut d)?
+            unpack(&mut d)
         }
-        other => {
-            return Err(format!(
-                "chunk compression `{}` (lodo reads none, bz2 and lz4)",
-                String::from_utf8_lossy(other)
-            ));
-        }
+        other => Err(format!(
+            "chunk compression `{}` (lodo reads none, bz2 and lz4)",
+            String::from_utf8_lossy(other)
+        )),
     }
-    Ok(out)
 }
 
 // ---------------------------------------------------------------------------------------------------------
 // MCAP
 
-/// An MCAP file through the `mcap` crate's sans-io message reader, fed from the file as much as it asks for (up to 16 MiB).
+/// An MCAP file through the `mcap` crate's sans-io [`LinearReader`](mcap::sans_io::LinearReader), fed from
+/// the file as much as it asks for (up to 16 MiB). Its records are borrowed from the reader's buffers (the
+/// file's bytes for an uncompressed chunk, the decompressed chunk otherwise): the crate's `MessageReader`
+/// would copy each message out of them, so schemas and channels are linked here with the crate's
+/// `ChannelAccumulator`, as `MessageReader` does.
 pub(crate) struct McapStream {
     path: PathBuf,
     reader: Box<dyn ReadSeek>,
-    mcap: mcap::sans_io::MessageReader,
+    mcap: mcap::sans_io::LinearReader,
+    channels: mcap::read::ChannelAccumulator<'static>,
+    /// Past the data end record: the summary's records repeat the schemas and channels, unchecked.
+    past_data_end: bool,
+    /// Bytes the reader asked for at the last step, fed at the next.
+    want: Option<usize>,
+    /// The reader's error at the last step, handled at the next (a file cut short inside a chunk).
+    failed: Option<Fault>,
+    done: bool,
     fed: u64,
     header_only: bool,
     topics: HashMap<u16, (Arc<str>, Option<Serialization>)>,
@@ -491,6 +561,12 @@ const MCAP_OP_CHANNEL: u8 = 0x04;
 const MCAP_OP_MESSAGE: u8 = 0x05;
 const MCAP_OP_CHUNK: u8 = 0x06;
 
+/// Topic and point-cloud serialization of a channel.
+fn mcap_channel(channel: &mcap::Channel<'_>) -> (Arc<str>, Option<Serialization>) {
+    let schema = channel.schema.as_ref().map(|s| s.name.as_str());
+    (channel.topic.as_str().into(), mcap_cloud(schema, &channel.message_encoding))
+}
+
 impl McapStream {
     pub(crate) fn open(path: &Path, bytes: &Bytes, header_only: bool) -> Result<Self, Fault> {
         let (reader, len) = bytes.open(path).map_err(|error| Fault { error, at_byte: None })?;
@@ -500,11 +576,17 @@ impl McapStream {
         let limit = usize::try_from(len.saturating_mul(64)).unwrap_or(usize::MAX).clamp(1 << 20, 1 << 30);
         let options = mcap::sans_io::LinearReaderOptions::default()
             .with_record_length_limit(limit)
-            .with_prevalidate_chunk_crcs(true);
+            .with_prevalidate_chunk_crcs(true)
+            .with_emit_chunks(false);
         Ok(Self {
             path: path.to_path_buf(),
             reader,
-            mcap: mcap::sans_io::MessageReader::new_with_options(options),
+            mcap: mcap::sans_io::LinearReader::new_with_options(options),
+            channels: mcap::read::ChannelAccumulator::default(),
+            past_data_end: false,
+            want: None,
+            failed: None,
+            done: false,
             fed: 0,
             header_only,
             topics: HashMap::new(),
@@ -512,17 +594,6 @@ impl McapStream {
             len,
             backlog: Backlog::default(),
         })
-    }
-
-    /// Topic and point-cloud serialization of a channel.
-    fn classify(&mut self, channel: &mcap::Channel<'_>) -> (Arc<str>, Option<Serialization>) {
-        self.topics
-            .entry(channel.id)
-            .or_insert_with(|| {
-                let schema = channel.schema.as_ref().map(|s| s.name.as_str());
-                (channel.topic.as_str().into(), mcap_cloud(schema, &channel.message_encoding))
-            })
-            .clone()
     }
 
     /// A file cut short inside a chunk: the messages whole in what is there of it. The records are walked from
@@ -579,6 +650,7 @@ impl McapStream {
             let Some(content) = usize::try_from(len).ok().and_then(|l| plain.get(at + 9..at + 9 + l)) else {
                 break;
             };
+            let content_at = at + 9;
             at += 9 + content.len();
             let id = content.get(0..2).map(|b| u16::from_le_bytes([b[0], b[1]]));
             match (op, id) {
@@ -600,17 +672,29 @@ impl McapStream {
                 _ => continue,
             }
             let id = u16::from_le_bytes([content[0], content[1]]);
-            let (topic, cloud) = match (self.topics.get(&id).cloned(), self.mcap.get_channel(id)) {
+            let (topic, cloud) = match (self.topics.get(&id).cloned(), self.channels.get(id)) {
                 (Some(known), _) => known,
-                (None, Some(channel)) => self.classify(&channel),
+                (None, Some(channel)) => {
+                    self.topics.entry(id).or_insert_with(|| mcap_channel(&channel)).clone()
+                }
                 (None, None) => continue,
             };
             let log_time_ns = u64_at(content, 6).unwrap_or(0);
             let keep =
                 if self.header_only { (content.len() - 22).min(HEADER_BYTES) } else { content.len() - 22 };
-            let data = content[22..22 + keep].to_vec();
-            self.backlog.pending.push_back(RawMessage { topic, cloud, log_time_ns, data });
+            let start = content_at + 22;
+            self.backlog.pending.push_back(Queued { topic, cloud, log_time_ns, range: start..start + keep });
         }
+        self.backlog.held = plain;
+    }
+
+    /// Feed the reader the bytes it asked for.
+    fn feed(&mut self, need: usize) -> Result<(), Fault> {
+        let buf = self.mcap.insert(need.clamp(1, 16 << 20));
+        let n = self.reader.read(buf).map_err(|e| io_fault(&self.path, self.fed, e))?;
+        self.mcap.notify_read(n);
+        self.fed += n as u64;
+        Ok(())
     }
 }
 
@@ -624,44 +708,87 @@ fn mcap_cloud(schema: Option<&str>, encoding: &str) -> Option<Serialization> {
 }
 
 impl MessageStream for McapStream {
-    fn next_message(&mut self) -> Result<Option<RawMessage>, Fault> {
-        use mcap::sans_io::message_reader::MessageReadEvent;
-        loop {
-            if let Some(next) = self.backlog.pop() {
-                return next;
+    fn next_message(&mut self) -> Result<Next<'_>, Fault> {
+        use mcap::records::Record;
+        use mcap::sans_io::LinearReadEvent;
+        if self.backlog.has_next() {
+            return self.backlog.pop();
+        }
+        if let Some(need) = self.want.take() {
+            self.feed(need)?;
+        }
+        if let Some(fault) = self.failed.take() {
+            // Read to the end of the file: cut short, maybe inside a chunk whose start holds messages.
+            if self.fed >= self.len && self.salvage_cut_chunk().is_ok() && !self.backlog.pending.is_empty() {
+                self.backlog.cut = Some(fault);
+                return self.backlog.pop();
             }
-            let event = match self.mcap.next_event() {
-                None => return Ok(None),
-                Some(Err(e)) => {
-                    let error = PointCloudError::Mcap { path: self.path.clone(), message: e.to_string() };
-                    let fault = Fault { error, at_byte: Some(self.fed) };
-                    // Read to the end of the file: cut short, maybe inside a chunk whose start holds messages.
-                    if self.fed >= self.len
-                        && self.salvage_cut_chunk().is_ok()
-                        && !self.backlog.pending.is_empty()
-                    {
-                        self.backlog.cut = Some(fault);
-                        continue;
-                    }
-                    return Err(fault);
+            return Err(fault);
+        }
+        if self.done {
+            return Ok(Next::End);
+        }
+        // From here the reader's buffer is borrowed by the event: the other fields are used, not `self`.
+        let (opcode, data) = match self.mcap.next_event() {
+            None => {
+                self.done = true;
+                return Ok(Next::End);
+            }
+            Some(Err(e)) => {
+                self.done = true;
+                let error = PointCloudError::Mcap { path: self.path.clone(), message: e.to_string() };
+                self.failed = Some(Fault { error, at_byte: Some(self.fed) });
+                return Ok(Next::Pending);
+            }
+            Some(Ok(LinearReadEvent::ReadRequest(need))) => {
+                self.want = Some(need);
+                return Ok(Next::Pending);
+            }
+            Some(Ok(LinearReadEvent::Record { opcode, data })) => (opcode, data),
+        };
+        let fault = |e: mcap::McapError, fed: u64, path: &Path| Fault {
+            error: PointCloudError::Mcap { path: path.to_path_buf(), message: e.to_string() },
+            at_byte: Some(fed),
+        };
+        let record = match mcap::parse_record(opcode, data) {
+            Ok(r) => r,
+            Err(e) => {
+                self.done = true;
+                return Err(fault(e, self.fed, &self.path));
+            }
+        };
+        if opcode == mcap::records::op::DATA_END {
+            self.past_data_end = true;
+        }
+        if self.past_data_end {
+            return Ok(Next::Pending);
+        }
+        let added = match record {
+            Record::Schema { header, data } => self.channels.add_schema_from_slice(header, &data),
+            Record::Channel(channel) => {
+                let id = channel.id;
+                let added = self.channels.add_channel(channel);
+                if let (Ok(()), Some(linked)) = (&added, self.channels.get(id)) {
+                    self.topics.entry(id).or_insert_with(|| mcap_channel(&linked));
                 }
-                Some(Ok(event)) => event,
-            };
-            match event {
-                MessageReadEvent::ReadRequest(need) => {
-                    let buf = self.mcap.insert(need.clamp(1, 16 << 20));
-                    let n = self.reader.read(buf).map_err(|e| io_fault(&self.path, self.fed, e))?;
-                    self.mcap.notify_read(n);
-                    self.fed += n as u64;
-                }
-                MessageReadEvent::Message(message) => {
-                    let (topic, cloud) = self.classify(&message.channel);
-                    let mut data = message.data.into_owned();
-                    if self.header_only {
-                        data.truncate(HEADER_BYTES);
-                    }
-                    return Ok(Some(RawMessage { topic, cloud, log_time_ns: message.log_time, data }));
-                }
+                added
+            }
+            Record::Message { header, data: std::borrow::Cow::Borrowed(data) } => {
+                let Some((topic, cloud)) = self.topics.get(&header.channel_id).cloned() else {
+                    self.done = true;
+                    let e = mcap::McapError::UnknownChannel(header.sequence, header.channel_id);
+                    return Err(fault(e, self.fed, &self.path));
+                };
+                let data = if self.header_only { &data[..data.len().min(HEADER_BYTES)] } else { data };
+                return Ok(Next::Message(RawMessage { topic, cloud, log_time_ns: header.log_time, data }));
+            }
+            _ => Ok(()),
+        };
+        match added {
+            Ok(()) => Ok(Next::Pending),
+            Err(e) => {
+                self.done = true;
+                Err(fault(e, self.fed, &self.path))
             }
         }
     }
@@ -680,7 +807,10 @@ pub(crate) struct SqliteStream {
     header_only: bool,
     topics: HashMap<i64, (Arc<str>, Option<Serialization>)>,
     last_id: i64,
-    pending: VecDeque<RawMessage>,
+    /// Rows read ahead: id, topic id, timestamp.
+    rows: VecDeque<(i64, i64, i64)>,
+    /// The last point cloud's bytes (reused).
+    buf: Vec<u8>,
     done: bool,
 }
 
@@ -722,61 +852,75 @@ impl SqliteStream {
             header_only,
             topics,
             last_id: i64::MIN,
-            pending: VecDeque::new(),
+            rows: VecDeque::new(),
+            buf: Vec::new(),
             done: false,
         })
     }
 
+    /// The next rows' ids, topics and stamps.
     fn batch(&mut self) -> Result<(), rusqlite::Error> {
-        // Point clouds are read through SQLite's incremental blob I/O, straight into the message's buffer (a
-        // header-only stream: only their start; a query's `substr(data, …)` would load the whole blob); other
-        // messages' data is not needed.
         let sql = "SELECT id, topic_id, timestamp FROM messages WHERE id > ?1 ORDER BY id LIMIT ?2";
-        let mut rows_read = Vec::with_capacity(SQLITE_BATCH);
-        {
-            let mut q = self.db.prepare_cached(sql)?;
-            let mut rows = q.query(rusqlite::params![self.last_id, SQLITE_BATCH as i64])?;
-            while let Some(row) = rows.next()? {
-                rows_read.push((row.get::<_, i64>(0)?, row.get::<_, i64>(1)?, row.get::<_, i64>(2)?));
-            }
+        let mut q = self.db.prepare_cached(sql)?;
+        let mut rows = q.query(rusqlite::params![self.last_id, SQLITE_BATCH as i64])?;
+        let mut n = 0;
+        while let Some(row) = rows.next()? {
+            self.rows.push_back((row.get::<_, i64>(0)?, row.get::<_, i64>(1)?, row.get::<_, i64>(2)?));
+            n += 1;
         }
-        self.done = rows_read.len() < SQLITE_BATCH;
-        for (id, topic_id, stamp) in rows_read {
-            self.last_id = id;
-            let (topic, cloud) = self
-                .topics
-                .get(&topic_id)
-                .cloned()
-                .unwrap_or_else(|| (format!("topic #{topic_id}").into(), None));
-            let mut data = Vec::new();
-            if cloud.is_some() {
-                let blob = self.db.blob_open(rusqlite::MAIN_DB, "messages", "data", id, true)?;
-                let want = if self.header_only { HEADER_BYTES.min(blob.len()) } else { blob.len() };
-                data.resize(want, 0);
-                blob.read_at_exact(&mut data, 0)?;
-            }
-            self.pending.push_back(RawMessage { topic, cloud, log_time_ns: stamp.max(0) as u64, data });
-        }
+        self.done = n < SQLITE_BATCH;
         Ok(())
+    }
+
+    fn fault(&self, e: rusqlite::Error, after: i64) -> Fault {
+        Fault {
+            error: PointCloudError::Sqlite {
+                path: self.path.clone(),
+                message: if after == i64::MIN {
+                    e.to_string()
+                } else {
+                    format!("{e} (reading the messages after row {after})")
+                },
+            },
+            at_byte: None,
+        }
     }
 }
 
 impl MessageStream for SqliteStream {
-    fn next_message(&mut self) -> Result<Option<RawMessage>, Fault> {
-        if self.pending.is_empty() && !self.done {
+    fn next_message(&mut self) -> Result<Next<'_>, Fault> {
+        if self.rows.is_empty() && !self.done {
             let after = self.last_id;
-            self.batch().map_err(|e| Fault {
-                error: PointCloudError::Sqlite {
-                    path: self.path.clone(),
-                    message: if after == i64::MIN {
-                        e.to_string()
-                    } else {
-                        format!("{e} (reading the messages after row {after})")
-                    },
-                },
-                at_byte: None,
-            })?;
+            self.batch().map_err(|e| self.fault(e, after))?;
         }
-        Ok(self.pending.pop_front())
+        let Some((id, topic_id, stamp)) = self.rows.pop_front() else { return Ok(Next::End) };
+        let after = self.last_id;
+        self.last_id = id;
+        let (topic, cloud) = self
+            .topics
+            .get(&topic_id)
+            .cloned()
+            .unwrap_or_else(|| (format!("topic #{topic_id}").into(), None));
+        // Point clouds are read through SQLite's incremental blob I/O, straight into the stream's buffer (a
+        // header-only stream: only their start; a query's `substr(data, …)` would load the whole blob); other
+        // messages' data is not needed.
+        let mut want = 0;
+        if cloud.is_some() {
+            let read = |db: &rusqlite::Connection, buf: &mut Vec<u8>| -> Result<usize, rusqlite::Error> {
+                let blob = db.blob_open(rusqlite::MAIN_DB, "messages", "data", id, true)?;
+                let want = if self.header_only { HEADER_BYTES.min(blob.len()) } else { blob.len() };
+                if buf.len() < want {
+                    buf.resize(want, 0);
+                }
+                blob.read_at_exact(&mut buf[..want], 0)?;
+                Ok(want)
+            };
+            let mut buf = std::mem::take(&mut self.buf);
+            let got = read(&self.db, &mut buf);
+            self.buf = buf;
+            want = got.map_err(|e| self.fault(e, after))?;
+        }
+        let log_time_ns = stamp.max(0) as u64;
+        Ok(Next::Message(RawMessage { topic, cloud, log_time_ns, data: &self.buf[..want] }))
     }
 }

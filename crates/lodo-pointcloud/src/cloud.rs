@@ -98,6 +98,7 @@ impl Builder {
             self.cloud.dropped_non_finite += 1;
         }
     }
+    #[inline]
     pub(crate) fn push_f32(&mut self, p: [f32; 4]) {
         if p.iter().all(|v| v.is_finite()) {
             self.cloud.points.push(p);

@@ -193,19 +193,25 @@ pub fn decode_point_cloud2_as(
         }
     };
     let mut out = Builder::with_capacity(points);
-    // The common layout — little-endian float32 coordinates and intensity — read without conversions.
+    // The common layout — little-endian float32 coordinates and intensity — read without conversions, row by
+    // row, point by point of a known size where it is a usual one.
     let is_f32 = |k: usize| fields[k].datatype == 7;
     if !big_endian && time.is_none() && xyz.iter().all(|&k| is_f32(k)) && intensity.is_none_or(is_f32) {
-        let [ox, oy, oz] = xyz.map(|k| fields[k].offset);
+        let xyz = xyz.map(|k| fields[k].offset);
         let oi = intensity.map(|k| fields[k].offset);
-        let f32_at =
-            |point: &[u8], o: usize| f32::from_le_bytes(point[o..o + 4].try_into().unwrap_or([0; 4]));
-        for row in 0..height {
-            for col in 0..width {
-                let start = row * row_step + col * point_step;
-                let point = &payload[start..start + point_step];
-                let i = oi.map_or(0.0, |o| f32_at(point, o));
-                out.push_f32([f32_at(point, ox), f32_at(point, oy), f32_at(point, oz), i]);
+        let row_bytes = width * point_step;
+        // Checked above to fit in the payload when there are points (none when `width` is 0).
+        let rows = (0..if width == 0 { 0 } else { height })
+            .map(|row| &payload[row * row_step..row * row_step + row_bytes]);
+        match point_step {
+            16 => push_f32_points::<16>(&mut out, rows, xyz, oi),
+            32 => push_f32_points::<32>(&mut out, rows, xyz, oi),
+            _ => {
+                for row in rows {
+                    for point in row.chunks_exact(point_step) {
+                        out.push_f32(f32_point(point, xyz, oi));
+                    }
+                }
             }
         }
         return out.finish(path, &at);
@@ -224,4 +230,94 @@ pub fn decode_point_cloud2_as(
         }
     }
     out.finish(path, &at)
+}
+
+/// A point of little-endian float32 `x`, `y`, `z` and intensity at these offsets (checked to fit the point).
+#[inline(always)]
+fn f32_point(point: &[u8], [ox, oy, oz]: [usize; 3], oi: Option<usize>) -> [f32; 4] {
+    let at = |o: usize| f32::from_le_bytes(point[o..o + 4].try_into().unwrap_or([0; 4]));
+    [at(ox), at(oy), at(oz), oi.map_or(0.0, at)]
+}
+
+/// The points of `rows` (whole rows of `STEP`-byte points) in the float32 layout of [`f32_point`].
+fn push_f32_points<'a, const STEP: usize>(
+    out: &mut Builder,
+    rows: impl Iterator<Item = &'a [u8]>,
+    xyz: [usize; 3],
+    oi: Option<usize>,
+) {
+    for row in rows {
+        let (points, _) = row.as_chunks::<STEP>();
+        for point in points {
+            out.push_f32(f32_point(point, xyz, oi));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A ROS 1 PointCloud2 of `height` rows of `width` points, `point_step` bytes each (float32 x, y, z,
+    /// intensity at offsets 0, 4, 8 and `oi`), rows `pad` bytes longer than their points.
+    fn ros1_cloud(height: u32, width: u32, point_step: u32, oi: u32, pad: u32) -> (Vec<u8>, Vec<[f32; 4]>) {
+        let mut b = Vec::new();
+        let u32le = |b: &mut Vec<u8>, v: u32| b.extend_from_slice(&v.to_le_bytes());
+        let string = |b: &mut Vec<u8>, s: &str| {
+            b.extend_from_slice(&(s.len() as u32).to_le_bytes());
+            b.extend_from_slice(s.as_bytes());
+        };
+        for v in [7, 1_317_000_000, 5] {
+            u32le(&mut b, v);
+        }
+        string(&mut b, "velodyne");
+        u32le(&mut b, height);
+        u32le(&mut b, width);
+        u32le(&mut b, 4);
+        for (name, offset) in [("x", 0), ("y", 4), ("z", 8), ("intensity", oi)] {
+            string(&mut b, name);
+            u32le(&mut b, offset);
+            b.push(7);
+            u32le(&mut b, 1);
+        }
+        b.push(0);
+        let row_step = width * point_step + pad;
+        u32le(&mut b, point_step);
+        u32le(&mut b, row_step);
+        let mut data = vec![0xAAu8; (height * row_step) as usize];
+        let mut points = Vec::new();
+        for row in 0..height {
+            for col in 0..width {
+                let k = (row * width + col) as f32;
+                let p = [k, -k, 0.5 * k, 100.0 + k];
+                let start = (row * row_step + col * point_step) as usize;
+                for (v, o) in p.iter().zip([0, 4, 8, oi]) {
+                    data[start + o as usize..start + o as usize + 4].copy_from_slice(&v.to_le_bytes());
+                }
+                points.push(p);
+            }
+        }
+        u32le(&mut b, data.len() as u32);
+        b.extend_from_slice(&data);
+        b.push(1);
+        (b, points)
+    }
+
+    #[test]
+    fn float32_layouts_of_any_point_step_and_padded_rows_decode_alike() {
+        // 16 and 32 bytes per point take the fixed-size path, 20 and 24 the general one.
+        for (point_step, oi, pad) in [(16, 12, 0), (32, 16, 0), (20, 16, 0), (24, 12, 8), (16, 12, 4)] {
+            let (bytes, want) = ros1_cloud(3, 5, point_step, oi, pad);
+            let cloud = decode_point_cloud2_as(&bytes, Serialization::Ros1, Path::new("t.bag"), "/p", 0)
+                .unwrap_or_else(|e| panic!("point_step {point_step}: {e}"));
+            assert_eq!(cloud.points, want, "point_step {point_step}, row padding {pad}");
+        }
+    }
+
+    #[test]
+    fn a_cloud_of_no_columns_is_empty_not_a_panic() {
+        let (bytes, _) = ros1_cloud(3, 0, 16, 12, 100);
+        let e = decode_point_cloud2_as(&bytes, Serialization::Ros1, Path::new("t.bag"), "/p", 0);
+        assert!(matches!(e, Err(PointCloudError::EmptyCloud { .. })), "{e:?}");
+    }
 }

@@ -2,6 +2,10 @@
 //! parsed here; chunks decompressed with `bzip2` / `lz4`), an MCAP file (the `mcap` crate's sans-io reader fed
 //! from the file) and a ROS 2 SQLite `.db3` (`rusqlite`, a few rows at a time).
 //!
+//! A message is lent from a buffer its stream reuses — read into it from the file, or decompressed into it —
+//! and decoded from there: a scan costs one copy of its bytes and no allocation but the cloud's. (A new buffer
+//! per message costs more than the copy: its pages fault in anew each time.)
+//!
 //! Why not the `rosbag` crate for ROS 1: it maps the whole file and slices `[start, index_pos)` from the bag
 //! header, which panics on the bags this reader must take — a recording that never closed (`index_pos` 0) or
 //! a file cut short (`index_pos` past its end) — and it gives no way to resume after the last complete chunk.

@@ -79,9 +79,16 @@ fn render_screenshot(env: &Env) -> Result<()> {
             .args(["-m", "rerun_cli", "--headless", "--window-size", "1600x900", "--screenshot-to"])
             .arg(&out)
             .arg(&rrd)
-            .env("PYTHONPATH", pythonpath)
+            .env("PYTHONPATH", &pythonpath)
             // No log notices drawn over the picture.
             .env("RUST_LOG", "error"),
+    )?;
+    // The viewer renders at twice the window size (HiDPI): half that, in a palette, is enough for the README.
+    let shrink = "import sys\nfrom PIL import Image\nim = Image.open(sys.argv[1]).convert('RGB')\n\
+                  im = im.resize((im.width // 2, im.height // 2), Image.LANCZOS)\n\
+                  im.quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(sys.argv[1], optimize=True)";
+    setup::run_checked(
+        env.command(setup::find_python()?).args(["-c", shrink]).arg(&out).env("PYTHONPATH", &pythonpath),
     )?;
     std::fs::remove_dir_all(&work).with_context(|| format!("removing {}", work.display()))?;
     eprintln!("xtask: wrote {}", out.display());

@@ -145,7 +145,7 @@ mod imp {
 
     use anyhow::{Context, Result};
     use nalgebra::Isometry3;
-    use re_sdk::blueprint::components::PanelState;
+    use re_sdk::blueprint::components::{PanelState, PlayState};
     use re_sdk::blueprint::{
         Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial3DView, TextLogView, TimePanel,
         TimeSeriesView, Vertical,
@@ -196,7 +196,7 @@ mod imp {
     }
 
     /// The layout the viewer opens with: the 3D scene on the left; the plots and the events on the right; the
-    /// side panels and the timeline collapsed (one click opens them).
+    /// side panels and the timeline collapsed (one click opens them), at the last scan of the `frame` timeline.
     fn blueprint() -> Blueprint {
         Blueprint::new(
             Horizontal::new([
@@ -215,7 +215,12 @@ mod imp {
         )
         .with_blueprint_panel(BlueprintPanel::from_state(PanelState::Collapsed))
         .with_selection_panel(SelectionPanel::from_state(PanelState::Collapsed))
-        .with_time_panel(TimePanel::new().with_state(PanelState::Collapsed))
+        .with_time_panel(
+            TimePanel::new()
+                .with_state(PanelState::Collapsed)
+                .with_timeline("frame")
+                .with_play_state(PlayState::Following),
+        )
     }
 
     impl Recording {

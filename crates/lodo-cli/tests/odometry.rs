@@ -5,6 +5,8 @@
 use std::path::Path;
 use std::process::Command;
 
+mod common;
+
 fn lodo() -> Command {
     Command::new(env!("CARGO_BIN_EXE_lodo"))
 }
@@ -151,29 +153,6 @@ fn a_truncated_scan_stops_the_run_and_names_the_file() {
     assert!(!out.exists(), "a trajectory was written after a read error");
 }
 
-/// A KITTI layout at `root` holding the given frames of kitti-mini's sequence 04, renumbered (times and poses
-/// kept).
-fn frames_of_04(mini: &std::path::Path, root: &std::path::Path, frames: &[usize]) {
-    let seq = root.join("sequences/04");
-    std::fs::create_dir_all(seq.join("velodyne")).unwrap();
-    std::fs::create_dir_all(root.join("poses")).unwrap();
-    let src = mini.join("sequences/04");
-    std::fs::copy(src.join("calib.txt"), seq.join("calib.txt")).unwrap();
-    let times: Vec<String> =
-        std::fs::read_to_string(src.join("times.txt")).unwrap().lines().map(String::from).collect();
-    let poses: Vec<String> =
-        std::fs::read_to_string(mini.join("poses/04.txt")).unwrap().lines().map(String::from).collect();
-    let (mut t, mut p) = (String::new(), String::new());
-    for (k, f) in frames.iter().enumerate() {
-        std::fs::copy(src.join(format!("velodyne/{f:06}.bin")), seq.join(format!("velodyne/{k:06}.bin")))
-            .unwrap();
-        t += &format!("{}\n", times[*f]);
-        p += &format!("{}\n", poses[*f]);
-    }
-    std::fs::write(seq.join("times.txt"), t).unwrap();
-    std::fs::write(root.join("poses/04.txt"), p).unwrap();
-}
-
 /// A sudden change of speed in mid-sequence (frames 0, 1, 2, 3, 6, 9 of the real highway sequence 04: 1.3 m
 /// per pair, then 3.9 m): ICP from constant velocity starts 2.6 m off and does not converge on that pair, so
 /// the hybrid computes its MKP guess there, and only there, and keeps the track.
@@ -185,7 +164,7 @@ fn the_hybrid_keeps_the_track_through_a_sudden_change_of_speed() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    frames_of_04(&mini, dir.path(), &[0, 1, 2, 3, 6, 9]);
+    common::frames_of_04(&mini, dir.path(), &[0, 1, 2, 3, 6, 9]);
     // Measured: hybrid 2.4 cm, its guess computed for 1 of 5 pairs; icp-po2pl, which has no such guess, 29.7 cm.
     let run = odometry_04(dir.path(), "hybrid");
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
@@ -213,7 +192,7 @@ fn large_motions_from_a_standing_start_on_real_frames() {
     };
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path();
-    frames_of_04(&mini, root, &[0, 3, 6, 9]);
+    common::frames_of_04(&mini, root, &[0, 3, 6, 9]);
     // Measured: hybrid 3.4 cm; icp-po2pl 3.4 cm and icp-po2po 4.9 cm through their GICP start stage (without
     // it 335 and 374 cm, stuck near the standing-start guess).
     for method in ["hybrid", "icp-po2pl", "icp-po2po"] {

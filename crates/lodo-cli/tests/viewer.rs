@@ -5,11 +5,9 @@
 #![allow(clippy::unwrap_used)]
 
 use std::path::Path;
-use std::process::Command;
 
-fn lodo() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_lodo"))
-}
+mod common;
+use common::lodo;
 
 #[cfg(not(feature = "rerun"))]
 #[test]
@@ -72,24 +70,7 @@ fn the_recording_of_a_run_reads_back_with_the_rerun_sdk() {
     };
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("data");
-    let seq = root.join("sequences/04");
-    std::fs::create_dir_all(seq.join("velodyne")).unwrap();
-    std::fs::create_dir_all(root.join("poses")).unwrap();
-    let src = mini.join("sequences/04");
-    std::fs::copy(src.join("calib.txt"), seq.join("calib.txt")).unwrap();
-    let times: Vec<String> =
-        std::fs::read_to_string(src.join("times.txt")).unwrap().lines().map(String::from).collect();
-    let poses: Vec<String> =
-        std::fs::read_to_string(mini.join("poses/04.txt")).unwrap().lines().map(String::from).collect();
-    let (mut t, mut p) = (String::new(), String::new());
-    for (k, f) in [0usize, 1, 2, 3, 6, 9].iter().enumerate() {
-        std::fs::copy(src.join(format!("velodyne/{f:06}.bin")), seq.join(format!("velodyne/{k:06}.bin")))
-            .unwrap();
-        t += &format!("{}\n", times[*f]);
-        p += &format!("{}\n", poses[*f]);
-    }
-    std::fs::write(seq.join("times.txt"), t).unwrap();
-    std::fs::write(root.join("poses/04.txt"), p).unwrap();
+    common::frames_of_04(&mini, &root, &[0, 1, 2, 3, 6, 9]);
 
     let rrd = dir.path().join("view/run.rrd"); // the folder is created
     let run = lodo()
@@ -112,7 +93,12 @@ fn the_recording_of_a_run_reads_back_with_the_rerun_sdk() {
          xtask env)\"",
     );
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/read_rrd.py");
-    let read = Command::new("python3").arg(&script).arg(&rrd).env("PYTHONPATH", pythonpath).output().unwrap();
+    let read = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(&rrd)
+        .env("PYTHONPATH", pythonpath)
+        .output()
+        .unwrap();
     assert!(read.status.success(), "read_rrd.py: {}", String::from_utf8_lossy(&read.stderr));
     let summary: serde_json::Value = serde_json::from_slice(&read.stdout).unwrap();
 

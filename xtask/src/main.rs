@@ -136,7 +136,7 @@ fn test(rest: &[String]) -> Result<()> {
         &["fmt", "--all", "--check"],
         &["clippy", "--workspace", "--all-targets", "--", "-D", "warnings"],
         // The viewer's code behind lodo-cli's `rerun` feature: checked and linted (its build and readback test,
-        // 20 minutes of building the Rerun SDK on 2 cores, are `cargo xtask viewer`).
+        // half an hour of building the Rerun SDK on 2 cores, are `cargo xtask viewer`).
         &["clippy", "-p", "lodo-cli", "--features", "rerun", "--all-targets", "--", "-D", "warnings"],
         &["test", "--workspace"],
     ];

@@ -5,7 +5,7 @@
 //!    cache.
 //! 2. `cargo test -p lodo-cli --features rerun --test viewer`: lodo with the viewer, a real run recorded and the
 //!    recording read back with the Python SDK (`crates/lodo-cli/tests/read_rrd.py`). Building the Rerun SDK
-//!    takes about 20 minutes on 2 cores the first time, which is why `cargo xtask test` (CI) only lints the
+//!    took 32 minutes on 2 cores (shared) the first time, which is why `cargo xtask test` (CI) only lints the
 //!    feature's code.
 //! 3. `--screenshot`: a simulated drive run with `lodonet` and recorded, then rendered by the Rerun viewer of the
 //!    same package, headless on the CPU (Mesa's lavapipe Vulkan driver, `mesa-vulkan-drivers`), into

@@ -32,9 +32,8 @@ commands:
   setup [--rerun]       install what lodo needs (Debian packages, libtorch in a per-machine cache); idempotent;
                         --rerun: also the Rerun SDK for Python (for `viewer`)
   env                   print the shell exports a plain cargo user needs: eval \"$(cargo xtask env)\"
-  test                  setup, then cargo fmt --check, cargo clippy -D warnings (also of lodo-cli's `rerun`
-                        feature), cargo test --workspace, cargo doc with warnings denied, readme --check and
-                        cargo publish --dry-run (packaging)
+  test                  setup, then cargo fmt --check, cargo clippy -D warnings, cargo test --workspace,
+                        cargo doc with warnings denied, readme --check and cargo publish --dry-run (packaging)
   readme [--check | --from FILE]
                         put the last demo's results table (out/demo/report/readme-results.md, or FILE) into
                         docs/results.md and README.md; --check: fail unless README.md's table is docs/results.md
@@ -54,9 +53,9 @@ commands:
   load-bench [--out DIR] [--frames N] [--copies 1,2,4] [--trials N]
                         N `lodonet` runs at once against one alone, at 1 thread and at a thread per core
                         (out/load-bench/load.md)
-  viewer [--screenshot] lodo with the `rerun` feature: its recording read back with the Rerun SDK (pip, into the
-                        cache); --screenshot: also a simulated run's recording rendered by the Rerun viewer into
-                        docs/img/viewer.png
+  viewer [--screenshot] lodo with the `rerun` feature: its SDK code linted, a recording read back with the
+                        Rerun SDK (pip, into the cache); --screenshot: also a simulated run's recording rendered
+                        by the Rerun viewer into docs/img/viewer.png
   preprocess|train|eval|odometry|simulate|inspect|corpus|mkp-floor ARGS
                         build lodo (release) and run `lodo <command> ARGS` with the right environment
   bench [ARGS]          setup, then cargo bench --workspace ARGS
@@ -132,12 +131,11 @@ fn test(rest: &[String]) -> Result<()> {
     // The README's results table is the committed demo snippet (cheap, so first).
     readme::run(&["--check".to_string()])?;
     let env = setup::setup()?;
-    let steps: [&[&str]; 4] = [
+    // The viewer's code with the Rerun SDK (lodo-rerun's `sdk` feature) is checked by `cargo xtask viewer`, not
+    // here: its check alone takes 6.5 min on 2 cores and would bring CI to 41-43 of its 45 minutes.
+    let steps: [&[&str]; 3] = [
         &["fmt", "--all", "--check"],
         &["clippy", "--workspace", "--all-targets", "--", "-D", "warnings"],
-        // The viewer's code behind lodo-cli's `rerun` feature: checked and linted (its build and readback test,
-        // half an hour of building the Rerun SDK on 2 cores, are `cargo xtask viewer`).
-        &["clippy", "-p", "lodo-cli", "--features", "rerun", "--all-targets", "--", "-D", "warnings"],
         &["test", "--workspace"],
     ];
     for step in steps {

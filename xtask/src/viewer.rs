@@ -3,11 +3,12 @@
 //!
 //! 1. `cargo xtask setup --rerun`: the Rerun SDK for Python (`rerun-sdk`, the version of the Rust SDK) in the
 //!    cache.
-//! 2. `cargo test -p lodo-cli --features rerun --test viewer`: lodo with the viewer, a real run recorded and the
+//! 2. `cargo clippy -p lodo-rerun --features sdk`: the recording code with the SDK, linted.
+//! 3. `cargo test -p lodo-cli --features rerun --test viewer`: lodo with the viewer, a real run recorded and the
 //!    recording read back with the Python SDK (`crates/lodo-cli/tests/read_rrd.py`). Building the Rerun SDK
-//!    took 32 minutes on 2 cores (shared) the first time, which is why `cargo xtask test` (CI) only lints the
-//!    feature's code.
-//! 3. `--screenshot`: a simulated drive run with `lodonet` and recorded, then rendered by the Rerun viewer of the
+//!    took 32 minutes on 2 cores (shared) the first time; even its check takes 6.5 min, which is why
+//!    `cargo xtask test` (CI) does neither.
+//! 4. `--screenshot`: a simulated drive run with `lodonet` and recorded, then rendered by the Rerun viewer of the
 //!    same package, headless on the CPU (Mesa's lavapipe Vulkan driver, `mesa-vulkan-drivers`), into
 //!    `docs/img/viewer.png`, the README's picture.
 
@@ -28,6 +29,10 @@ pub fn run(rest: &[String]) -> Result<()> {
         _ => bail!("usage: cargo xtask viewer [--screenshot]"),
     };
     let env = setup::setup_rerun()?;
+    eprintln!("xtask: cargo clippy -p lodo-rerun --features sdk --all-targets -- -D warnings");
+    let mut cmd = env.cargo();
+    cmd.args(["clippy", "-p", "lodo-rerun", "--features", "sdk", "--all-targets", "--", "-D", "warnings"]);
+    setup::run_checked(&mut cmd)?;
     eprintln!("xtask: cargo test -p lodo-cli --features rerun --test viewer");
     let mut cmd = env.cargo();
     cmd.args(["test", "-p", "lodo-cli", "--features", "rerun", "--test", "viewer"]);

@@ -567,11 +567,14 @@ pub fn run(args: Args) -> Result<()> {
         let error = gt.as_ref().map(|gt| relative_error(&motion, &gt[i - 1]));
         if let Some(rec) = &mut recording {
             let fell_back = step.fell_back.as_ref().map(ToString::to_string);
+            let world_from_prev = &world_from_lidar[world_from_lidar.len() - 2];
+            let mkps =
+                odometry.last_mkps().map(|rows| super::viewer::mkp_segments(rows, world_from_prev, &motion));
             rec.pair(&super::viewer::PairEvent {
                 frames: (i - 1, i),
                 next_from_prev: &motion,
-                world_from_prev: &world_from_lidar[world_from_lidar.len() - 2],
-                mkps: odometry.last_mkps(),
+                world_from_prev,
+                mkps: mkps.as_deref(),
                 fell_back: fell_back.as_deref(),
                 recovered: step.recovered,
                 error,

@@ -419,20 +419,12 @@ mod tests {
     }
 
     #[test]
-    fn an_mkp_fits_when_the_motion_carries_it_onto_its_match() {
-        // The sensor moves 1 m forward: a wall point 10 m ahead is 9 m ahead in the next scan.
-        let next_from_prev =
-            Isometry3::from_parts(Translation3::new(-1.0, 0.0, 0.0), UnitQuaternion::identity());
+    fn mkp_segments_are_drawn_at_the_earlier_scans_pose() {
+        // lodo-cli's viewer tests the fit with a real motion; here only the ends and that `fits` is the caller's.
         let world_from_prev =
             Isometry3::from_parts(Translation3::new(5.0, 0.0, 0.0), UnitQuaternion::identity());
-        let rows = [[10.0, 0.0, 0.0, 9.0, 0.0, 0.0], [10.0, 0.0, 0.0, 10.0, 2.0, 0.0]];
-        let fits = |r: &[f32; 6]| {
-            let p = next_from_prev * nalgebra::Point3::new(f64::from(r[0]), f64::from(r[1]), f64::from(r[2]));
-            (p - nalgebra::Point3::new(f64::from(r[3]), f64::from(r[4]), f64::from(r[5]))).norm() < 0.3
-        };
-        let segments = mkp_segments(&rows, &world_from_prev, fits);
-        assert_eq!(segments[0], MkpSegment { ends: [[15.0, 0.0, 0.0], [14.0, 0.0, 0.0]], fits: true });
-        assert!(!segments[1].fits, "a match 2.2 m off the motion does not fit");
+        let segments = mkp_segments(&[[10.0, 0.0, 0.0, 9.0, 1.0, 0.0]], &world_from_prev, |r| r[4] > 0.5);
+        assert_eq!(segments, [MkpSegment { ends: [[15.0, 0.0, 0.0], [14.0, 1.0, 0.0]], fits: true }]);
     }
 
     #[test]

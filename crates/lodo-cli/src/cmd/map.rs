@@ -48,16 +48,15 @@ impl MapBuilder {
     pub fn points(&self) -> Vec<[f32; 4]> {
         self.voxels.values().map(|s| [0, 1, 2, 3].map(|k| (s[k] / s[4]) as f32)).collect()
     }
+}
 
-    /// Write the map to `path` (`.ply` or `.pcd`), atomically.
-    pub fn write(&self, path: &Path) -> Result<usize> {
-        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
-        }
-        let points = self.points();
-        lodo_pointcloud::write_cloud(path, &points)?;
-        Ok(points.len())
+/// Write the map's `points` ([`MapBuilder::points`]) to `path` (`.ply` or `.pcd`), atomically.
+pub fn write(path: &Path, points: &[[f32; 4]]) -> Result<usize> {
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
     }
+    lodo_pointcloud::write_cloud(path, points)?;
+    Ok(points.len())
 }
 
 #[cfg(test)]

@@ -592,9 +592,12 @@ pub fn run(args: Args) -> Result<()> {
     let wall_s = started.elapsed().as_secs_f64();
     let (out_poses, frame) = seq.output_poses(&world_from_lidar);
     let note = write_trajectory(&args.out, args.format, &out_poses, kept_stamps_s.as_deref())?;
-    let map_summary = match (&map, &args.map_out) {
-        (Some(map), Some(path)) => {
-            let n = map.write(path).with_context(|| format!("writing the map {}", path.display()))?;
+    // The map's points once, for the file and the recording.
+    let map_points = map.as_ref().map(super::map::MapBuilder::points).unwrap_or_default();
+    let map_summary = match &args.map_out {
+        Some(path) => {
+            let n = super::map::write(path, &map_points)
+                .with_context(|| format!("writing the map {}", path.display()))?;
             Some(format!(
                 "  map: {} ({n} points, one per {} m voxel, LiDAR frame of scan 0)",
                 path.display(),
@@ -610,7 +613,6 @@ pub fn run(args: Args) -> Result<()> {
                 let first_inv = p[first].inverse();
                 kept.iter().map(|&i| first_inv * p[i]).collect::<Vec<_>>()
             });
-            let map_points = map.as_ref().map(|m| m.points()).unwrap_or_default();
             let path = rec.finish(&map_points, &world_from_lidar, gt_world.as_deref())?;
             Some(format!("  recording: {} (view it with `rerun {}`)", path.display(), path.display()))
         }

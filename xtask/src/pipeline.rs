@@ -15,10 +15,14 @@ pub fn build_lodo(env: &Env) -> Result<PathBuf> {
     let mut cmd = env.cargo();
     cmd.args(["build", "--release", "-p", "lodo-cli"]);
     setup::run_checked(&mut cmd)?;
-    let target = std::env::var_os("CARGO_TARGET_DIR")
+    Ok(target_dir().join("release").join("lodo"))
+}
+
+/// Cargo's target folder: `CARGO_TARGET_DIR`, else the workspace's `target/`.
+pub fn target_dir() -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR")
         .map(PathBuf::from)
-        .unwrap_or_else(|| crate::workspace_root().join("target"));
-    Ok(target.join("release").join("lodo"))
+        .unwrap_or_else(|| crate::workspace_root().join("target"))
 }
 
 /// A simulated sequence of the demo.

@@ -45,10 +45,7 @@ pub fn run(rest: &[String]) -> Result<()> {
 
 /// The `lodo` binary the test above built (the test profile, with the feature).
 fn lodo_with_viewer() -> PathBuf {
-    let target = std::env::var_os("CARGO_TARGET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| crate::workspace_root().join("target"));
-    target.join("debug").join("lodo")
+    crate::pipeline::target_dir().join("debug").join("lodo")
 }
 
 fn render_screenshot(env: &Env) -> Result<()> {

@@ -32,8 +32,8 @@ commands:
   setup [--rerun]       install what lodo needs (Debian packages, libtorch in a per-machine cache); idempotent;
                         --rerun: also the Rerun SDK for Python (for `viewer`)
   env                   print the shell exports a plain cargo user needs: eval \"$(cargo xtask env)\"
-  test                  setup, then cargo fmt --check, cargo clippy -D warnings, cargo test --workspace,
-                        cargo doc with warnings denied, readme --check and cargo publish --dry-run (packaging)
+  test                  setup, then cargo fmt --check, cargo clippy -D warnings (also of the `rerun` feature),
+                        cargo test --workspace, cargo doc with warnings denied, readme --check and cargo publish --dry-run (packaging)
   readme [--check | --from FILE]
                         put the last demo's results table (out/demo/report/readme-results.md, or FILE) into
                         docs/results.md and README.md; --check: fail unless README.md's table is docs/results.md
@@ -58,6 +58,8 @@ commands:
                         by the Rerun viewer into docs/img/viewer.png
   preprocess|train|eval|odometry|simulate|inspect|corpus|mkp-floor ARGS
                         build lodo (release) and run `lodo <command> ARGS` with the right environment
+  (LODO_XTASK_BUILD=test: demo, reproduce and the other pipeline commands run the test build's lodo instead of
+   building a release one; what CI does)
   bench [ARGS]          setup, then cargo bench --workspace ARGS
 ";
 
@@ -131,17 +133,18 @@ fn test(rest: &[String]) -> Result<()> {
     // The README's results table is the committed demo snippet (cheap, so first).
     readme::run(&["--check".to_string()])?;
     let env = setup::setup()?;
-    // The viewer's code with the Rerun SDK (lodo-rerun's `sdk` feature) is checked by `cargo xtask viewer`, not
-    // here: its check alone takes 6.5 min on 2 cores and would bring CI to 41-43 of its 45 minutes.
-    let steps: [&[&str]; 3] = [
-        &["fmt", "--all", "--check"],
-        &["clippy", "--workspace", "--all-targets", "--", "-D", "warnings"],
-        &["test", "--workspace"],
+    // The viewer's code with the Rerun SDK (lodo-cli's `rerun` feature, lodo-rerun's `sdk`) is linted too: the
+    // default build leaves it out. (Its recording is read back by `cargo xtask viewer`, which needs the Python SDK.)
+    let steps = [
+        "fmt --all --check",
+        "clippy --workspace --all-targets -- -D warnings",
+        "clippy -p lodo-cli -p lodo-rerun --features lodo-cli/rerun --all-targets -- -D warnings",
+        "test --workspace",
     ];
     for step in steps {
-        eprintln!("xtask: cargo {}", step.join(" "));
+        eprintln!("xtask: cargo {step}");
         let mut cmd = env.cargo();
-        cmd.args(step);
+        cmd.args(step.split(' '));
         setup::run_checked(&mut cmd)?;
     }
     // The API docs, with every rustdoc warning (a broken intra-doc link, a bad code block) an error.

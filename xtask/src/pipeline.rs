@@ -9,13 +9,35 @@ use crate::report::{self, MethodCost};
 use crate::setup::{self, Env};
 use crate::stages::StageRunner;
 
-/// Build the `lodo` binary (release) and return its path.
+/// The environment variable that picks which build of `lodo` the pipeline commands run: unset or `release` (the
+/// default) builds the release binary; `test` builds what `cargo test --workspace` builds and runs its `lodo`
+/// (the dev profile: dependencies optimised, lodo's own crates at opt-level 1). CI sets `test`: its smoke runs
+/// are tiny, and the test step after them then reuses that build instead of CI compiling lodo twice.
+pub const BUILD_ENV: &str = "LODO_XTASK_BUILD";
+
+/// Build the `lodo` binary (release, or the test build under `LODO_XTASK_BUILD=test`) and return its path.
 pub fn build_lodo(env: &Env) -> Result<PathBuf> {
-    eprintln!("xtask: cargo build --release -p lodo-cli");
+    let test_build = wants_test_build(std::env::var_os(BUILD_ENV))?;
+    let (args, profile): (&[&str], &str) = if test_build {
+        (&["test", "--workspace", "--no-run"], "debug")
+    } else {
+        (&["build", "--release", "-p", "lodo-cli"], "release")
+    };
+    eprintln!("xtask: cargo {}", args.join(" "));
     let mut cmd = env.cargo();
-    cmd.args(["build", "--release", "-p", "lodo-cli"]);
+    cmd.args(args);
     setup::run_checked(&mut cmd)?;
-    Ok(target_dir().join("release").join("lodo"))
+    Ok(target_dir().join(profile).join("lodo"))
+}
+
+/// Whether `LODO_XTASK_BUILD` (its value, if set) asks for the test build.
+fn wants_test_build(value: Option<std::ffi::OsString>) -> Result<bool> {
+    match value.as_ref().map(|v| v.to_str()) {
+        None => Ok(false),
+        Some(Some("release")) => Ok(false),
+        Some(Some("test")) => Ok(true),
+        Some(_) => bail!("{BUILD_ENV}={value:?}: expected `release` (the default) or `test`"),
+    }
 }
 
 /// Cargo's target folder: `CARGO_TARGET_DIR`, else the workspace's `target/`.
@@ -322,4 +344,18 @@ pub fn demo(args: &[String]) -> Result<()> {
 /// `cargo xtask reproduce --kitti DIR`: the paper's protocol on real KITTI (see [`crate::reproduce`]).
 pub fn reproduce(args: &[String]) -> Result<()> {
     crate::reproduce::run(args)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::wants_test_build;
+
+    #[test]
+    fn the_build_variable_takes_release_or_test_and_refuses_anything_else() {
+        assert!(!wants_test_build(None).unwrap());
+        assert!(!wants_test_build(Some("release".into())).unwrap());
+        assert!(wants_test_build(Some("test".into())).unwrap());
+        let err = wants_test_build(Some("debug".into())).unwrap_err().to_string();
+        assert!(err.contains("LODO_XTASK_BUILD") && err.contains("`test`"), "{err}");
+    }
 }

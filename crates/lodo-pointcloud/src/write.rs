@@ -52,12 +52,35 @@ fn field_names(with_time: bool) -> &'static [&'static str] {
     if with_time { &NAMES } else { &NAMES[..4] }
 }
 
+/// One PLY vertex as the writer reads it ([`ply_rs_bw::ply::PropertyAccess`]): 20 bytes, where the crate's
+/// `DefaultElement` is a map of named properties per point (a map of 669,000 points took 470 MB more peak
+/// memory that way).
+struct PlyVertex {
+    xyzi: [f32; 4],
+    time_s: f32,
+}
+
+impl ply_rs_bw::ply::PropertyAccess for PlyVertex {
+    fn new() -> Self {
+        Self { xyzi: [0.0; 4], time_s: 0.0 }
+    }
+
+    fn get_float(&self, property_name: &str) -> Option<f32> {
+        match property_name {
+            "x" => Some(self.xyzi[0]),
+            "y" => Some(self.xyzi[1]),
+            "z" => Some(self.xyzi[2]),
+            "intensity" => Some(self.xyzi[3]),
+            "time" => Some(self.time_s),
+            _ => None,
+        }
+    }
+}
+
 fn write_ply(path: &Path, points: &[[f32; 4]], times_s: Option<&[f32]>) -> Result<()> {
-    use ply_rs_bw::ply::{
-        Addable, DefaultElement, ElementDef, Encoding, Ply, Property, PropertyDef, PropertyType, ScalarType,
-    };
+    use ply_rs_bw::ply::{Addable, ElementDef, Encoding, Ply, PropertyDef, PropertyType, ScalarType};
     let bad = |message: String| PointCloudError::Ply { path: path.to_path_buf(), message };
-    let mut ply = Ply::<DefaultElement>::new();
+    let mut ply = Ply::<PlyVertex>::new();
     ply.header.encoding = Encoding::BinaryLittleEndian;
     ply.header.comments.push("written by lodo".into());
     let mut vertex = ElementDef::new("vertex".into());
@@ -70,16 +93,7 @@ fn write_ply(path: &Path, points: &[[f32; 4]], times_s: Option<&[f32]>) -> Resul
     let rows = points
         .iter()
         .enumerate()
-        .map(|(i, p)| {
-            let mut e = DefaultElement::new();
-            for (name, v) in ["x", "y", "z", "intensity"].iter().zip(p) {
-                e.insert((*name).into(), Property::Float(*v));
-            }
-            if let Some(t) = times_s {
-                e.insert("time".into(), Property::Float(t[i]));
-            }
-            e
-        })
+        .map(|(i, p)| PlyVertex { xyzi: *p, time_s: times_s.map_or(0.0, |t| t[i]) })
         .collect();
     ply.payload.insert("vertex".into(), rows);
     let file = std::fs::File::create(path).map_err(|e| PointCloudError::io(path, e))?;

@@ -4,8 +4,11 @@
 
 use std::collections::HashMap;
 use std::path::Path;
+use std::sync::mpsc;
+use std::thread;
 
 use anyhow::{Context, Result};
+use foldhash::fast::FixedState;
 use nalgebra::{Isometry3, Point3};
 
 /// Scan points farther than this from the sensor are left out of the map (sparse and noisy far returns).
@@ -15,18 +18,24 @@ pub const MAP_MAX_RANGE_M: f64 = 80.0;
 pub struct MapBuilder {
     voxel_m: f64,
     /// Per voxel: the sums of x, y, z, intensity and the count.
-    voxels: HashMap<[i32; 3], [f64; 5]>,
+    voxels: VoxelSums,
 }
+
+/// Voxel → sums of x, y, z, intensity and the count; a fixed hasher, so the same run writes the same file.
+type VoxelSums = HashMap<[i32; 3], [f64; 5], FixedState>;
 
 impl MapBuilder {
     /// An empty map of `voxel_m` voxels (> 0).
     pub fn new(voxel_m: f64) -> Self {
-        Self { voxel_m, voxels: HashMap::new() }
+        Self { voxel_m, voxels: VoxelSums::default() }
     }
 
     /// Add a scan (`[x, y, z, intensity]` in its sensor frame) at its pose `map_from_lidar`.
     pub fn add(&mut self, points: &[[f32; 4]], map_from_lidar: &Isometry3<f64>) {
+        // The scan's voxels first, in a table small enough for the cache, then each into the map's: one lookup
+        // in the large table per voxel of the scan instead of per point (near the sensor many points share one).
         let inv = 1.0 / self.voxel_m;
+        let mut scan = VoxelSums::with_capacity_and_hasher(points.len() / 2, FixedState::default());
         for p in points {
             let local = Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
             if local.coords.norm() > MAP_MAX_RANGE_M {
@@ -35,18 +44,57 @@ impl MapBuilder {
             let q = map_from_lidar * local;
             let key =
                 [q.x, q.y, q.z].map(|v| (v * inv).floor().clamp(i32::MIN as f64, i32::MAX as f64) as i32);
-            let sum = self.voxels.entry(key).or_insert([0.0; 5]);
-            sum[0] += q.x;
-            sum[1] += q.y;
-            sum[2] += q.z;
-            sum[3] += f64::from(p[3]);
-            sum[4] += 1.0;
+            accumulate(scan.entry(key).or_insert([0.0; 5]), &[q.x, q.y, q.z, f64::from(p[3]), 1.0]);
+        }
+        for (key, sums) in scan {
+            accumulate(self.voxels.entry(key).or_insert([0.0; 5]), &sums);
         }
     }
 
     /// The map's points, one per voxel (in no particular order).
     pub fn points(&self) -> Vec<[f32; 4]> {
         self.voxels.values().map(|s| [0, 1, 2, 3].map(|k| (s[k] / s[4]) as f32)).collect()
+    }
+}
+
+/// A [`MapBuilder`] on a thread of its own, so that the map is built while the next scan is registered: a scan
+/// is handed over as a copy of its points ([`Self::add`]), and [`Self::finish`] waits for the last one.
+pub struct MapWorker {
+    scans: mpsc::SyncSender<(Vec<[f32; 4]>, Isometry3<f64>)>,
+    builder: thread::JoinHandle<MapBuilder>,
+}
+
+impl MapWorker {
+    /// Start the thread with an empty map of `voxel_m` voxels.
+    pub fn spawn(voxel_m: f64) -> Self {
+        // Two scans in flight at most: the map never holds the run up by more than that, nor its memory.
+        let (scans, queue) = mpsc::sync_channel::<(Vec<[f32; 4]>, Isometry3<f64>)>(2);
+        let builder = thread::spawn(move || {
+            let mut map = MapBuilder::new(voxel_m);
+            for (points, map_from_lidar) in queue {
+                map.add(&points, &map_from_lidar);
+            }
+            map
+        });
+        Self { scans, builder }
+    }
+
+    /// Add a scan at its pose (see [`MapBuilder::add`]).
+    pub fn add(&self, points: &[[f32; 4]], map_from_lidar: &Isometry3<f64>) -> Result<()> {
+        self.scans.send((points.to_vec(), *map_from_lidar)).ok().context("the map's thread stopped")
+    }
+
+    /// Wait for every scan handed over and return the map.
+    pub fn finish(self) -> Result<MapBuilder> {
+        drop(self.scans);
+        self.builder.join().map_err(|_| anyhow::anyhow!("the map's thread panicked"))
+    }
+}
+
+/// Add the sums of x, y, z, intensity and the count `more` to `sums`.
+fn accumulate(sums: &mut [f64; 5], more: &[f64; 5]) {
+    for (s, m) in sums.iter_mut().zip(more) {
+        *s += m;
     }
 }
 

@@ -515,8 +515,8 @@ pub fn run(args: Args) -> Result<()> {
     {
         anyhow::bail!("--map-out {}: write the map as .ply or .pcd", path.display());
     }
-    let mut map = (args.map_out.is_some() || args.rerun.is_some())
-        .then(|| super::map::MapBuilder::new(args.map_voxel_m));
+    let map = (args.map_out.is_some() || args.rerun.is_some())
+        .then(|| super::map::MapWorker::spawn(args.map_voxel_m));
     if let Some(path) = &args.rerun {
         super::viewer::check_path(path)?;
     }
@@ -535,8 +535,8 @@ pub fn run(args: Args) -> Result<()> {
         timed_scans += usize::from(scan.point_times_s.is_some());
         estimate_s += t1.elapsed().as_secs_f64();
         bar.inc(1);
-        if let Some(map) = &mut map {
-            map.add(&scan.points, &step.world_from_lidar);
+        if let Some(map) = &map {
+            map.add(&scan.points, &step.world_from_lidar)?;
         }
         if let Some(rec) = &mut recording {
             rec.scan(i, stamp_s, &scan.points, &step.world_from_lidar)?;
@@ -593,7 +593,10 @@ pub fn run(args: Args) -> Result<()> {
     let (out_poses, frame) = seq.output_poses(&world_from_lidar);
     let note = write_trajectory(&args.out, args.format, &out_poses, kept_stamps_s.as_deref())?;
     // The map's points once, for the file and the recording.
-    let map_points = map.as_ref().map(super::map::MapBuilder::points).unwrap_or_default();
+    let map_points = match map {
+        Some(map) => map.finish()?.points(),
+        None => Vec::new(),
+    };
     let map_summary = match &args.map_out {
         Some(path) => {
             let n = super::map::write(path, &map_points)

@@ -33,7 +33,8 @@ commands:
                         --rerun: also the Rerun SDK for Python (for `viewer`)
   env                   print the shell exports a plain cargo user needs: eval \"$(cargo xtask env)\"
   test                  setup, then cargo fmt --check, cargo clippy -D warnings (also of the `rerun` feature),
-                        cargo test --workspace, cargo doc with warnings denied, readme --check and cargo publish --dry-run (packaging)
+                        cargo test --workspace, cargo doc with warnings denied, readme --check and
+                        cargo publish --dry-run (packaging)
   readme [--check | --from FILE]
                         put the last demo's results table (out/demo/report/readme-results.md, or FILE) into
                         docs/results.md and README.md; --check: fail unless README.md's table is docs/results.md
@@ -58,9 +59,11 @@ commands:
                         by the Rerun viewer into docs/img/viewer.png
   preprocess|train|eval|odometry|simulate|inspect|corpus|mkp-floor ARGS
                         build lodo (release) and run `lodo <command> ARGS` with the right environment
-  (LODO_XTASK_BUILD=test: demo, reproduce and the other pipeline commands run the test build's lodo instead of
-   building a release one; what CI does)
   bench [ARGS]          setup, then cargo bench --workspace ARGS
+
+environment:
+  LODO_XTASK_BUILD=test the pipeline commands (demo, reproduce, ...) run the test build's lodo instead of a
+                        release build (what CI does: its test step then reuses that build)
 ";
 
 fn main() -> ExitCode {

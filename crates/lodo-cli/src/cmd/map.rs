@@ -32,10 +32,7 @@ impl MapBuilder {
 
     /// Add a scan (`[x, y, z, intensity]` in its sensor frame) at its pose `map_from_lidar`.
     pub fn add(&mut self, points: &[[f32; 4]], map_from_lidar: &Isometry3<f64>) {
-        // The scan's voxels first, in a table small enough for the cache, then each into the map's: one lookup
-        // in the large table per voxel of the scan instead of per point (near the sensor many points share one).
         let inv = 1.0 / self.voxel_m;
-        let mut scan = VoxelSums::with_capacity_and_hasher(points.len() / 2, FixedState::default());
         for p in points {
             let local = Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
             if local.coords.norm() > MAP_MAX_RANGE_M {
@@ -44,10 +41,12 @@ impl MapBuilder {
             let q = map_from_lidar * local;
             let key =
                 [q.x, q.y, q.z].map(|v| (v * inv).floor().clamp(i32::MIN as f64, i32::MAX as f64) as i32);
-            accumulate(scan.entry(key).or_insert([0.0; 5]), &[q.x, q.y, q.z, f64::from(p[3]), 1.0]);
-        }
-        for (key, sums) in scan {
-            accumulate(self.voxels.entry(key).or_insert([0.0; 5]), &sums);
+            let sum = self.voxels.entry(key).or_insert([0.0; 5]);
+            sum[0] += q.x;
+            sum[1] += q.y;
+            sum[2] += q.z;
+            sum[3] += f64::from(p[3]);
+            sum[4] += 1.0;
         }
     }
 
@@ -88,13 +87,6 @@ impl MapWorker {
     pub fn finish(self) -> Result<MapBuilder> {
         drop(self.scans);
         self.builder.join().map_err(|_| anyhow::anyhow!("the map's thread panicked"))
-    }
-}
-
-/// Add the sums of x, y, z, intensity and the count `more` to `sums`.
-fn accumulate(sums: &mut [f64; 5], more: &[f64; 5]) {
-    for (s, m) in sums.iter_mut().zip(more) {
-        *s += m;
     }
 }
 

@@ -178,3 +178,35 @@ fn corpus_is_deterministic_resumable_and_trains_the_network_methods() {
         assert!(err.contains(needle), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn corpus_strides_add_the_pairs_of_scans_further_apart_with_their_true_motion() {
+    let dir = tempfile::tempdir().unwrap();
+    let (one, both) = (dir.path().join("one"), dir.path().join("both"));
+    ok(one_world_corpus(&one, &[]));
+    let text = ok(one_world_corpus(&both, &["--strides", "2,1"]));
+    // 5 scans: 4 consecutive pairs and 3 two scans apart.
+    assert!(text.contains("(7 pairs)"), "{text}");
+    let read = |c: &Path| lodo_mkp::SequenceDataset::read(&c.join("t000.safetensors")).unwrap();
+    let (a, b) = (read(&one), read(&both));
+    assert_eq!((a.n_pairs(), b.n_pairs()), (4, 7));
+    assert_eq!(b.metadata.get("strides").map(String::as_str), Some("1,2"));
+    // Pairs in scan order: (0,1), then (1,2) and (0,2), then (2,3) and (1,3) …; the consecutive ones are those
+    // of the stride-1 corpus, and a stride-2 pair's truth is its two consecutive motions composed.
+    let (ta, tb) = (a.next_from_prev.unwrap(), b.next_from_prev.unwrap());
+    for (k, want) in [(0, ta[0]), (1, ta[1]), (3, ta[2]), (5, ta[3])] {
+        assert!((tb[k].to_homogeneous() - want.to_homogeneous()).norm() < 1e-12, "pair {k}");
+    }
+    for (k, first) in [(2, 0), (4, 1), (6, 2)] {
+        let composed = ta[first + 1] * ta[first];
+        assert!((tb[k].to_homogeneous() - composed.to_homogeneous()).norm() < 1e-9, "pair {k}");
+    }
+    let r = 6 * a.rows_per_pair;
+    assert!(b.mkps[..r] == a.mkps[..r], "the first consecutive pair's MKPs differ");
+    // Strides are whole scans, at least 1 and shorter than a world.
+    for bad in ["0", "5", "x"] {
+        let out = one_world_corpus(&dir.path().join(format!("bad{bad}")), &["--strides", bad]);
+        assert!(!out.status.success(), "--strides {bad}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains("--strides"), "--strides {bad}");
+    }
+}

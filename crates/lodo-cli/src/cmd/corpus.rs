@@ -4,7 +4,8 @@
 //! disk. Worlds are made side by side (rayon), each finished world is written atomically, and a rerun skips the
 //! worlds already written, so a killed run resumes where it stopped; the tensors and metadata depend only on the
 //! seeds and settings (the safetensors header's key order does not: it follows a hash map). World recipes (style, relief, speeds, stops, turns, sensor mount, platform): `lodo_sim::corpus`; `--platforms car,fast-road,aggressive,handheld`
-//! makes the worlds take turns over the platforms, three worlds (urban, suburban, open road) each.
+//! makes the worlds take turns over the platforms, three worlds (urban, suburban, open road) each; `--strides 1,2`
+//! adds the pairs of every second scan (real large motion) to the consecutive ones.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -47,6 +48,13 @@ pub struct Args {
     /// fast-road, aggressive, handheld (see `lodo simulate --help`). Car-only worlds are those of before platforms.
     #[arg(long, alias = "platform", default_value = "car")]
     platforms: String,
+    /// Scan strides of the pairs, as a comma-separated list: `1` (default) pairs each scan with the one before;
+    /// `1,2` also pairs it with the scan two before, so the networks learn from the MKPs of real large motion
+    /// (twice the motion per pair, what a dropped frame or every second scan gives), matched as `lodonet` matches
+    /// them at inference (the motion-guided pass included), rather than only from the motion augmentation's
+    /// moved copies of small-motion MKPs.
+    #[arg(long, default_value = "1")]
+    strides: String,
     /// Front-end parameter preset: default or light.
     #[arg(long, default_value = "default")]
     preset: Preset,
@@ -78,6 +86,25 @@ fn slide_value(slide: bool, reference: lodo_mkp::SlideReference) -> serde_json::
     if slide { serde_json::Value::String(reference.to_string()) } else { serde_json::Value::Null }
 }
 
+/// `--strides`: the scan strides of the pairs, ascending, each once, each at least 1 and below `frames`.
+fn parse_strides(text: &str, frames: usize) -> Result<Vec<usize>> {
+    let mut strides = Vec::new();
+    for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let s: usize =
+            part.parse().with_context(|| format!("--strides: {part:?} is not a whole number of scans"))?;
+        if s == 0 || s >= frames {
+            bail!("--strides: {s} must be at least 1 and below the {frames} scans of a world");
+        }
+        strides.push(s);
+    }
+    strides.sort_unstable();
+    strides.dedup();
+    if strides.is_empty() {
+        bail!("--strides: give at least one stride (1: consecutive scans)");
+    }
+    Ok(strides)
+}
+
 /// The validation worlds' master seed for a training seed.
 pub fn val_seed(seed: u64) -> u64 {
     seed.wrapping_add(1_000_003)
@@ -88,6 +115,11 @@ struct Job {
     name: String,
     recipe: WorldRecipe,
     frames: usize,
+}
+
+/// Pairs a world of `frames` scans gives with these strides.
+fn pairs_of(frames: usize, strides: &[usize]) -> usize {
+    strides.iter().map(|&s| frames.saturating_sub(s)).sum()
 }
 
 /// What one finished world holds.
@@ -102,6 +134,7 @@ struct Done {
 
 fn make_world(
     job: &Job,
+    strides: &[usize],
     config: &FrontEndConfig,
     preset: Preset,
     path: &Path,
@@ -113,25 +146,29 @@ fn make_world(
     let world = build_world_varied(r.style, r.world_seed, job.frames, period_s, &r.sensor, &r.variation)
         .with_context(|| format!("world {} ({})", job.name, r.describe()))?;
     let (times, poses) = lodo_sim::sequence_poses(&world, job.frames, period_s);
-    let gt = lodo_kitti::next_from_prev(&poses);
     let mut dataset = SequenceDataset::new(config.rows_per_pair, true);
     dataset.metadata.insert("sequence".into(), job.name.clone());
     dataset.metadata.insert("preset".into(), preset.to_string());
     dataset.metadata.insert("config".into(), format!("{config:?}"));
     dataset.metadata.insert("world".into(), r.describe());
     dataset.metadata.insert("world_seed".into(), r.world_seed.to_string());
+    dataset.metadata.insert("strides".into(), stride_list(strides));
     let mut processor = FrameProcessor::new(*config)?;
     let (mut buffers, mut scan) = (RenderBuffers::default(), RenderedScan::default());
-    let mut prev: Option<FrameFeatures> = None;
+    // The last scans' features, newest last, as many as the longest stride reaches back.
+    let keep = strides.last().copied().unwrap_or(1);
+    let mut history: std::collections::VecDeque<FrameFeatures> =
+        std::collections::VecDeque::with_capacity(keep);
     let (mut real, mut good, mut with_mkps) = (0usize, 0usize, 0usize);
     for (frame, &t) in times.iter().enumerate() {
         let opts =
             SweepOptions { t_ref_s: t, motion_skew: false, noise_seed: r.noise_seed, frame: frame as u64 };
         render_scan(&world, &r.sensor, &opts, &mut buffers, &mut scan);
         let next = processor.process(&scan.points).with_context(|| format!("{} frame {frame}", job.name))?;
-        if let Some(p) = &prev {
+        for &stride in strides {
+            let Some(p) = history.len().checked_sub(stride).and_then(|i| history.get(i)) else { continue };
             let pair = match_frames(p, &next, config)?;
-            let truth = gt[frame - 1];
+            let truth = poses[frame].inverse() * poses[frame - stride];
             dataset.push(&pair, Some(&truth))?;
             if let Some(m) = pair.mkps() {
                 with_mkps += 1;
@@ -145,7 +182,10 @@ fn make_world(
                     .count();
             }
         }
-        prev = Some(next);
+        if history.len() == keep {
+            history.pop_front();
+        }
+        history.push_back(next);
         bar.inc(1);
     }
     dataset.write(path)?;
@@ -159,6 +199,11 @@ fn make_world(
     })
 }
 
+/// The manifest's and the datasets' record of the strides: `1,2`.
+fn stride_list(strides: &[usize]) -> String {
+    strides.iter().map(usize::to_string).collect::<Vec<_>>().join(",")
+}
+
 /// Run `lodo corpus`.
 pub fn run(args: Args) -> Result<()> {
     if args.worlds == 0 || args.frames < 2 || (args.val_worlds > 0 && args.val_frames < 2) {
@@ -167,6 +212,8 @@ pub fn run(args: Args) -> Result<()> {
     if args.worlds > 999 || args.val_worlds > 999 {
         bail!("at most 999 training and 999 validation worlds (three-digit names)");
     }
+    let shortest = if args.val_worlds > 0 { args.frames.min(args.val_frames) } else { args.frames };
+    let strides = parse_strides(&args.strides, shortest)?;
     let preset = args.preset;
     let base = SensorModel::load(&args.sensor)?;
     // The front end's range image is the sensor's own (rows, field of view, range limits), as in `lodo preprocess`.
@@ -196,7 +243,7 @@ pub fn run(args: Args) -> Result<()> {
         let recipe = WorldRecipe::with_platforms(val_seed(args.seed), k, &base, &platforms);
         jobs.push(Job { name: format!("v{k:03}"), recipe, frames: args.val_frames });
     }
-    check_existing_manifest(&args, &config, preset, &base.name, &platform_names)?;
+    check_existing_manifest(&args, &strides, &config, preset, &base.name, &platform_names)?;
     let path_of = |name: &str| args.out.join(format!("{name}.safetensors"));
     let (done, todo): (Vec<&Job>, Vec<&Job>) = jobs.iter().partition(|j| path_of(&j.name).is_file());
     if !done.is_empty() {
@@ -221,7 +268,7 @@ pub fn run(args: Args) -> Result<()> {
     let results: Vec<Result<Done>> = pool.install(|| {
         todo.par_iter()
             .map(|job| {
-                let d = make_world(job, &config, preset, &path_of(&job.name), &bar)?;
+                let d = make_world(job, &strides, &config, preset, &path_of(&job.name), &bar)?;
                 let line = format!(
                     "{}: {} ({}), {} pairs, {:.0} m, {:.0} MKPs/pair, {:.0} % good, {:.0} s",
                     d.name,
@@ -266,6 +313,7 @@ pub fn run(args: Args) -> Result<()> {
         "val_frames": args.val_frames,
         "sensor": base.name,
         "platforms": platform_names,
+        "strides": strides,
         "preset": preset.to_string(),
         "vertical_slide": config.vertical_slide,
         "slide_reference": slide_reference(&config),
@@ -284,7 +332,7 @@ pub fn run(args: Args) -> Result<()> {
     println!(
         "corpus: {} training worlds ({} pairs), {} validation worlds -> {}\ntrain with: lodo train --data {} --train {} --val {} --out RUN_DIR",
         train.len(),
-        train.len() * (args.frames - 1),
+        train.len() * pairs_of(args.frames, &strides),
         val.len(),
         manifest_path.display(),
         args.out.display(),
@@ -298,6 +346,7 @@ pub fn run(args: Args) -> Result<()> {
 /// the folder's `corpus.json` (if any) with this run's.
 fn check_existing_manifest(
     args: &Args,
+    strides: &[usize],
     config: &FrontEndConfig,
     preset: Preset,
     sensor: &str,
@@ -314,6 +363,7 @@ fn check_existing_manifest(
         ("val_frames", serde_json::json!(args.val_frames)),
         ("sensor", serde_json::json!(sensor)),
         ("platforms", serde_json::json!(platforms)),
+        ("strides", serde_json::json!(strides)),
         ("preset", serde_json::json!(preset.to_string())),
         ("vertical_slide", serde_json::json!(config.vertical_slide)),
         ("slide_reference", slide_reference(config)),
@@ -330,6 +380,8 @@ fn check_existing_manifest(
             "slide_steepness" => serde_json::Value::Null,
             // Manifests written before platforms existed (2026-12-23) were made with the car.
             "platforms" => serde_json::json!(["car"]),
+            // … and those before strides (2026-12-24) with consecutive scans only.
+            "strides" => serde_json::json!([1]),
             _ => serde_json::Value::Bool(false),
         });
         if &have != want {

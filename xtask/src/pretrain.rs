@@ -1,4 +1,5 @@
-//! `cargo xtask pretrain [--out DIR] [--worlds N] [--frames F] [--minutes M] [--no-vertical-slide] [--install]`:
+//! `cargo xtask pretrain [--out DIR] [--worlds N] [--frames F] [--minutes M] [--strides LIST] [--no-vertical-slide]
+//! [--install]`:
 //! the shipped model.
 //!
 //! Two stages, each resumable: `lodo corpus` (simulated worlds → MKP datasets in one streaming pass) and
@@ -29,6 +30,8 @@ struct Recipe {
     /// the front end's default reference; the model records both and `lodonet` then slides at inference
     /// the same way).
     vertical_slide: bool,
+    /// Scan strides of the corpus's pairs (`lodo corpus --strides`).
+    strides: String,
 }
 
 impl Default for Recipe {
@@ -43,6 +46,7 @@ impl Default for Recipe {
             minutes: 45.0,
             patience: 6,
             vertical_slide: true,
+            strides: "1".into(),
         }
     }
 }
@@ -71,10 +75,11 @@ pub fn run(args: &[String]) -> Result<()> {
             "--minutes" => r.minutes = num(it.next(), a)?.parse()?,
             "--patience" => r.patience = num(it.next(), a)?.parse()?,
             "--no-vertical-slide" => r.vertical_slide = false,
+            "--strides" => r.strides = num(it.next(), a)?,
             "--install" => install = true,
             other => bail!(
                 "unknown pretrain argument `{other}` (takes: --out DIR, --worlds N, --val-worlds N, --frames F, \
-                 --val-frames F, --seed S, --epochs E, --minutes M, --patience P, --no-vertical-slide, --install)"
+                 --val-frames F, --seed S, --epochs E, --minutes M, --patience P, --strides LIST, --no-vertical-slide, --install)"
             ),
         }
     }
@@ -97,6 +102,7 @@ pub fn run(args: &[String]) -> Result<()> {
         ("--frames", r.frames.to_string()),
         ("--val-frames", r.val_frames.to_string()),
         ("--seed", r.seed.to_string()),
+        ("--strides", r.strides.clone()),
     ] {
         cmd.arg(flag).arg(v);
     }

@@ -496,17 +496,16 @@ mod tests {
 
     #[test]
     fn missing_dataset_says_what_to_download() {
-        let dir = tempfile_dir();
-        let o = parse(&["--kitti".to_string(), dir.display().to_string()]).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let o = parse(&["--kitti".to_string(), dir.path().display().to_string()]).unwrap();
         let err = check_dataset(&o).unwrap_err().to_string();
         assert!(err.contains("data_odometry_velodyne.zip") && err.contains("sequences/00/velodyne"), "{err}");
-        let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]
     fn comparison_puts_our_numbers_beside_the_papers() {
-        let dir = tempfile_dir();
-        let metrics = dir.join("metrics.json");
+        let dir = tempfile::tempdir().unwrap();
+        let metrics = dir.path().join("metrics.json");
         std::fs::write(
             &metrics,
             r#"{"sequences":[{"name":"07","methods":{"lodonet":{"t_rel_pct":3.5,"r_rel_deg_per_100m":1.25}}},
@@ -519,14 +518,12 @@ mod tests {
         assert!(row07.contains("| 1.86 | 1.64 |") && row07.ends_with("| 3.50 | 1.25 |"), "{row07}");
         let row08 = md.lines().find(|l| l.starts_with("| 08 |")).unwrap();
         assert!(row08.ends_with("| – | – |"), "{row08}");
-        let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]
     fn ablation_tables_show_the_tested_sequences() {
-        let dir = tempfile_dir().join("abl");
-        std::fs::create_dir_all(&dir).unwrap();
-        let metrics = dir.join("metrics.json");
+        let dir = tempfile::tempdir().unwrap();
+        let metrics = dir.path().join("metrics.json");
         std::fs::write(
             &metrics,
             r#"{"sequences":[{"name":"10","methods":{"lodonet":{"t_rel_pct":9.0,"r_rel_deg_per_100m":5.0},
@@ -540,16 +537,5 @@ mod tests {
         assert!(k50.ends_with("| 12.00 | 6.00 |"), "{k50}");
         let k100 = md.lines().find(|l| l.starts_with("| top k = 100 |")).unwrap();
         assert!(k100.ends_with("| 9.00 | 5.00 |"), "{k100}");
-        let _ = std::fs::remove_dir_all(dir);
-    }
-
-    fn tempfile_dir() -> PathBuf {
-        let dir = std::env::temp_dir().join(format!(
-            "lodo-xtask-test-{}-{:?}",
-            std::process::id(),
-            std::thread::current().id()
-        ));
-        std::fs::create_dir_all(&dir).unwrap();
-        dir
     }
 }

@@ -46,7 +46,7 @@ impl Default for Recipe {
             minutes: 45.0,
             patience: 6,
             vertical_slide: true,
-            strides: "1".into(),
+            strides: "1,2".into(),
         }
     }
 }

@@ -61,7 +61,9 @@ pub use icp::{IcpConfig, IcpMethod, register, register_to_map};
 pub use kabsch::{COINCIDENT_SPREAD_M, COLLINEAR_RATIO, irls_kabsch, kabsch};
 pub use linearized::{LinearizedConfig, linearized};
 pub use map::{VoxelMap, VoxelMapConfig};
-pub use odometry::{AdaptiveThreshold, IcpOdometry, IcpOdometryConfig, OdometryStep, PreparedInput};
+pub use odometry::{
+    AdaptiveThreshold, FIT_SHARE_DROP, IcpOdometry, IcpOdometryConfig, OdometryStep, PreparedInput,
+};
 pub use ransac::{RansacConfig, RansacEstimate, ransac};
 pub use recovery::RecoveryConfig;
 pub use types::{Degeneracy, Mkp, Registration};

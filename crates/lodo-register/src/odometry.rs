@@ -116,7 +116,9 @@ pub struct IcpOdometryConfig {
     /// Recover doubtful pairs from guess-free hypotheses (no motion, the azimuth profiles' yaw, the prediction
     /// scaled, forward steps; [`crate::recovery`]) where the registration from the prediction gives no
     /// estimate, does not converge, is degenerate, lands more than half the search distance from the prediction,
-    /// or is the first pair; a recovered registration replaces it only when it fits clearly better (RMS residual
+    /// fits a share of its points below [`FIT_SHARE_DROP`] × the recent pairs' ([`IcpOdometry::fit_share`]: ICP
+    /// settled in a wrong basin near a wrong prediction, as after a fast turn that stops), or is the first pair;
+    /// a recovered registration replaces it only when it fits clearly better (RMS residual
     /// below 0.9 × its own with at least 0.6 × its matches). `None`: never (the constant-velocity result stands).
     pub recovery: Option<RecoveryConfig>,
 }
@@ -215,6 +217,9 @@ pub struct IcpOdometry {
     /// The pair's own motion (`next_from_prev`) to deskew the next scan along, instead of the last pair's, while
     /// [`Self::push`] registers a scan a second time.
     deskew_motion: Option<Isometry3<f64>>,
+    /// The share of a scan's points that the accepted registrations matched, averaged over the recent pairs
+    /// (exponentially, weight [`FIT_SHARE_WEIGHT`] on the newest); `None` before the first.
+    fit_share: Option<f64>,
 }
 
 impl IcpOdometry {
@@ -238,6 +243,7 @@ impl IcpOdometry {
             last_dt_s: None,
             next_point_times_s: None,
             deskew_motion: None,
+            fit_share: None,
         })
     }
 
@@ -489,8 +495,11 @@ impl IcpOdometry {
             (Err(_), b) => b,
         };
         // A result from the prediction is doubtful when it is missing, not converged or degenerate, on the first
-        // pair (whose prediction, no motion, is no prediction at all), or more than half the search distance
-        // from the prediction, where ICP may have been pulled into the wrong basin.
+        // pair (whose prediction, no motion, is no prediction at all), more than half the search distance from
+        // the prediction, where ICP may have been pulled into the wrong basin, or when it matches far fewer of
+        // the scan's points than the pairs before: ICP stayed in a wrong basin near a wrong prediction (a
+        // handheld sensor's fast turn that stops: the turn predicted, and matched by a third of the points).
+        let fit_share_floor = self.fit_share.map_or(0.0, |share| FIT_SHARE_DROP * share);
         let doubtful = |r: &Result<Registration>, icp: &IcpConfig| match r {
             Err(_) => true,
             Ok(reg) => {
@@ -499,6 +508,7 @@ impl IcpOdometry {
                     || reg.degeneracy.is_some()
                     || (reg.next_from_prev.inverse() * predicted).translation.vector.norm()
                         > icp.max_correspondence_m * 0.5
+                    || fit_share(reg) < fit_share_floor
             }
         };
         let mut consulted_guess = false;
@@ -585,6 +595,11 @@ impl IcpOdometry {
         }
         let motion = match &estimate {
             Ok(reg) => {
+                let share = fit_share(reg);
+                self.fit_share =
+                    Some(self.fit_share.map_or(share, |recent| {
+                        FIT_SHARE_WEIGHT * share + (1.0 - FIT_SHARE_WEIGHT) * recent
+                    }));
                 self.threshold.update(&predicted, &reg.next_from_prev);
                 reg.next_from_prev
             }
@@ -681,6 +696,19 @@ const REDESKEW_MIN_M: f64 = 0.01;
 const REDESKEW_PASSES: usize = 1;
 /// The rotation counterpart of [`REDESKEW_MIN_M`] (0.05°).
 const REDESKEW_MIN_RAD: f64 = 0.05 * std::f64::consts::PI / 180.0;
+
+/// A registration from the prediction that matches a share of the scan's points below this factor × the recent
+/// pairs' share is doubtful ([`IcpOdometryConfig::recovery`]). On the simulated handheld drive with a wide-field
+/// sensor taken every fifth scan (2 Hz, up to 37° a pair) the right registrations match 93–98 % of the points,
+/// the wrong ones that stayed near a wrong prediction 33 %; an ordinary pair's share moves by a few percent.
+pub const FIT_SHARE_DROP: f64 = 0.8;
+/// Weight of the newest pair in [`IcpOdometry`]'s running fit share.
+const FIT_SHARE_WEIGHT: f64 = 0.3;
+
+/// The share of a registration's source points that it matched.
+fn fit_share(reg: &Registration) -> f64 {
+    if reg.candidates == 0 { 0.0 } else { reg.inliers as f64 / reg.candidates as f64 }
+}
 
 /// Insert a registered scan's points into the voxel map at its pose and prune the map around that position.
 fn update_map(map: Option<&mut VoxelMap>, pending: Option<(Vec<[f32; 3]>, Isometry3<f64>)>) {

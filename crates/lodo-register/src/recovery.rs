@@ -1,6 +1,7 @@
 //! Recovery of a doubtful ICP pair without an initial guess: where ICP from the constant-velocity prediction
-//! gives no estimate, does not converge, is degenerate, or lands far from the prediction (a dropped frame, a
-//! sudden turn, a standing start), [`crate::IcpOdometry`] scores a set of guess-free hypotheses — no motion, the
+//! gives no estimate, does not converge, is degenerate, lands far from the prediction (a dropped frame, a
+//! sudden turn, a standing start) or matches a far smaller share of the scan than the pairs before (a fast turn
+//! that stops: ICP stays near the wrong prediction), [`crate::IcpOdometry`] scores a set of guess-free hypotheses — no motion, the
 //! yaw of the scan's azimuth profile against the previous one's ([`yaw_candidates_rad`], a circular
 //! cross-correlation: a column shift of the range image), the prediction stretched or shrunk, steps along the
 //! sensor's forward axis — by how many of the new scan's points land near the target, refines the best few with

@@ -606,3 +606,44 @@ fn per_point_times_undo_a_rolling_sweep() {
         mean(&compensated)
     );
 }
+
+/// A registration that matches a far smaller share of the scan's points than the pairs before is doubtful
+/// (`FIT_SHARE_DROP`), even when it converged near the prediction: the tracker asks for a guess-free guess. On
+/// the simulated wide-field handheld drive that is ICP settled near a wrong prediction after a fast turn stops
+/// (a third of the points matched against 95 %); here the scan gets a cloud of points the map never saw, which
+/// no motion can match, so the motion stays right and only the share drops.
+#[test]
+fn a_registration_that_matches_few_of_the_points_is_doubtful() {
+    use lodo_register::{IcpOdometry, IcpOdometryConfig};
+    let world = street(53, false);
+    let step = motion(0.5, 0.0, [0.5, 0.0, 0.0]); // prev_from_next
+    let mut odo = IcpOdometry::new(IcpOdometryConfig::default()).unwrap();
+    let mut world_from_sensor = Isometry3::translation(-6.0, 0.0, 0.0);
+    let mut asked = Vec::new();
+    for i in 0..7u64 {
+        let mut scan = view(&world, &world_from_sensor, 0.01, 950 + i);
+        if i == 6 {
+            // Three times the scan's points again, on a sphere 20–25 m off (a crowd, a hedge the map lacks).
+            let mut rng = ChaCha8Rng::seed_from_u64(7);
+            let n = 3 * scan.len();
+            scan.extend((0..n).map(|_| {
+                let (az, el) = (rng.random_range(0.0..std::f32::consts::TAU), rng.random_range(0.0f32..0.5));
+                let r = rng.random_range(20.0f32..25.0);
+                [r * el.cos() * az.cos(), r * el.cos() * az.sin(), r * el.sin()]
+            }));
+        }
+        let mut called = false;
+        let s = odo.push_or_guess(scan, &mut || {
+            called = true;
+            None
+        });
+        if let Some(s) = s.unwrap() {
+            let (t, r) = err(&s.next_from_prev, &step.inverse());
+            assert!(t < 0.05 && r < 0.2f64.to_radians(), "scan {i}: t {t} r {}°", r.to_degrees());
+            asked.push(called);
+        }
+        world_from_sensor *= step;
+    }
+    // The first pair is always doubtful (no prediction), the ordinary ones are not, the cluttered one is.
+    assert_eq!(asked, [true, false, false, false, false, true]);
+}

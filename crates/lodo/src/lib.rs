@@ -38,7 +38,8 @@
 //! ## Doubtful pairs
 //!
 //! The ICP methods and the hybrid check every registration from the prediction; where it is doubtful (no
-//! estimate, not converged, degenerate, far from the prediction, or the first pair) they try guess-free
+//! estimate, not converged, degenerate, far from the prediction, a far smaller share of the scan matched than
+//! on the pairs before, or the first pair) they try guess-free
 //! hypotheses — the hybrid its MKP estimate first — and keep what registers best ([`Step::recovered`];
 //! [`lodo_register::IcpOdometryConfig::recovery`]); the network methods check each motion against RANSAC on the
 //! same MKPs ([`OdometryConfig::network_check`]). A scan the MKP front end cannot use (it does not fit the

@@ -95,8 +95,8 @@ pub struct FrontEndConfig {
     pub exclude_ground: GroundExclusion,
     /// Matching parameters.
     pub matching: MatchConfig,
-    /// A second look at a pair with few MKPs: the window guided by the yaw between the frames
-    /// ([`MatchSearch`]); `None`: never.
+    /// A second look at a pair with few MKPs, or whose yaw lies beyond the ordinary window: the window guided
+    /// by the yaw between the frames ([`MatchSearch`]); `None`: never.
     pub search: Option<MatchSearch>,
     /// A second, motion-guided matching pass where the pair's own coarse motion is large ([`GuidedMatching`]);
     /// `None`: never. Default on; off in the light preset (the hybrid's ICP takes large motion itself).
@@ -123,7 +123,10 @@ pub struct FrontEndConfig {
 }
 
 /// [`FrontEndConfig::search`]: where a pair has fewer than [`Self::below_mkps`] MKPs from the window at the
-/// same column (a fast turn or a large motion moved its features farther than the window reaches), match again
+/// same column (a fast turn or a large motion moved its features farther than the window reaches), or where the
+/// best column shift between the frames' column profiles is larger than the ordinary window's half-width (a dense
+/// sensor turning fast keeps hundreds of wrong MKPs in that window: a 128-beam handheld sensor turning 30°
+/// between keyframes had 350 and no RANSAC consensus), match again
 /// with a wider window centred on each of the [`Self::shifts`] best column shifts between the frames' column
 /// profiles ([`lodo_range::circular_shifts`]: the yaw, found without a guess), and keep the pass with the most
 /// MKPs ([`PairStats::col_offset`]).
@@ -820,9 +823,19 @@ pub fn match_frames(
     let matches = match_features(&prev.features, &next.features, &config.matching)?;
     stats.matches = matches.len();
     let (mut mkps, mut dropped_ground) = lift_matches(prev, next, &matches, config);
-    if let Some(search) = config.search.filter(|s| mkps.len() < s.below_mkps) {
+    // The search runs where the ordinary window found few MKPs, or where the column profiles' best shift (the
+    // yaw) lies beyond that window: a fast turn leaves a few right matches and many wrong ones in it (a
+    // handheld sensor turning 30° between keyframes: 350 MKPs of which RANSAC finds no consensus).
+    let shifts = config
+        .search
+        .map(|search| lodo_range::circular_shifts(&prev.column_profile, &next.column_profile, search.shifts));
+    let turned_beyond_window = shifts
+        .as_ref()
+        .and_then(|s| s.first())
+        .is_some_and(|best| best.abs() > config.matching.window_cols as f64);
+    if let Some(search) = config.search.filter(|s| mkps.len() < s.below_mkps || turned_beyond_window) {
         stats.searched = true;
-        for shift in lodo_range::circular_shifts(&prev.column_profile, &next.column_profile, search.shifts) {
+        for shift in shifts.unwrap_or_default() {
             // next(c) ≈ prev(c + shift): a keypoint of column c in frame i is near column c − shift in frame i+1.
             let col_offset = (-shift).round() as i32;
             let matching = MatchConfig {

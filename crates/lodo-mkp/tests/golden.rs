@@ -258,6 +258,33 @@ fn the_guided_search_matches_across_a_fast_turn() {
     assert!(plain_good < 10, "{plain_good} good MKPs without the search");
 }
 
+/// The search runs where the column profiles' shift lies beyond the ordinary window, however many MKPs that
+/// window found: a dense sensor turning fast leaves hundreds of wrong MKPs in it (a wide-field handheld sensor
+/// turning 30° between keyframes: 350, no RANSAC consensus). Here the MKP count alone never triggers it.
+#[test]
+fn the_search_runs_where_the_yaw_lies_beyond_the_window() {
+    let next_pose = Isometry3::from_parts(
+        Translation3::new(0.3, 0.0, 0.0),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, 60f64.to_radians()),
+    );
+    let (a, b) = (simulate(&Isometry3::identity()), simulate(&next_pose));
+    let search = lodo_mkp::MatchSearch { below_mkps: 0, ..lodo_mkp::MatchSearch::default() };
+    let mut fe =
+        FrontEnd::new(FrontEndConfig { search: Some(search), guided: None, ..FrontEndConfig::default() })
+            .unwrap();
+    fe.push(&a).unwrap();
+    let r = fe.push(&b).unwrap().unwrap();
+    assert!(r.stats.searched && (r.stats.col_offset.abs() - 171).abs() <= 4, "{:?}", r.stats);
+    let good = r.mkps().expect("mkps").count_good(&next_pose.inverse(), DEFAULT_RESIDUAL_THRESHOLD_M);
+    assert!(good >= 100, "{good} good MKPs");
+    // A small turn stays with the ordinary window.
+    let (c, d) = (simulate(&Isometry3::identity()), simulate(&Isometry3::translation(0.5, 0.0, 0.0)));
+    fe.reset();
+    fe.push(&c).unwrap();
+    let r = fe.push(&d).unwrap().unwrap();
+    assert!(!r.stats.searched, "{:?}", r.stats);
+}
+
 /// A large motion between two scans (3.5 m forward and a 20° turn: every third scan of a car at 75 km/h in a
 /// bend): the ordinary window and the search find few good MKPs; the motion-guided stage finds the motion from
 /// the pair itself and matches many. Without any guess, and with the search off so it is the guided stage alone.

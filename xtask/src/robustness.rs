@@ -6,6 +6,8 @@
 //! - `sim-drops30`: the same drive with 30 % of its scans dropped at random (true times and poses kept);
 //! - `handheld`, `aggressive`, `fast-road`: simulated platforms (`lodo simulate --platform`: a walker turning
 //!   up to 88°/s with pitch and roll; a car cornering at up to 60°/s; a car at up to 4.9 m per scan);
+//! - `handheld-wide`: the walker with a 128-beam sensor over ±45°, every 5th scan kept (a recording saved at
+//!   2 Hz, up to 37° a pair); the range-image methods fit the sensor from the scans (`--sensor auto`);
 //! - `kitti-mini-k1`, `kitti-mini-k2`, `kitti-mini-k3`: the real kitti-mini frames (sequences 00 and 04) with
 //!   every k-th scan kept, when they are there.
 //!
@@ -47,6 +49,18 @@ const PLATFORMS: [(&str, &str, u32, u64, &str); 3] = [
     ("fast-road", "highway", 25, 2035, "a fast road (25–49 m/s, up to 4.9 m per scan)"),
 ];
 
+/// The wide-field handheld suite: the handheld platform with a 128-beam sensor over ±45° (the sensor file in the
+/// repository), every [`WIDE_KEEP_EVERY`]th scan kept, as a handheld recording saved at 2 Hz; sequence id, seed.
+const WIDE_HANDHELD: (&str, u32, u64) = ("handheld-wide", 26, 2036);
+/// Of the wide-field handheld drive's 10 Hz scans, every this many is kept (2 Hz keyframes, up to 37° a pair).
+const WIDE_KEEP_EVERY: usize = 5;
+/// The wide-field sensor's file, from the workspace root.
+const WIDE_SENSOR: &str = "crates/lodo-sim/sensors/wide128.json";
+
+/// lodo's methods that run the range-image front end: on a suite with its own sensor they get `--sensor auto`
+/// (fitted to the scans, as `--scans` does), the ICP methods need none.
+const FRONT_END_METHODS: [&str; 5] = ["hybrid", "mkp-ransac", "linearized", "lodonet", "lodonet-kabsch"];
+
 /// One suite: a dataset root and its sequences.
 struct Suite {
     name: String,
@@ -54,6 +68,8 @@ struct Suite {
     sequences: Vec<String>,
     /// Real KITTI scans (KISS-ICP gets its vertical-angle correction).
     real_kitti: bool,
+    /// Scans of a sensor other than KITTI's HDL-64E: the front-end methods fit theirs (`--sensor auto`).
+    own_sensor: bool,
     note: String,
 }
 
@@ -119,6 +135,7 @@ pub fn robustness(args: &[String]) -> Result<()> {
                 root,
                 sequences: vec![seq.clone()],
                 real_kitti: false,
+                own_sensor: false,
                 note: format!(
                     "{} {} drive from rest, seed {}, every {k}{} scan of {frames} ({} scans)",
                     drive.style,
@@ -138,6 +155,7 @@ pub fn robustness(args: &[String]) -> Result<()> {
                 root,
                 sequences: vec![seq.clone()],
                 real_kitti: false,
+                own_sensor: false,
                 note: format!(
                     "the sim-k1 drive with 30 % of its scans dropped at random ({} of {frames} kept; true times kept)",
                     kept.len()
@@ -161,7 +179,38 @@ pub fn robustness(args: &[String]) -> Result<()> {
             root,
             sequences: vec![format!("{id:02}")],
             real_kitti: false,
+            own_sensor: false,
             note: format!("{what}, {style} world, seed {seed}, {frames} scans"),
+        });
+    }
+    let (wide, wide_id, wide_seed) = WIDE_HANDHELD;
+    if wanted(wide) {
+        // Twice the frames at 10 Hz, every fifth kept: 2 Hz keyframes, 0.4 × the frames.
+        let source = data.join(format!("{wide}-10hz"));
+        let sensor = crate::workspace_root().join(WIDE_SENSOR);
+        let mut cmd = env.command(&lodo);
+        cmd.arg("simulate").arg("--out").arg(&source).arg("--sensor").arg(&sensor);
+        cmd.args(["--sequences", "1", "--first-sequence-id", &wide_id.to_string()]);
+        cmd.args(["--frames", &(2 * frames).to_string(), "--seed", &wide_seed.to_string()]);
+        cmd.args(["--style", "urban", "--platform", "handheld", "--no-labels", "--force"]);
+        stages.run(&format!("simulate-{wide}"), cmd)?;
+        let seq = format!("{wide_id:02}");
+        let root = data.join(wide);
+        let kept: Vec<usize> = (0..2 * frames).step_by(WIDE_KEEP_EVERY).collect();
+        kept_scans(&source, &root, &seq, &kept)?;
+        suites.push(Suite {
+            name: wide.into(),
+            root,
+            sequences: vec![seq],
+            real_kitti: false,
+            own_sensor: true,
+            note: format!(
+                "a handheld sensor with 128 beams over ±45° ({WIDE_SENSOR}) walking an urban world, seed \
+                 {wide_seed}: every {WIDE_KEEP_EVERY}th of {} scans at 10 Hz kept, as a recording saved at 2 Hz \
+                 ({} scans)",
+                2 * frames,
+                kept.len()
+            ),
         });
     }
     match kitti_mini.filter(|d| d.join("sequences").is_dir()) {
@@ -184,6 +233,7 @@ pub fn robustness(args: &[String]) -> Result<()> {
                     root,
                     sequences: vec!["00".into(), "04".into()],
                     real_kitti: true,
+                    own_sensor: false,
                     note: format!(
                         "real KITTI scans, sequences 00 and 04, every {k}{} scan ({n} scans)",
                         ordinal(k)
@@ -257,6 +307,9 @@ fn run_suite(
             cmd.args(["--sequence", seq, "--method", method])
                 .arg("--out")
                 .arg(dir.join(format!("{seq}.txt")));
+            if suite.own_sensor && FRONT_END_METHODS.contains(&method.as_str()) {
+                cmd.args(["--sensor", "auto"]);
+            }
             stages.run(&format!("{}-{method}-{seq}", suite.name), cmd)?;
             cost.add(stages.records.last());
         }

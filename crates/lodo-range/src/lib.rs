@@ -61,7 +61,7 @@ pub use autofit::{AutoFitConfig, FitFailure, FittedSensor, RowLayout};
 use fastmath::{floor_small, small_to_u32};
 pub use fit::{Misfit, ScanFit};
 pub use ground::{GroundConfig, segment_ground};
-pub use profile::circular_shifts;
+pub use profile::{TiltWave, circular_shifts, tilt_wave};
 pub use sensor::Sensor;
 
 /// Index value of a void pixel in [`RangeImage::index`].

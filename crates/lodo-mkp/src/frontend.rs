@@ -149,6 +149,14 @@ impl Default for MatchSearch {
     }
 }
 
+/// Azimuth sectors of the row profiles the tilt between two frames is found from ([`FrameFeatures::sector_rows`]).
+pub const TILT_SECTORS: usize = 32;
+/// The tilt is searched within this many rows either way.
+pub const TILT_MAX_ROWS: usize = 12;
+/// A tilt moving features by at least this many rows gets a matching pass with windows moved by it: well beyond
+/// the ±2 rows of the ordinary window, and beyond what a car's pitch and roll between scans moves them.
+pub const TILT_MIN_ROWS: f64 = 3.0;
+
 /// [`FrontEndConfig::slide_steepness`] from 08eb426 to d5fc2c1, when it was a constant: what a dataset header or a
 /// model config without the setting was slid at (also the default).
 pub const LEGACY_SLIDE_STEEPNESS: f32 = 0.8;
@@ -494,6 +502,10 @@ pub struct FrameFeatures {
     /// The raw range image's mean range per column ([`RangeImage::column_profile`]; empty for an unusable
     /// frame): what [`FrontEndConfig::search`] finds the yaw between two frames with.
     pub column_profile: Vec<f32>,
+    /// The raw range image's mean range per row in each of [`TILT_SECTORS`] azimuth sectors
+    /// ([`RangeImage::sector_row_profiles`]; empty for an unusable frame or without [`FrontEndConfig::search`]):
+    /// what the search finds the tilt between two frames with ([`lodo_range::tilt_wave`]).
+    pub sector_rows: Vec<Vec<f32>>,
     /// The raw range image, metres, row-major (0 where no point landed); only with [`FrontEndConfig::guided`],
     /// else empty: what the guided stage scores the pair's coarse motions against.
     pub check_range_m: Vec<f32>,
@@ -523,6 +535,7 @@ impl FrameFeatures {
             ground_plane: None,
             timing,
             column_profile: Vec::new(),
+            sector_rows: Vec::new(),
             check_range_m: Vec::new(),
             check_xyz: Vec::new(),
         }
@@ -706,6 +719,11 @@ impl FrameProcessor {
             ground_plane,
             timing,
             column_profile: self.image.column_profile(),
+            sector_rows: if self.config.search.is_some() {
+                self.image.sector_row_profiles(TILT_SECTORS)
+            } else {
+                Vec::new()
+            },
             check_range_m,
             check_xyz,
         })
@@ -752,6 +770,11 @@ pub struct PairStats {
     pub col_offset: i32,
     /// The guided search ran for this pair (its MKPs replaced the ordinary window's only where it found more).
     pub searched: bool,
+    /// The tilt between the frames found from their sector row profiles, rows at most (0 when the search found
+    /// none); at [`TILT_MIN_ROWS`] or more a pass with windows moved by it ran.
+    pub tilt_rows: f32,
+    /// That tilted pass found more MKPs, and they replaced the ones before.
+    pub tilted: bool,
     /// What the motion-guided stage did ([`FrontEndConfig::guided`]).
     pub guided: GuidedStats,
     /// Seconds spent matching.
@@ -829,10 +852,8 @@ pub fn match_frames(
     let shifts = config
         .search
         .map(|search| lodo_range::circular_shifts(&prev.column_profile, &next.column_profile, search.shifts));
-    let turned_beyond_window = shifts
-        .as_ref()
-        .and_then(|s| s.first())
-        .is_some_and(|best| best.abs() > config.matching.window_cols as f64);
+    let best_shift = shifts.as_ref().and_then(|s| s.first()).copied();
+    let turned_beyond_window = best_shift.is_some_and(|best| best.abs() > config.matching.window_cols as f64);
     if let Some(search) = config.search.filter(|s| mkps.len() < s.below_mkps || turned_beyond_window) {
         stats.searched = true;
         for shift in shifts.unwrap_or_default() {
@@ -850,6 +871,45 @@ pub fn match_frames(
                 (mkps, dropped_ground) = (found, dropped);
                 stats.matches = matches.len();
                 stats.col_offset = col_offset;
+            }
+        }
+    }
+    // Pitch and roll between the scans move features up in front and down behind (or left and right) by more
+    // rows than the window's ±2 (a handheld sensor tilting 4° between keyframes: 6 rows of 0.7°): where the
+    // sector row profiles find such a tilt, match again with every window moved by it.
+    if let Some(search) = config.search {
+        let yaw_cols = best_shift.unwrap_or(0.0);
+        let w = prev.features.width;
+        if let Some(wave) =
+            lodo_range::tilt_wave(&prev.sector_rows, &next.sector_rows, yaw_cols, w, TILT_MAX_ROWS)
+        {
+            stats.tilt_rows = wave.amplitude_rows() as f32;
+            if wave.amplitude_rows() >= TILT_MIN_ROWS {
+                // The column moves by the yaw where it lies beyond the ordinary window (as the search's).
+                let col_offset =
+                    if yaw_cols.abs() > config.matching.window_cols as f64 { -yaw_cols } else { 0.0 };
+                let targets: Vec<Option<[f32; 2]>> = prev
+                    .features
+                    .keypoints
+                    .iter()
+                    .map(|k| Some([k.x + col_offset as f32, k.y + wave.rows_at(k.x, w)]))
+                    .collect();
+                let window_cols =
+                    if col_offset == 0.0 { config.matching.window_cols } else { search.window_cols };
+                let matching =
+                    MatchConfig { window_cols, window_rows: search.window_rows, ..config.matching };
+                let matches = lodo_keypoints::match_features_guided(
+                    &prev.features,
+                    &next.features,
+                    &targets,
+                    &matching,
+                )?;
+                let (found, dropped) = lift_matches(prev, next, &matches, config);
+                if found.len() > mkps.len() {
+                    (mkps, dropped_ground) = (found, dropped);
+                    stats.matches = matches.len();
+                    stats.tilted = true;
+                }
             }
         }
     }

@@ -285,6 +285,37 @@ fn the_search_runs_where_the_yaw_lies_beyond_the_window() {
     assert!(!r.stats.searched, "{:?}", r.stats);
 }
 
+/// Pitch and roll between two scans (4° and 3°, a handheld sensor): features in front and behind move by some
+/// 9 rows, beyond the window's ±2, and the ordinary window keeps few good MKPs; the sector row profiles find the
+/// tilt and a pass with every window moved by it matches many. No guess: the motion-guided stage is off.
+#[test]
+fn a_tilt_between_the_scans_is_found_and_matched_across() {
+    let next_pose = Isometry3::from_parts(
+        Translation3::new(0.3, 0.1, 0.0),
+        UnitQuaternion::from_euler_angles(3f64.to_radians(), 4f64.to_radians(), 2f64.to_radians()),
+    );
+    let (a, b) = (simulate(&Isometry3::identity()), simulate(&next_pose));
+    let run = |search| {
+        let mut fe =
+            FrontEnd::new(FrontEndConfig { search, guided: None, ..FrontEndConfig::default() }).unwrap();
+        fe.push(&a).unwrap();
+        fe.push(&b).unwrap().unwrap()
+    };
+    let good = |r: &lodo_mkp::PairResult| {
+        r.mkps().map_or(0, |m| m.count_good(&next_pose.inverse(), DEFAULT_RESIDUAL_THRESHOLD_M))
+    };
+    let tilted = run(Some(lodo_mkp::MatchSearch::default()));
+    assert!(tilted.stats.tilted && tilted.stats.tilt_rows > 6.0, "{:?}", tilted.stats);
+    let plain = run(None);
+    // Measured: 53 good of 139 MKPs, against 9 good without the search (tilt 10.8 rows).
+    assert!(
+        good(&tilted) >= 40 && good(&tilted) >= 4 * good(&plain),
+        "{} good MKPs, {} without",
+        good(&tilted),
+        good(&plain)
+    );
+}
+
 /// A large motion between two scans (3.5 m forward and a 20° turn: every third scan of a car at 75 km/h in a
 /// bend): the ordinary window and the search find few good MKPs; the motion-guided stage finds the motion from
 /// the pair itself and matches many. Without any guess, and with the search off so it is the guided stage alone.

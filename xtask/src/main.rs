@@ -48,8 +48,8 @@ commands:
                         drive and kitti-mini, one table per dataset (out/compare/compare.md)
   robustness [--out DIR] [--frames N] [--methods a,b,…] [--suites a,b,…] [--kitti-mini DIR | --no-kitti-mini]
                         large motion and dropped frames: a fresh simulated drive at every 1st/2nd/3rd/5th
-                        scan, 30 % random drops, handheld / aggressive / fast-road platforms, kitti-mini at
-                        k = 1, 2, 3; every method
+                        scan, 30 % random drops, handheld / aggressive / fast-road platforms, a wide-field
+                        handheld sensor kept at 2 Hz, kitti-mini at k = 1, 2, 3; every method
                         and KISS-ICP, one table per suite (out/robustness/robustness.md)
   load-bench [--out DIR] [--frames N] [--copies 1,2,4] [--trials N]
                         N `lodonet` runs at once against one alone, at 1 thread and at a thread per core

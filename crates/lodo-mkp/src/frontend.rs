@@ -766,7 +766,7 @@ pub struct PairStats {
     /// MKPs dropped as in-place ground matches ([`GroundExclusion::StaticMatches`]; 0 otherwise).
     pub dropped_ground: usize,
     /// The column offset of the matching window the MKPs come from: 0 for the ordinary window, else the guided
-    /// search's ([`FrontEndConfig::search`]).
+    /// search's or the tilted pass's ([`FrontEndConfig::search`]).
     pub col_offset: i32,
     /// The guided search ran for this pair (its MKPs replaced the ordinary window's only where it found more).
     pub searched: bool,
@@ -908,6 +908,7 @@ pub fn match_frames(
                 if found.len() > mkps.len() {
                     (mkps, dropped_ground) = (found, dropped);
                     stats.matches = matches.len();
+                    stats.col_offset = col_offset.round() as i32;
                     stats.tilted = true;
                 }
             }

@@ -79,29 +79,9 @@ pub fn row_shift(prev: &[f32], next: &[f32], max_shift: usize) -> Option<(f64, f
     let n = prev.len().min(next.len()) as isize;
     let m = max_shift as isize;
     let corr = |d: isize| {
-        let (mut k, mut sa, mut sb, mut saa, mut sbb, mut sab) = (0usize, 0.0, 0.0, 0.0, 0.0, 0.0);
-        for r in 0..n {
-            let q = r + d;
-            if !(0..n).contains(&q) {
-                continue;
-            }
-            let (a, b) = (prev[q as usize], next[r as usize]);
-            if a.is_finite() && b.is_finite() {
-                let (a, b) = (f64::from(a), f64::from(b));
-                k += 1;
-                sa += a;
-                sb += b;
-                saa += a * a;
-                sbb += b * b;
-                sab += a * b;
-            }
-        }
-        if k < 8 {
-            return f64::NEG_INFINITY;
-        }
-        let kf = k as f64;
-        let var = (saa - sa * sa / kf) * (sbb - sb * sb / kf);
-        if var > 0.0 { (sab - sa * sb / kf) / var.sqrt() } else { f64::NEG_INFINITY }
+        let pairs =
+            (0..n).filter(|r| (0..n).contains(&(r + d))).map(|r| (prev[(r + d) as usize], next[r as usize]));
+        correlation(pairs, 8)
     };
     let values: Vec<f64> = (-m..=m).map(corr).collect();
     let (best, &c) =
@@ -208,27 +188,7 @@ pub fn circular_shifts(prev: &[f32], next: &[f32], count: usize) -> Vec<f64> {
         return Vec::new();
     }
     let corr: Vec<f64> = (0..n)
-        .map(|s| {
-            let (mut k, mut sa, mut sb, mut saa, mut sbb, mut sab) = (0usize, 0.0, 0.0, 0.0, 0.0, 0.0);
-            for (phi, &b) in next.iter().enumerate() {
-                let a = prev[(phi + s) % n];
-                if a.is_finite() && b.is_finite() {
-                    let (a, b) = (f64::from(a), f64::from(b));
-                    k += 1;
-                    sa += a;
-                    sb += b;
-                    saa += a * a;
-                    sbb += b * b;
-                    sab += a * b;
-                }
-            }
-            if k < min_bins {
-                return f64::NEG_INFINITY;
-            }
-            let kf = k as f64;
-            let var = (saa - sa * sa / kf) * (sbb - sb * sb / kf);
-            if var > 0.0 { (sab - sa * sb / kf) / var.sqrt() } else { f64::NEG_INFINITY }
-        })
+        .map(|s| correlation(next.iter().enumerate().map(|(phi, &b)| (prev[(phi + s) % n], b)), min_bins))
         .collect();
     let at = |s: usize, d: isize| corr[(s as isize + d).rem_euclid(n as isize) as usize];
     let mut peaks: Vec<(f64, usize)> = (0..n)
@@ -249,6 +209,29 @@ pub fn circular_shifts(prev: &[f32], next: &[f32], count: usize) -> Vec<f64> {
             if shift > n as f64 / 2.0 { shift - n as f64 } else { shift }
         })
         .collect()
+}
+
+/// The normalized cross-correlation of the pairs `(a, b)` whose both values are finite; −∞ with fewer than
+/// `min_pairs` of them or without variance.
+fn correlation(pairs: impl Iterator<Item = (f32, f32)>, min_pairs: usize) -> f64 {
+    let (mut k, mut sa, mut sb, mut saa, mut sbb, mut sab) = (0usize, 0.0, 0.0, 0.0, 0.0, 0.0);
+    for (a, b) in pairs {
+        if a.is_finite() && b.is_finite() {
+            let (a, b) = (f64::from(a), f64::from(b));
+            k += 1;
+            sa += a;
+            sb += b;
+            saa += a * a;
+            sbb += b * b;
+            sab += a * b;
+        }
+    }
+    if k < min_pairs {
+        return f64::NEG_INFINITY;
+    }
+    let kf = k as f64;
+    let var = (saa - sa * sa / kf) * (sbb - sb * sb / kf);
+    if var > 0.0 { (sab - sa * sb / kf) / var.sqrt() } else { f64::NEG_INFINITY }
 }
 
 #[cfg(test)]

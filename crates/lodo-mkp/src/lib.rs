@@ -76,7 +76,7 @@ pub use error::MkpError;
 pub use frontend::{
     FrameFeatures, FrameProcessor, FrameStatus, FrameTiming, FrontEnd, FrontEndConfig, GroundExclusion,
     GroundPlane, LEGACY_SLIDE_STEEPNESS, MatchSearch, NoEstimate, PairFrame, PairOutcome, PairResult,
-    PairStats, Preset, SlideReference, match_frames,
+    PairStats, Preset, SlideReference, TILT_MAX_ROWS, TILT_MIN_ROWS, TILT_SECTORS, match_frames,
 };
 pub use guided::{GuidedMatching, GuidedStats, SweepSteps};
 pub use lodo_keypoints::opencv_single_threaded;

@@ -116,8 +116,8 @@ pub struct IcpOdometryConfig {
     /// Recover doubtful pairs from guess-free hypotheses (no motion, the azimuth profiles' yaw, the prediction
     /// scaled, forward steps; [`crate::recovery`]) where the registration from the prediction gives no
     /// estimate, does not converge, is degenerate, lands more than half the search distance from the prediction,
-    /// fits a share of its points below [`FIT_SHARE_DROP`] × the recent pairs' ([`IcpOdometry::fit_share`]: ICP
-    /// settled in a wrong basin near a wrong prediction, as after a fast turn that stops), or is the first pair;
+    /// fits a share of its points below [`FIT_SHARE_DROP`] × the recent pairs' running average (ICP settled in a
+    /// wrong basin near a wrong prediction, as after a fast turn that stops), or is the first pair;
     /// a recovered registration replaces it only when it fits clearly better (RMS residual
     /// below 0.9 × its own with at least 0.6 × its matches). `None`: never (the constant-velocity result stands).
     pub recovery: Option<RecoveryConfig>,

@@ -17,6 +17,7 @@
 //! the plot of error against the motion of each pair (`report/<suite>/plots/error_vs_motion.png`).
 //! `robustness.md` has one table per suite, methods as rows.
 
+use std::ffi::OsStr;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -60,6 +61,35 @@ const WIDE_SENSOR: &str = "crates/lodo-sim/sensors/wide128.json";
 /// lodo's methods that run the range-image front end: on a suite with its own sensor they get `--sensor auto`
 /// (fitted to the scans, as `--scans` does), the ICP methods need none.
 const FRONT_END_METHODS: [&str; 5] = ["hybrid", "mkp-ransac", "linearized", "lodonet", "lodonet-kabsch"];
+
+/// A simulated drive of one platform (`lodo simulate --platform`).
+struct PlatformDrive<'a> {
+    platform: &'a str,
+    style: &'a str,
+    id: u32,
+    seed: u64,
+    frames: usize,
+}
+
+/// The stage `simulate-{name}`: one sequence of `drive` into `root`, with `extra` arguments (another sensor, no
+/// labels).
+fn simulate_platform(
+    stages: &mut StageRunner,
+    env: &Env,
+    lodo: &Path,
+    root: &Path,
+    name: &str,
+    drive: &PlatformDrive<'_>,
+    extra: &[&OsStr],
+) -> Result<()> {
+    let mut cmd = env.command(lodo);
+    cmd.arg("simulate").arg("--out").arg(root);
+    cmd.args(["--sequences", "1", "--first-sequence-id", &drive.id.to_string()]);
+    cmd.args(["--frames", &drive.frames.to_string(), "--seed", &drive.seed.to_string()]);
+    cmd.args(["--style", drive.style, "--platform", drive.platform, "--force"]);
+    cmd.args(extra);
+    stages.run(&format!("simulate-{name}"), cmd)
+}
 
 /// One suite: a dataset root and its sequences.
 struct Suite {
@@ -168,12 +198,8 @@ pub fn robustness(args: &[String]) -> Result<()> {
             continue;
         }
         let root = data.join(platform);
-        let mut cmd = env.command(&lodo);
-        cmd.arg("simulate").arg("--out").arg(&root);
-        cmd.args(["--sequences", "1", "--first-sequence-id", &id.to_string()]);
-        cmd.args(["--frames", &frames.to_string(), "--seed", &seed.to_string()]);
-        cmd.args(["--style", style, "--platform", platform, "--force"]);
-        stages.run(&format!("simulate-{platform}"), cmd)?;
+        let platform_drive = PlatformDrive { platform, style, id, seed, frames };
+        simulate_platform(&mut stages, &env, &lodo, &root, platform, &platform_drive, &[])?;
         suites.push(Suite {
             name: platform.into(),
             root,
@@ -188,12 +214,15 @@ pub fn robustness(args: &[String]) -> Result<()> {
         // Twice the frames at 10 Hz, every fifth kept: 2 Hz keyframes, 0.4 × the frames.
         let source = data.join(format!("{wide}-10hz"));
         let sensor = crate::workspace_root().join(WIDE_SENSOR);
-        let mut cmd = env.command(&lodo);
-        cmd.arg("simulate").arg("--out").arg(&source).arg("--sensor").arg(&sensor);
-        cmd.args(["--sequences", "1", "--first-sequence-id", &wide_id.to_string()]);
-        cmd.args(["--frames", &(2 * frames).to_string(), "--seed", &wide_seed.to_string()]);
-        cmd.args(["--style", "urban", "--platform", "handheld", "--no-labels", "--force"]);
-        stages.run(&format!("simulate-{wide}"), cmd)?;
+        let drive = PlatformDrive {
+            platform: "handheld",
+            style: "urban",
+            id: wide_id,
+            seed: wide_seed,
+            frames: 2 * frames,
+        };
+        let extra = [OsStr::new("--sensor"), sensor.as_os_str(), OsStr::new("--no-labels")];
+        simulate_platform(&mut stages, &env, &lodo, &source, wide, &drive, &extra)?;
         let seq = format!("{wide_id:02}");
         let root = data.join(wide);
         let kept: Vec<usize> = (0..2 * frames).step_by(WIDE_KEEP_EVERY).collect();

@@ -78,10 +78,10 @@ impl TiltWave {
 pub fn row_shift(prev: &[f32], next: &[f32], max_shift: usize) -> Option<(f64, f64)> {
     let n = prev.len().min(next.len()) as isize;
     let m = max_shift as isize;
+    // Rows r of `next` whose r + d is a row of `prev`.
     let corr = |d: isize| {
-        let pairs =
-            (0..n).filter(|r| (0..n).contains(&(r + d))).map(|r| (prev[(r + d) as usize], next[r as usize]));
-        correlation(pairs, 8)
+        let rows = (-d).max(0)..(n - d).min(n);
+        correlation(rows.map(|r| (prev[(r + d) as usize], next[r as usize])), 8)
     };
     let values: Vec<f64> = (-m..=m).map(corr).collect();
     let (best, &c) =
